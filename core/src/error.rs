@@ -1,0 +1,57 @@
+//! The crate error: one variant per module, each wrapping that module's enum.
+
+use core::fmt;
+
+use crate::{
+    flow::FlowError, mesh::MeshError, metrics::MetricsError, octree::OctreeError,
+    orient::OrientError, sample::SampleError, topology::TopologyError,
+};
+
+/// Any error of `nexus-core`. Its `Display` is the wrapped module error's.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum Error {
+    Mesh(MeshError),
+    Octree(OctreeError),
+    Topology(TopologyError),
+    Orient(OrientError),
+    Sample(SampleError),
+    Metrics(MetricsError),
+    Flow(FlowError),
+}
+
+impl fmt::Display for Error {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Error::Mesh(e) => e.fmt(f),
+            Error::Octree(e) => e.fmt(f),
+            Error::Topology(e) => e.fmt(f),
+            Error::Orient(e) => e.fmt(f),
+            Error::Sample(e) => e.fmt(f),
+            Error::Metrics(e) => e.fmt(f),
+            Error::Flow(e) => e.fmt(f),
+        }
+    }
+}
+
+impl core::error::Error for Error {}
+
+macro_rules! wrap {
+    ($($variant:ident($ty:ty)),* $(,)?) => {$(
+        impl From<$ty> for Error {
+            fn from(e: $ty) -> Self {
+                Error::$variant(e)
+            }
+        }
+    )*};
+}
+
+wrap!(
+    Mesh(MeshError),
+    Octree(OctreeError),
+    Topology(TopologyError),
+    Orient(OrientError),
+    Sample(SampleError),
+    Metrics(MetricsError),
+    Flow(FlowError),
+);

@@ -1,0 +1,19 @@
+//! (placeholder: being written)
+
+use core::fmt;
+
+/// Errors of this module.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum TopologyError {
+    /// Placeholder until the module lands.
+    Unimplemented,
+}
+
+impl fmt::Display for TopologyError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("not implemented")
+    }
+}
+
+impl core::error::Error for TopologyError {}
