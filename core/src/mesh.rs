@@ -96,7 +96,9 @@ impl Bounds {
 
     /// The longest side.
     pub fn longest_side(&self) -> f32 {
-        (0..3).map(|a| self.max[a] - self.min[a]).fold(0.0, f32::max)
+        (0..3)
+            .map(|a| self.max[a] - self.min[a])
+            .fold(0.0, f32::max)
     }
 
     pub fn centre(&self) -> [f32; 3] {
@@ -266,7 +268,7 @@ pub fn quantize_mesh(mesh: &Mesh, depth: u8) -> Result<QuantizedMesh, MeshError>
     let keys: Vec<u64> = mesh
         .positions
         .iter()
-        .map(|&p| morton_encode(quantize_point(p, depth), depth))
+        .map(|&p| morton_encode(quantize_point(p, depth)))
         .collect();
     let mut order: Vec<u32> = (0..keys.len() as u32).collect();
     order.sort_unstable_by_key(|&i| keys[i as usize]);
@@ -281,11 +283,7 @@ pub fn quantize_mesh(mesh: &Mesh, depth: u8) -> Result<QuantizedMesh, MeshError>
         }
         vertex_map[i as usize] = (cells.len() - 1) as u32;
     }
-    let faces = dedup_faces(
-        mesh.faces
-            .iter()
-            .map(|f| f.map(|i| vertex_map[i as usize])),
-    );
+    let faces = dedup_faces(mesh.faces.iter().map(|f| f.map(|i| vertex_map[i as usize])));
     Ok(QuantizedMesh {
         depth,
         cells,
@@ -429,7 +427,7 @@ mod tests {
             let q = quantize_mesh(&mesh, depth).unwrap();
             // Cells are unique and strictly increasing in Morton order.
             for w in q.cells.windows(2) {
-                prop_assert!(morton_encode(w[0], depth) < morton_encode(w[1], depth));
+                prop_assert!(morton_encode(w[0]) < morton_encode(w[1]));
             }
             // Every vertex maps to its own cell.
             for (i, p) in mesh.positions.iter().enumerate() {
