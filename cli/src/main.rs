@@ -1,1 +1,170 @@
-fn main() {}
+//! `nexus`: the command line of Nexus, native triangle-mesh generation.
+//!
+//! Every command exits non-zero with one `error: ...` line on bad input;
+//! JSON goes to stdout, progress and summaries to stderr.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod commands;
+mod demo;
+mod embeddings;
+mod eval;
+mod files;
+mod sample_mesh;
+
+#[derive(Parser)]
+#[command(
+    name = "nexus",
+    version,
+    about = "Nexus mesh toolkit: octree codec, spacetime-interval topology decoding, orientation, sampling and evaluation"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the real pipeline parts on a built-in sample mesh (octree round
+    /// trip, orientation, metrics) and write the result.
+    Demo {
+        /// Where to write the processed sample mesh (.glb, .obj or .ply).
+        #[arg(short, long, default_value = "out.glb")]
+        output: PathBuf,
+        /// Print the report as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Counts, bounding box, components, manifold and watertight flags (JSON).
+    Info {
+        /// A mesh or point file (.ply, .obj, .stl, .gltf, .glb).
+        file: PathBuf,
+    },
+    /// The vertex octree codec.
+    #[command(subcommand)]
+    Octree(OctreeCommand),
+    /// Topology decoding from spacetime embeddings.
+    #[command(subcommand)]
+    Topology(TopologyCommand),
+    /// Sample points with normals uniformly by area on a mesh surface.
+    Sample {
+        input: PathBuf,
+        /// Number of points.
+        #[arg(short = 'n', long = "count", default_value_t = 8192)]
+        count: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Output point file (.ply keeps the normals).
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+    /// Chamfer, Hausdorff, edge Chamfer and normal consistency of PRED
+    /// against GT, or of two folders matched by relative path.
+    Eval {
+        pred: PathBuf,
+        gt: PathBuf,
+        /// Surface (and edge) samples per mesh.
+        #[arg(long, default_value_t = 50_000)]
+        samples: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Print JSON on stdout instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Make the winding consistent and closed components outward.
+    Orient {
+        input: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum OctreeCommand {
+    /// Normalize and quantize a file's vertices and encode their octree.
+    Encode {
+        input: PathBuf,
+        /// Quantization depth (1 to 16; the grid is 2^depth per axis).
+        #[arg(long, default_value_t = nexus_core::mesh::DEFAULT_DEPTH)]
+        depth: u8,
+        /// Print the levels as JSON (the default without -o).
+        #[arg(long, conflicts_with = "output")]
+        json: bool,
+        /// Write the binary container instead.
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Decode a container (or the JSON of `encode --json`) to cell centres.
+    Decode {
+        input: PathBuf,
+        #[arg(short, long)]
+        output: PathBuf,
+    },
+}
+
+#[derive(Subcommand)]
+enum TopologyCommand {
+    /// Decode edges and faces from per-vertex embeddings and orient them.
+    Decode {
+        /// JSON or .npz with `positions` [V][3], `edge` [V][ce], `face` [V][cf].
+        input: PathBuf,
+        /// Write the mesh (.glb, .obj or .ply).
+        #[arg(short, long, required_unless_present = "json")]
+        output: Option<PathBuf>,
+        /// Print `{"edges": [...], "faces": [...]}` on stdout.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo { output, json } => demo::run(&output, json),
+        Command::Info { file } => commands::info(&file),
+        Command::Octree(OctreeCommand::Encode {
+            input,
+            depth,
+            json: _,
+            output,
+        }) => commands::octree_encode(&input, depth, output.as_deref()),
+        Command::Octree(OctreeCommand::Decode { input, output }) => {
+            commands::octree_decode(&input, &output)
+        }
+        Command::Topology(TopologyCommand::Decode {
+            input,
+            output,
+            json,
+        }) => commands::topology_decode(&input, output.as_deref(), json),
+        Command::Sample {
+            input,
+            count,
+            seed,
+            output,
+        } => commands::sample(&input, count, seed, &output),
+        Command::Eval {
+            pred,
+            gt,
+            samples,
+            seed,
+            json,
+        } => eval::run(&pred, &gt, samples, seed, json),
+        Command::Orient { input, output } => commands::orient(&input, &output),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // `{:#}` joins the context chain into one line.
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

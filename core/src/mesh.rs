@@ -333,6 +333,93 @@ pub fn weld_by_position(mesh: &Mesh) -> Mesh {
     Mesh { positions, faces }
 }
 
+/// What `nexus info` reports about a mesh.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshInfo {
+    pub vertices: usize,
+    pub faces: usize,
+    /// Unique undirected edges of the faces.
+    pub edges: usize,
+    /// Connected components of the faces (vertices joined by a face).
+    pub components: usize,
+    /// Vertices used by no face.
+    pub isolated_vertices: usize,
+    /// Edges with exactly one face.
+    pub boundary_edges: usize,
+    /// Edges with three or more faces.
+    pub non_manifold_edges: usize,
+    /// Edge-manifold: no edge has more than two faces.
+    pub manifold: bool,
+    /// Closed: faces exist and every edge has exactly two.
+    pub watertight: bool,
+    /// Every two-face edge is used once in each direction.
+    pub consistently_oriented: bool,
+    pub bounds: Option<Bounds>,
+}
+
+fn find_root(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let grand = parent[parent[i as usize] as usize];
+        parent[i as usize] = grand;
+        i = grand;
+    }
+    i
+}
+
+/// Counts, components and the manifold, watertight and orientation flags.
+/// Faces are taken as they are (validate the mesh first for user data; out
+/// of range indices are ignored here).
+pub fn mesh_info(mesh: &Mesh) -> MeshInfo {
+    let n = mesh.positions.len();
+    let faces: Vec<[u32; 3]> = mesh
+        .faces
+        .iter()
+        .copied()
+        .filter(|f| f.iter().all(|&i| (i as usize) < n))
+        .collect();
+    // Per undirected edge: the number of faces and the net direction count.
+    let mut edges: HashMap<(u32, u32), (u32, i32)> = HashMap::new();
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    let mut used = alloc::vec![false; n];
+    for f in &faces {
+        for k in 0..3 {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            used[a as usize] = true;
+            if a == b {
+                continue;
+            }
+            let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
+            e.0 += 1;
+            e.1 += if a < b { 1 } else { -1 };
+            let (ra, rb) = (find_root(&mut parent, a), find_root(&mut parent, b));
+            if ra != rb {
+                parent[ra as usize] = rb;
+            }
+        }
+    }
+    let mut roots = hashbrown::HashSet::new();
+    for i in 0..n as u32 {
+        if used[i as usize] {
+            roots.insert(find_root(&mut parent, i));
+        }
+    }
+    let boundary_edges = edges.values().filter(|e| e.0 == 1).count();
+    let non_manifold_edges = edges.values().filter(|e| e.0 > 2).count();
+    MeshInfo {
+        vertices: n,
+        faces: mesh.faces.len(),
+        edges: edges.len(),
+        components: roots.len(),
+        isolated_vertices: used.iter().filter(|&&u| !u).count(),
+        boundary_edges,
+        non_manifold_edges,
+        manifold: non_manifold_edges == 0,
+        watertight: !faces.is_empty() && boundary_edges == 0 && non_manifold_edges == 0,
+        consistently_oriented: edges.values().all(|e| e.0 != 2 || e.1 == 0),
+        bounds: Bounds::of(&mesh.positions),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -415,6 +502,31 @@ mod tests {
         let w = weld_by_position(&mesh);
         assert_eq!(w.positions.len(), 3);
         assert_eq!(w.faces, vec![[0, 1, 2]]);
+    }
+
+    #[test]
+    fn info_of_a_tetrahedron_and_a_flipped_open_pair() {
+        let tet = Mesh {
+            positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [5.0; 3]],
+            faces: vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
+        };
+        let i = mesh_info(&tet);
+        assert_eq!((i.vertices, i.faces, i.edges, i.components), (5, 4, 6, 1));
+        assert_eq!(i.isolated_vertices, 1);
+        assert!(i.manifold && i.watertight && i.consistently_oriented);
+        // Two triangles on one edge with the same direction, plus a fin.
+        let open = Mesh {
+            positions: vec![[0.0; 3]; 5],
+            faces: vec![[0, 1, 2], [0, 1, 3], [1, 0, 4]],
+        };
+        let i = mesh_info(&open);
+        assert_eq!((i.edges, i.boundary_edges, i.non_manifold_edges), (7, 6, 1));
+        assert!(!i.manifold && !i.watertight);
+        let pair = Mesh {
+            positions: vec![[0.0; 3]; 4],
+            faces: vec![[0, 1, 2], [0, 1, 3]],
+        };
+        assert!(!mesh_info(&pair).consistently_oriented);
     }
 
     proptest! {

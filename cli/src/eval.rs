@@ -1,0 +1,141 @@
+//! `nexus eval`: one pair of meshes, or two folders matched by relative path.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use nexus_core::metrics::{evaluate_meshes, EvalOptions, EvalReport};
+use serde_json::{json, Value};
+
+use crate::files;
+
+const MESH_EXTENSIONS: [&str; 5] = ["ply", "obj", "stl", "glb", "gltf"];
+
+fn report_json(r: &EvalReport, verts: usize, faces: usize) -> Value {
+    json!({"cd": r.cd, "hd": r.hd, "ecd": r.ecd, "nc": r.nc, "verts": verts, "faces": faces})
+}
+
+fn evaluate_pair(pred: &Path, gt: &Path, options: &EvalOptions) -> Result<Value> {
+    let p = files::read_surface(pred)?;
+    let g = files::read_surface(gt)?;
+    let report = evaluate_meshes(&p, &g, options)
+        .with_context(|| format!("evaluating {} against {}", pred.display(), gt.display()))?;
+    Ok(report_json(&report, p.positions.len(), p.faces.len()))
+}
+
+/// Mesh files under `root`, keyed by relative path without extension.
+fn mesh_files(root: &Path) -> Result<BTreeMap<PathBuf, PathBuf>> {
+    let mut out = BTreeMap::new();
+    let mut stack = vec![root.to_path_buf()];
+    while let Some(dir) = stack.pop() {
+        let entries =
+            std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))?;
+        for entry in entries {
+            let path = entry?.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.extension().and_then(|e| e.to_str()).is_some_and(|e| {
+                MESH_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str())
+            }) {
+                let key = path.strip_prefix(root)?.with_extension("");
+                out.insert(key, path);
+            }
+        }
+    }
+    Ok(out)
+}
+
+pub fn run(pred: &Path, gt: &Path, samples: usize, seed: u64, json_out: bool) -> Result<()> {
+    if samples == 0 {
+        bail!("--samples must be at least 1");
+    }
+    let options = EvalOptions { samples, seed };
+    match (pred.is_dir(), gt.is_dir()) {
+        (false, false) => {
+            let row = evaluate_pair(pred, gt, &options)?;
+            if json_out {
+                println!("{row}");
+            } else {
+                for key in ["cd", "hd", "ecd", "nc", "verts", "faces"] {
+                    println!("{key:>6}: {}", row[key]);
+                }
+            }
+            Ok(())
+        }
+        (true, true) => run_set(pred, gt, &options, json_out),
+        _ => bail!("PRED and GT must both be files or both be folders"),
+    }
+}
+
+fn run_set(pred: &Path, gt: &Path, options: &EvalOptions, json_out: bool) -> Result<()> {
+    let preds = mesh_files(pred)?;
+    let gts = mesh_files(gt)?;
+    if preds.is_empty() {
+        bail!("{} holds no mesh files", pred.display());
+    }
+    let bar = ProgressBar::new(preds.len() as u64).with_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} {msg} [{elapsed} < {eta}]")
+            .expect("a valid template"),
+    );
+    let mut rows = Vec::new();
+    for (key, pred_path) in &preds {
+        bar.set_message(key.display().to_string());
+        let row = match gts.get(key) {
+            None => Err(anyhow::anyhow!("no ground truth for {}", key.display())),
+            Some(gt_path) => evaluate_pair(pred_path, gt_path, options),
+        };
+        let mut row = row.unwrap_or_else(|e| json!({"error": format!("{e:#}")}));
+        row["path"] = json!(key.display().to_string());
+        rows.push(row);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let ok: Vec<&Value> = rows.iter().filter(|r| r.get("error").is_none()).collect();
+    let mean = |k: &str| {
+        if ok.is_empty() {
+            f64::NAN
+        } else {
+            ok.iter().map(|r| r[k].as_f64().unwrap_or(f64::NAN)).sum::<f64>() / ok.len() as f64
+        }
+    };
+    let keys = ["cd", "hd", "ecd", "nc", "verts", "faces"];
+    let means: serde_json::Map<String, Value> =
+        keys.iter().map(|&k| (k.to_string(), json!(mean(k)))).collect();
+    let failures = rows.len() - ok.len();
+    if json_out {
+        println!(
+            "{}",
+            json!({"count": ok.len(), "failures": failures, "mean": means, "meshes": rows})
+        );
+    } else {
+        println!("| mesh | CD | HD | ECD | NC | #V | #F |");
+        println!("|---|---|---|---|---|---|---|");
+        for r in &rows {
+            match r.get("error") {
+                Some(e) => println!("| {} | failed: {} |||||", r["path"].as_str().unwrap_or(""), e),
+                None => println!(
+                    "| {} | {:.5} | {:.5} | {:.5} | {:.5} | {} | {} |",
+                    r["path"].as_str().unwrap_or(""),
+                    r["cd"].as_f64().unwrap_or(f64::NAN),
+                    r["hd"].as_f64().unwrap_or(f64::NAN),
+                    r["ecd"].as_f64().unwrap_or(f64::NAN),
+                    r["nc"].as_f64().unwrap_or(f64::NAN),
+                    r["verts"],
+                    r["faces"]
+                ),
+            }
+        }
+        println!(
+            "| **mean** ({} ok, {failures} failed) | {:.5} | {:.5} | {:.5} | {:.5} | {:.1} | {:.1} |",
+            ok.len(),
+            mean("cd"),
+            mean("hd"),
+            mean("ecd"),
+            mean("nc"),
+            mean("verts"),
+            mean("faces")
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,295 @@
+//! The `nexus` binary end to end: JSON contracts and clean failures.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn fixture(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/fixtures")
+        .join(name)
+}
+
+fn nexus(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nexus"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn ok_json(args: &[&str]) -> Value {
+    let out = nexus(args);
+    assert!(
+        out.status.success(),
+        "nexus {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+/// Fails with exit code 1 and one `error:` line mentioning `needle`.
+fn fails_with(args: &[&str], needle: &str) {
+    let out = nexus(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "nexus {args:?}: {stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains(needle), "{stderr:?} lacks {needle:?}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+#[test]
+fn info_reports_the_fixture() {
+    let info = ok_json(&["info", s(&fixture("rock.ply"))]);
+    assert_eq!(info["vertices"], 19);
+    assert_eq!(info["faces"], 34);
+    // A closed genus-0 triangle mesh: E = 3F/2 and V - E + F = 2.
+    assert_eq!(info["edges"], 51);
+    assert_eq!(info["components"], 1);
+    assert_eq!(info["watertight"], true);
+    assert_eq!(info["manifold"], true);
+    assert_eq!(info["bbox"]["min"].as_array().unwrap().len(), 3);
+}
+
+#[test]
+fn octree_encode_json_and_container_decode_agree() {
+    let dir = tempfile::tempdir().unwrap();
+    let rock = fixture("rock.ply");
+    let j = ok_json(&["octree", "encode", s(&rock), "--depth", "9", "--json"]);
+    assert_eq!(j["depth"], 9);
+    let levels = j["levels"].as_array().unwrap();
+    assert_eq!(levels.len(), 9);
+    assert_eq!(levels[0].as_array().unwrap().len(), 1);
+    // Each level has as many bytes as the previous level has set bits, and
+    // the last level's set bits are the vertices.
+    let mut expected = 1u64;
+    for level in levels {
+        let bytes: Vec<u64> = level.as_array().unwrap().iter().map(|b| b.as_u64().unwrap()).collect();
+        assert_eq!(bytes.len() as u64, expected);
+        expected = bytes.iter().map(|b| b.count_ones() as u64).sum();
+    }
+    assert_eq!(j["vertices"].as_u64().unwrap(), expected);
+    assert!(expected <= 19 && expected >= 15);
+
+    let container = dir.path().join("rock.nxo");
+    let out = nexus(&["octree", "encode", s(&rock), "-o", s(&container)]);
+    assert!(out.status.success());
+    let ply = dir.path().join("cells.ply");
+    let out = nexus(&["octree", "decode", s(&container), "-o", s(&ply)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let info = ok_json(&["info", s(&ply)]);
+    assert_eq!(info["vertices"], j["vertices"]);
+    assert_eq!(info["faces"], 0);
+    // Cell centres of a normalized shape stay inside [-1, 1].
+    for k in 0..3 {
+        assert!(info["bbox"]["min"][k].as_f64().unwrap() >= -1.0);
+        assert!(info["bbox"]["max"][k].as_f64().unwrap() <= 1.0);
+    }
+    // The JSON form decodes too.
+    let json_path = dir.path().join("rock.json");
+    std::fs::write(&json_path, j.to_string()).unwrap();
+    assert!(nexus(&["octree", "decode", s(&json_path), "-o", s(&ply)]).status.success());
+}
+
+/// A tetrahedron whose embeddings make every pair space-like (t = 0) plus a
+/// fifth vertex with a huge temporal part, time-like to all: the decoder
+/// must return the 6 tetrahedron edges and 4 faces, wound outward.
+fn tetra_input() -> Value {
+    let positions = TETRA;
+    // Edge embeddings: s in R^2, t in R^2. Distinct s with t = 0 are
+    // space-like; vertex 4's |t|^2 = 20000 outweighs any |s|^2 here.
+    let edge = [
+        [0.0, 0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0, 0.0],
+        [1.0, 1.0, 0.0, 0.0],
+        [0.0, 0.0, 100.0, 100.0],
+    ];
+    // Face embeddings: s in R^3 at the tetrahedron corners, t = 0, so every
+    // triangle has a positive spatial area and no temporal one.
+    let face = [
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+        [5.0, 5.0, 5.0, 0.0, 0.0, 0.0],
+    ];
+    serde_json::json!({"positions": positions, "edge": edge, "face": face})
+}
+
+const TETRA: [[f64; 3]; 5] = [
+    [0.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 0.0, 1.0],
+    [3.0, 3.0, 3.0],
+];
+
+fn signed_volume(positions: &[[f64; 3]], faces: &[[usize; 3]]) -> f64 {
+    faces
+        .iter()
+        .map(|f| {
+            let [a, b, c] = f.map(|i| positions[i]);
+            (a[0] * (b[1] * c[2] - b[2] * c[1]) - a[1] * (b[0] * c[2] - b[2] * c[0])
+                + a[2] * (b[0] * c[1] - b[1] * c[0]))
+                / 6.0
+        })
+        .sum()
+}
+
+#[test]
+fn topology_decode_recovers_a_tetrahedron() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("tetra.json");
+    std::fs::write(&input, tetra_input().to_string()).unwrap();
+    let out_mesh = dir.path().join("tetra.obj");
+    let j = ok_json(&["topology", "decode", s(&input), "--json", "-o", s(&out_mesh)]);
+    let mut edges: Vec<[u64; 2]> = j["edges"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| [e[0].as_u64().unwrap(), e[1].as_u64().unwrap()])
+        .map(|[a, b]| [a.min(b), a.max(b)])
+        .collect();
+    edges.sort();
+    assert_eq!(edges, vec![[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]);
+    let faces: Vec<[usize; 3]> = j["faces"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| [0, 1, 2].map(|k| f[k].as_u64().unwrap() as usize))
+        .collect();
+    assert_eq!(faces.len(), 4);
+    assert!((signed_volume(&TETRA, &faces) - 1.0 / 6.0).abs() < 1e-9);
+    let info = ok_json(&["info", s(&out_mesh)]);
+    assert_eq!(info["faces"], 4);
+    assert_eq!(info["watertight"], true);
+    assert_eq!(info["isolated_vertices"], 1);
+}
+
+#[test]
+fn topology_decode_reads_npz() {
+    use npyz::WriterBuilder;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("tetra.npz");
+    let input = tetra_input();
+    let mut npz = npyz::npz::NpzWriter::create(&path).unwrap();
+    for name in ["positions", "edge", "face"] {
+        let rows = input[name].as_array().unwrap();
+        let width = rows[0].as_array().unwrap().len() as u64;
+        let data: Vec<f64> = rows
+            .iter()
+            .flat_map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()))
+            .collect();
+        let mut w = npz
+            .array::<f64>(name, Default::default())
+            .unwrap()
+            .default_dtype()
+            .shape(&[rows.len() as u64, width])
+            .begin_nd()
+            .unwrap();
+        w.extend(data).unwrap();
+        w.finish().unwrap();
+    }
+    drop(npz);
+    let j = ok_json(&["topology", "decode", s(&path), "--json"]);
+    assert_eq!(j["edges"].as_array().unwrap().len(), 6);
+    assert_eq!(j["faces"].as_array().unwrap().len(), 4);
+}
+
+#[test]
+fn sample_orient_and_eval() {
+    let dir = tempfile::tempdir().unwrap();
+    let rock = fixture("rock.ply");
+    let pts = dir.path().join("pts.ply");
+    let out = nexus(&["sample", s(&rock), "-n", "500", "--seed", "3", "-o", s(&pts)]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let info = ok_json(&["info", s(&pts)]);
+    assert_eq!(info["vertices"], 500);
+    assert_eq!(info["normals"], true);
+
+    let oriented = dir.path().join("oriented.glb");
+    assert!(nexus(&["orient", s(&rock), "-o", s(&oriented)]).status.success());
+    let info = ok_json(&["info", s(&oriented)]);
+    assert_eq!(info["consistently_oriented"], true);
+    assert_eq!(info["faces"], 34);
+
+    // A mesh against itself (after a GLB round trip): near zero, with NC a
+    // property of the prediction alone.
+    let e = ok_json(&["eval", s(&oriented), s(&rock), "--samples", "20000", "--json"]);
+    for key in ["cd", "hd", "ecd", "nc", "verts", "faces"] {
+        assert!(e.get(key).is_some(), "missing {key}");
+    }
+    assert!(e["cd"].as_f64().unwrap() < 0.02, "{e}");
+    assert!(e["ecd"].as_f64().unwrap() < 0.02, "{e}");
+    assert_eq!(e["faces"], 34);
+    // Against a different shape: clearly larger.
+    let pawn = dir.path().join("pawn.glb");
+    assert!(nexus(&["demo", "-o", s(&pawn)]).status.success());
+    let far = ok_json(&["eval", s(&pawn), s(&rock), "--samples", "20000", "--json"]);
+    assert!(far["cd"].as_f64().unwrap() > 3.0 * e["cd"].as_f64().unwrap(), "{far}");
+}
+
+#[test]
+fn eval_set_mode_matches_by_relative_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let (pred, gt) = (dir.path().join("pred"), dir.path().join("gt"));
+    for d in [&pred, &gt] {
+        std::fs::create_dir_all(d.join("sub")).unwrap();
+    }
+    std::fs::copy(fixture("rock.ply"), gt.join("sub/rock.ply")).unwrap();
+    std::fs::copy(fixture("rock.ply"), gt.join("other.ply")).unwrap();
+    assert!(nexus(&["orient", s(&fixture("rock.ply")), "-o", s(&pred.join("sub/rock.glb"))]).status.success());
+    std::fs::write(pred.join("broken.obj"), "v 0 0\nf 1 2 3\n").unwrap();
+    let j = ok_json(&["eval", s(&pred), s(&gt), "--samples", "5000", "--json"]);
+    assert_eq!(j["count"], 1);
+    assert_eq!(j["failures"], 1);
+    let rows = j["meshes"].as_array().unwrap();
+    assert_eq!(rows.len(), 2);
+    assert!(j["mean"]["cd"].as_f64().unwrap() < 0.05);
+}
+
+#[test]
+fn demo_runs_and_writes_a_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.glb");
+    let j = ok_json(&["demo", "-o", s(&out), "--json"]);
+    assert_eq!(j["octree"]["round_trip_exact"], true);
+    assert_eq!(j["orient"]["consistent_after"], true);
+    assert_eq!(j["orient"]["consistent_before"], false);
+    assert!(j["metrics_vs_original"]["cd"].as_f64().unwrap() < 0.01);
+    let info = ok_json(&["info", s(&out)]);
+    assert_eq!(info["watertight"], true);
+}
+
+#[test]
+fn bad_input_fails_with_one_clear_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let rock = fixture("rock.ply");
+    fails_with(&["info", "/no/such/file.ply"], "/no/such/file.ply");
+    let garbage = dir.path().join("garbage.ply");
+    std::fs::write(&garbage, b"ply\nformat nonsense\n").unwrap();
+    fails_with(&["info", s(&garbage)], "garbage.ply");
+    let nan = dir.path().join("nan.obj");
+    std::fs::write(&nan, "v 0 0 0\nv 1 0 nan\nv 0 1 0\nf 1 2 3\n").unwrap();
+    fails_with(&["info", s(&nan)], "nan.obj");
+    let empty = dir.path().join("empty.obj");
+    std::fs::write(&empty, "# nothing\n").unwrap();
+    fails_with(&["octree", "encode", s(&empty), "--json"], "empty.obj");
+    fails_with(&["octree", "encode", s(&rock), "--depth", "0"], "depth 0");
+    fails_with(&["octree", "encode", s(&rock), "--depth", "17"], "depth 17");
+    let bad_container = dir.path().join("bad.nxo");
+    std::fs::write(&bad_container, b"NXOT\x01\x09\x00\x00").unwrap();
+    fails_with(&["octree", "decode", s(&bad_container), "-o", s(&dir.path().join("x.ply"))], "truncated");
+    let bad_json = dir.path().join("bad.json");
+    std::fs::write(&bad_json, r#"{"positions": [[0,0,0]], "edge": [[0,0,0]], "face": [[0,0]]}"#).unwrap();
+    fails_with(&["topology", "decode", s(&bad_json), "--json"], "bad.json");
+    fails_with(&["sample", s(&empty), "-o", s(&dir.path().join("p.ply"))], "empty.obj");
+    fails_with(&["eval", s(&rock), "/no/such/gt.ply"], "gt.ply");
+    fails_with(&["eval", s(&rock), s(&rock), "--samples", "0"], "--samples");
+}

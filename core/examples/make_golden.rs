@@ -1,0 +1,166 @@
+//! Writes the golden vectors in `tests/golden/` that Rust, Python and JS
+//! tests all read: `cargo run -p nexus-core --example make_golden`.
+//!
+//! Inputs come from a fixed seed and are stored in the files, so no other
+//! language has to reproduce this RNG; the outputs are what this crate
+//! computes. Integers must match exactly; floats within the tolerance that
+//! each file states.
+
+use std::path::PathBuf;
+
+use nexus_core::{
+    mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
+    octree::{encode_octree, morton_encode},
+    Rng,
+};
+use serde_json::{json, Value};
+
+fn golden_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/golden")
+}
+
+fn write(name: &str, value: &Value) {
+    let path = golden_dir().join(name);
+    let text = serde_json::to_string_pretty(value).expect("serializable") + "\n";
+    std::fs::write(&path, text).unwrap_or_else(|e| panic!("writing {}: {e}", path.display()));
+    println!("wrote {}", path.display());
+}
+
+fn random_points(rng: &mut Rng, n: usize, scale: f32) -> Vec<[f32; 3]> {
+    (0..n)
+        .map(|_| [0; 3].map(|_| (rng.next_f32() * 2.0 - 1.0) * scale))
+        .collect()
+}
+
+fn quantization(rng: &mut Rng) -> Value {
+    // Cell boundaries, the box corners, out-of-range values and random points.
+    let mut points: Vec<[f32; 3]> = vec![
+        [-1.0, 1.0, 0.0],
+        [-1.5, 1.5, 0.999_999],
+        [-0.998_046_9, -0.998_046_8, 0.001_953_125],
+        [1.0 / 512.0 - 1.0, 2.0 / 512.0 - 1.0, 0.5],
+    ];
+    points.extend(random_points(rng, 60, 1.05));
+    let cases: Vec<Value> = [1u8, 4, 9, 16]
+        .iter()
+        .map(|&depth| {
+            let cells: Vec<[u32; 3]> = points.iter().map(|&p| quantize_point(p, depth)).collect();
+            let centres: Vec<[f32; 3]> =
+                cells.iter().map(|&q| dequantize_point(q, depth)).collect();
+            json!({"depth": depth, "cells": cells, "centres": centres})
+        })
+        .collect();
+    json!({
+        "about": "q = clamp(floor((x + 1) / 2 * 2^D), 0, 2^D - 1), computed in float64 from the float32 input; centre = ((q + 0.5) / 2^D) * 2 - 1",
+        "tolerance": {"cells": "exact", "centres": 0.0},
+        "points": points,
+        "cases": cases,
+    })
+}
+
+fn normalization(rng: &mut Rng) -> Value {
+    let raw: Vec<[f32; 3]> = random_points(rng, 40, 1.0)
+        .into_iter()
+        .map(|p| [p[0] * 30.0 + 7.0, p[1] * 3.0 - 2.0, p[2] * 12.0 + 100.0])
+        .collect();
+    let mut normalized = raw.clone();
+    let n = normalize_positions(&mut normalized).expect("finite points");
+    json!({
+        "about": "centre on the bounding-box centre, scale uniformly so the longest side spans [-1, 1]",
+        "tolerance": 1e-6,
+        "points": raw,
+        "centre": n.centre,
+        "scale": n.scale,
+        "normalized": normalized,
+    })
+}
+
+fn octree(rng: &mut Rng) -> Value {
+    let depth = 6u8;
+    let mut points = random_points(rng, 80, 0.9);
+    // A repeated cell and a face that quantization makes degenerate.
+    points.push(points[0]);
+    let faces: Vec<[u32; 3]> = vec![[0, 1, 2], [3, 4, 5], [0, 80, 6], [2, 1, 0], [7, 8, 9]];
+    let quantized = quantize_mesh(
+        &Mesh {
+            positions: points.clone(),
+            faces: faces.clone(),
+        },
+        depth,
+    )
+    .expect("valid mesh");
+    let octree = encode_octree(&quantized.cells, depth).expect("cells in range");
+    let codes: Vec<u64> = quantized.cells.iter().map(|&q| morton_encode(q)).collect();
+    json!({
+        "about": "quantize (normalized input) -> unique cells in Morton order (x the most significant bit) -> occupancy bytes per level, child k = 4*bx + 2*by + bz; levels[d] for d = 0..D-1",
+        "tolerance": "exact",
+        "depth": depth,
+        "points": points,
+        "faces": faces,
+        "cells": quantized.cells,
+        "morton": codes,
+        "vertex_map": quantized.vertex_map,
+        "quantized_faces": quantized.faces,
+        "levels": octree.levels,
+        "container_hex": octree.to_bytes().iter().map(|b| format!("{b:02x}")).collect::<String>(),
+    })
+}
+
+/// The intervals in float64, straight from the formulas (independent of the
+/// crate's f32 tiled code, which the tests compare against these).
+fn edge_interval64(zu: &[f32], zv: &[f32]) -> f64 {
+    let h = zu.len() / 2;
+    let d: Vec<f64> = zu.iter().zip(zv).map(|(a, b)| *a as f64 - *b as f64).collect();
+    d[..h].iter().map(|x| x * x).sum::<f64>() - d[h..].iter().map(|x| x * x).sum::<f64>()
+}
+
+fn face_interval64(zu: &[f32], zv: &[f32], zw: &[f32]) -> f64 {
+    let h = zu.len() / 2;
+    let a: Vec<f64> = zu.iter().zip(zw).map(|(x, w)| *x as f64 - *w as f64).collect();
+    let b: Vec<f64> = zv.iter().zip(zw).map(|(x, w)| *x as f64 - *w as f64).collect();
+    let gram = |r: core::ops::Range<usize>| {
+        let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+        let (a, b) = (&a[r.clone()], &b[r]);
+        dot(a, a) * dot(b, b) - dot(a, b).powi(2)
+    };
+    gram(0..h) - gram(h..zu.len())
+}
+
+fn intervals(rng: &mut Rng) -> Value {
+    let width = 8;
+    let n = 12;
+    let z: Vec<Vec<f32>> = (0..n)
+        .map(|_| (0..width).map(|_| rng.next_normal()).collect())
+        .collect();
+    let mut edges = Vec::new();
+    for u in 0..n {
+        for v in u + 1..n {
+            edges.push(json!([u, v, edge_interval64(&z[u], &z[v])]));
+        }
+    }
+    let mut faces = Vec::new();
+    for u in 0..n {
+        for v in u + 1..n {
+            for w in v + 1..n {
+                faces.push(json!([u, v, w, face_interval64(&z[u], &z[v], &z[w])]));
+            }
+        }
+    }
+    json!({
+        "about": "z = [s, t] with s = z[:w/2], t = z[w/2:]; edge d(u,v) = |s_u-s_v|^2 - |t_u-t_v|^2; face with a = z_u - z_w, b = z_v - z_w: (|a_s|^2 |b_s|^2 - (a_s.b_s)^2) - (|a_t|^2 |b_t|^2 - (a_t.b_t)^2)",
+        "tolerance": {"relative": 1e-4, "absolute": 1e-4, "note": "values are float64 from the formulas; float32 implementations must agree within absolute + relative * |value|"},
+        "width": width,
+        "embeddings": z,
+        "edges": edges,
+        "faces": faces,
+    })
+}
+
+fn main() {
+    std::fs::create_dir_all(golden_dir()).expect("creating tests/golden");
+    let mut rng = Rng::new(20_261_214);
+    write("quantization.json", &quantization(&mut rng));
+    write("normalization.json", &normalization(&mut rng));
+    write("octree.json", &octree(&mut rng));
+    write("intervals.json", &intervals(&mut rng));
+}

@@ -1,0 +1,128 @@
+//! Recomputes every golden vector in `tests/golden/` (written by
+//! `cargo run -p nexus-core --example make_golden`) and compares: integers
+//! exactly, floats within each file's tolerance. Python and JS tests read the
+//! same files.
+
+use std::path::PathBuf;
+
+use nexus_core::{
+    interval::{edge_interval, face_interval},
+    mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
+    octree::{encode_octree, morton_encode, Octree},
+};
+use serde_json::Value;
+
+fn load(name: &str) -> Value {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../tests/golden")
+        .join(name);
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (run the make_golden example)", path.display()));
+    serde_json::from_str(&text).expect("valid JSON")
+}
+
+fn points(v: &Value) -> Vec<[f32; 3]> {
+    v.as_array()
+        .expect("array of points")
+        .iter()
+        .map(|p| {
+            let p = p.as_array().expect("point");
+            [0, 1, 2].map(|a| p[a].as_f64().expect("number") as f32)
+        })
+        .collect()
+}
+
+fn u32_rows<const N: usize>(v: &Value) -> Vec<[u32; N]> {
+    v.as_array()
+        .expect("rows")
+        .iter()
+        .map(|r| core::array::from_fn(|a| r[a].as_u64().expect("integer") as u32))
+        .collect()
+}
+
+#[test]
+fn quantization_matches() {
+    let g = load("quantization.json");
+    let pts = points(&g["points"]);
+    for case in g["cases"].as_array().unwrap() {
+        let depth = case["depth"].as_u64().unwrap() as u8;
+        let cells: Vec<[u32; 3]> = u32_rows(&case["cells"]);
+        let centres = points(&case["centres"]);
+        for (i, p) in pts.iter().enumerate() {
+            assert_eq!(quantize_point(*p, depth), cells[i], "point {i} depth {depth}");
+            assert_eq!(dequantize_point(cells[i], depth), centres[i]);
+        }
+    }
+}
+
+#[test]
+fn normalization_matches() {
+    let g = load("normalization.json");
+    let tol = g["tolerance"].as_f64().unwrap() as f32;
+    let mut pts = points(&g["points"]);
+    let n = normalize_positions(&mut pts).unwrap();
+    assert!((n.scale - g["scale"].as_f64().unwrap() as f32).abs() <= tol);
+    for (a, b) in pts.iter().zip(points(&g["normalized"])) {
+        for k in 0..3 {
+            assert!((a[k] - b[k]).abs() <= tol, "{a:?} vs {b:?}");
+        }
+    }
+}
+
+#[test]
+fn octree_matches() {
+    let g = load("octree.json");
+    let depth = g["depth"].as_u64().unwrap() as u8;
+    let mesh = Mesh {
+        positions: points(&g["points"]),
+        faces: u32_rows(&g["faces"]),
+    };
+    let q = quantize_mesh(&mesh, depth).unwrap();
+    assert_eq!(q.cells, u32_rows::<3>(&g["cells"]));
+    assert_eq!(q.faces, u32_rows::<3>(&g["quantized_faces"]));
+    let map: Vec<u32> = g["vertex_map"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap() as u32)
+        .collect();
+    assert_eq!(q.vertex_map, map);
+    let codes: Vec<u64> = g["morton"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
+    assert_eq!(q.cells.iter().map(|&c| morton_encode(c)).collect::<Vec<_>>(), codes);
+    let levels: Vec<Vec<u8>> = g["levels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|l| l.as_array().unwrap().iter().map(|b| b.as_u64().unwrap() as u8).collect())
+        .collect();
+    let octree = encode_octree(&q.cells, depth).unwrap();
+    assert_eq!(octree.levels, levels);
+    let hex: String = octree.to_bytes().iter().map(|b| format!("{b:02x}")).collect();
+    assert_eq!(hex, g["container_hex"].as_str().unwrap());
+    let parsed = Octree::from_bytes(&octree.to_bytes()).unwrap();
+    assert_eq!(parsed.decode().unwrap(), q.cells);
+}
+
+#[test]
+fn intervals_match() {
+    let g = load("intervals.json");
+    let rel = g["tolerance"]["relative"].as_f64().unwrap();
+    let abs = g["tolerance"]["absolute"].as_f64().unwrap();
+    let z: Vec<Vec<f32>> = g["embeddings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect())
+        .collect();
+    let close = |a: f64, b: f64| (a - b).abs() <= abs + rel * b.abs();
+    for e in g["edges"].as_array().unwrap() {
+        let (u, v) = (e[0].as_u64().unwrap() as usize, e[1].as_u64().unwrap() as usize);
+        let want = e[2].as_f64().unwrap();
+        assert!(close(edge_interval(&z[u], &z[v]) as f64, want), "edge {u} {v}");
+    }
+    for f in g["faces"].as_array().unwrap() {
+        let [u, v, w] = [0, 1, 2].map(|k| f[k].as_u64().unwrap() as usize);
+        let want = f[3].as_f64().unwrap();
+        assert!(close(face_interval(&z[u], &z[v], &z[w]) as f64, want), "face {u} {v} {w}");
+    }
+}

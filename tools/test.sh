@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# The whole test suite: formatting, lints (warnings are errors), all tests,
+# the no_std proof for nexus-core, golden vectors up to date, and the fuzz
+# targets still compiling. CI (.ci/run) runs exactly this; so can you.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# Reuse builds across runs on the same machine; an empty cache works too.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/nexus/target}"
+export CARGO_TERM_COLOR=never
+
+step() { printf '\n==> %s\n' "$*"; }
+
+step "toolchain: no_std targets, rustfmt, clippy"
+if ! rustup target add thumbv7em-none-eabihf wasm32v1-none; then
+    echo "error: rustup could not add thumbv7em-none-eabihf and wasm32v1-none; the no_std proof needs them" >&2
+    exit 1
+fi
+rustup component add rustfmt clippy
+
+step "cargo fmt --check"
+cargo fmt --all --check
+
+step "cargo clippy (warnings are errors)"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "cargo test"
+cargo test --workspace
+
+step "no_std proof: nexus-core without default features"
+for target in thumbv7em-none-eabihf wasm32v1-none; do
+    cargo build -p nexus-core --no-default-features --target "$target"
+done
+
+step "golden vectors are what make_golden writes"
+cargo run -q -p nexus-core --example make_golden >/dev/null
+if [ -d .git ] || git rev-parse --git-dir >/dev/null 2>&1; then
+    git diff --exit-code -- tests/golden
+fi
+
+step "fuzz targets compile"
+cargo check --manifest-path fuzz/Cargo.toml --bins
+
+step "all checks passed"
