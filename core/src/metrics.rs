@@ -1,19 +1,797 @@
-//! (placeholder: being written)
+//! Evaluation metrics (DESIGN.md section 5): Chamfer and Hausdorff distance
+//! between point sets, edge Chamfer distance, normal consistency, and the
+//! paper's whole protocol in [`evaluate_meshes`].
+//!
+//! Distances are Euclidean, not squared, and accumulate in f64. Nearest
+//! neighbours come from a [`KdTree`], so Chamfer distance of `N` and `M`
+//! points costs `O((N + M) log(N + M))`.
+//!
+//! Untrusted input: every entry point checks for empty sets and NaN or
+//! infinite coordinates and returns `Err`; nothing panics on user data.
 
+use alloc::vec::Vec;
 use core::fmt;
 
-/// Errors of this module.
+use crate::math;
+use crate::mesh::{check_finite, weld_by_position, Mesh, MeshError};
+use crate::rng::Rng;
+use crate::sample::{face_normal, sample_edges, sample_surface, SampleError};
+
+/// Errors of the metrics.
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum MetricsError {
-    /// Placeholder until the module lands.
-    Unimplemented,
+    /// A point set is empty (`which` names it: "first", "second", "input").
+    EmptyPoints { which: &'static str },
+    /// A point has a NaN or infinite coordinate.
+    NonFinite { which: &'static str, index: usize },
+    /// More points than a `u32` index can address.
+    TooManyPoints(usize),
+    /// A mesh failed validation or normalization.
+    Mesh {
+        which: &'static str,
+        error: MeshError,
+    },
+    /// Sampling a mesh's surface or edges failed (no faces, zero area, ...).
+    Sample {
+        which: &'static str,
+        error: SampleError,
+    },
+    /// No two positive-area faces share an edge, so normal consistency (a
+    /// mean over such pairs) is undefined.
+    NoAdjacentFaces,
+    /// `EvalOptions::samples` is zero.
+    ZeroSamples,
 }
 
 impl fmt::Display for MetricsError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str("not implemented")
+        match self {
+            MetricsError::EmptyPoints { which } => write!(f, "the {which} point set is empty"),
+            MetricsError::NonFinite { which, index } => write!(
+                f,
+                "point {index} of the {which} point set has a NaN or infinite coordinate"
+            ),
+            MetricsError::TooManyPoints(n) => write!(f, "{n} points exceed the u32 index range"),
+            MetricsError::Mesh { which, error } => write!(f, "{which} mesh: {error}"),
+            MetricsError::Sample { which, error } => write!(f, "{which} mesh: {error}"),
+            MetricsError::NoAdjacentFaces => f.write_str(
+                "normal consistency is undefined: no two positive-area faces share an edge",
+            ),
+            MetricsError::ZeroSamples => f.write_str("the number of evaluation samples is zero"),
+        }
     }
 }
 
 impl core::error::Error for MetricsError {}
+
+/// Largest number of points in a leaf of the [`KdTree`].
+const MAX_LEAF: usize = 12;
+
+/// A point of the tree with its index in the input.
+#[derive(Clone, Copy, Debug)]
+struct Entry {
+    p: [f32; 3],
+    index: u32,
+}
+
+/// A k-d tree over 3D points for exact nearest-neighbour queries.
+///
+/// The tree is implicit and complete: node `i` has children `2i + 1` and
+/// `2i + 2`, a node over `lo..hi` splits at `mid = lo + (hi - lo) / 2` on the
+/// axis of largest extent (median by `select_nth_unstable`), and all leaves
+/// sit at the same depth with at most [`MAX_LEAF`] points. The points are
+/// stored reordered in one flat array, so only the split planes are kept per
+/// node. Build is `O(N log N)`.
+#[derive(Clone, Debug)]
+pub struct KdTree {
+    entries: Vec<Entry>,
+    /// Split coordinate of each internal node.
+    splits: Vec<f32>,
+    /// Split axis of each internal node.
+    axes: Vec<u8>,
+    /// Number of internal levels; nodes at this depth are leaves.
+    depth: u32,
+}
+
+fn dist2(a: [f32; 3], b: [f32; 3]) -> f64 {
+    let d: [f64; 3] = core::array::from_fn(|k| a[k] as f64 - b[k] as f64);
+    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+}
+
+impl KdTree {
+    /// A tree over `points`; `Err` when empty or not finite.
+    pub fn new(points: &[[f32; 3]]) -> Result<KdTree, MetricsError> {
+        Self::named(points, "input")
+    }
+
+    fn named(points: &[[f32; 3]], which: &'static str) -> Result<KdTree, MetricsError> {
+        if points.is_empty() {
+            return Err(MetricsError::EmptyPoints { which });
+        }
+        if points.len() > u32::MAX as usize {
+            return Err(MetricsError::TooManyPoints(points.len()));
+        }
+        if let Err(MeshError::NonFinite { vertex }) = check_finite(points) {
+            return Err(MetricsError::NonFinite {
+                which,
+                index: vertex,
+            });
+        }
+        let mut depth = 0;
+        while points.len().div_ceil(1 << depth) > MAX_LEAF {
+            depth += 1;
+        }
+        let internal = (1usize << depth) - 1;
+        let mut tree = KdTree {
+            entries: points
+                .iter()
+                .enumerate()
+                .map(|(i, &p)| Entry { p, index: i as u32 })
+                .collect(),
+            splits: alloc::vec![0.0; internal],
+            axes: alloc::vec![0; internal],
+            depth,
+        };
+        tree.build(0, 0, points.len(), 0);
+        Ok(tree)
+    }
+
+    fn build(&mut self, node: usize, lo: usize, hi: usize, level: u32) {
+        if level == self.depth {
+            return;
+        }
+        let range = &mut self.entries[lo..hi];
+        let mut min = [f32::INFINITY; 3];
+        let mut max = [f32::NEG_INFINITY; 3];
+        for e in range.iter() {
+            for k in 0..3 {
+                min[k] = min[k].min(e.p[k]);
+                max[k] = max[k].max(e.p[k]);
+            }
+        }
+        let extent = |k: usize| max[k] as f64 - min[k] as f64;
+        let axis = (1..3).fold(0, |best, k| if extent(k) > extent(best) { k } else { best });
+        let mid = (hi - lo) / 2;
+        range.select_nth_unstable_by(mid, |a, b| a.p[axis].total_cmp(&b.p[axis]));
+        self.splits[node] = range[mid].p[axis];
+        self.axes[node] = axis as u8;
+        let mid = lo + mid;
+        self.build(2 * node + 1, lo, mid, level + 1);
+        self.build(2 * node + 2, mid, hi, level + 1);
+    }
+
+    /// The number of points.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// Always false: a tree has at least one point.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// The input index of the point nearest to `q` and its squared distance.
+    /// Ties between equally near points go to any one of them. `q` should
+    /// be finite; for a NaN query the answer is some point, distance NaN or
+    /// infinite.
+    pub fn nearest(&self, q: [f32; 3]) -> (usize, f64) {
+        let first = self.entries[0];
+        let mut best = (first.index, dist2(q, first.p));
+        self.search(0, 0, self.entries.len(), 0, q, &mut best);
+        (best.0 as usize, best.1)
+    }
+
+    fn search(
+        &self,
+        node: usize,
+        lo: usize,
+        hi: usize,
+        level: u32,
+        q: [f32; 3],
+        best: &mut (u32, f64),
+    ) {
+        if level == self.depth {
+            for e in &self.entries[lo..hi] {
+                let d = dist2(q, e.p);
+                if d < best.1 {
+                    *best = (e.index, d);
+                }
+            }
+            return;
+        }
+        let mid = lo + (hi - lo) / 2;
+        let axis = self.axes[node] as usize;
+        // Points left of `mid` have coordinate <= split, right ones >= split,
+        // so the far side is at least |diff| away on this axis alone.
+        let diff = q[axis] as f64 - self.splits[node] as f64;
+        let (left, right) = ((2 * node + 1, lo, mid), (2 * node + 2, mid, hi));
+        let (near, far) = if diff < 0.0 {
+            (left, right)
+        } else {
+            (right, left)
+        };
+        self.search(near.0, near.1, near.2, level + 1, q, best);
+        if diff * diff < best.1 {
+            self.search(far.0, far.1, far.2, level + 1, q, best);
+        }
+    }
+}
+
+/// Chamfer and Hausdorff distance between two point sets, with the directed
+/// terms they are made of.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChamferStats {
+    /// `(mean_ab + mean_ba) / 2`.
+    pub chamfer: f64,
+    /// `max(max_ab, max_ba)`.
+    pub hausdorff: f64,
+    /// Mean over `a` of the distance to the nearest `b`.
+    pub mean_ab: f64,
+    /// Mean over `b` of the distance to the nearest `a`.
+    pub mean_ba: f64,
+    /// Largest distance from an `a` to its nearest `b`.
+    pub max_ab: f64,
+    /// Largest distance from a `b` to its nearest `a`.
+    pub max_ba: f64,
+}
+
+/// Mean and maximum over `from` of the Euclidean distance to the nearest point of `to`.
+fn directed(from: &[[f32; 3]], to: &KdTree) -> (f64, f64) {
+    let (sum, max) = from.iter().fold((0.0, 0.0f64), |(sum, max), &p| {
+        let d = math::sqrt64(to.nearest(p).1);
+        (sum + d, max.max(d))
+    });
+    (sum / from.len() as f64, max)
+}
+
+/// Chamfer distance `(mean_a min_b |a - b| + mean_b min_a |b - a|) / 2` and
+/// Hausdorff distance (the larger directed maximum), Euclidean, not squared.
+pub fn chamfer_distance(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<ChamferStats, MetricsError> {
+    let tree_a = KdTree::named(a, "first")?;
+    let tree_b = KdTree::named(b, "second")?;
+    let (mean_ab, max_ab) = directed(a, &tree_b);
+    let (mean_ba, max_ba) = directed(b, &tree_a);
+    Ok(ChamferStats {
+        chamfer: 0.5 * (mean_ab + mean_ba),
+        hausdorff: max_ab.max(max_ba),
+        mean_ab,
+        mean_ba,
+        max_ab,
+        max_ba,
+    })
+}
+
+/// Normal consistency: the mean over pairs of faces sharing an edge of
+/// `1 - n1 . n2`, with unit face normals from the stored winding. Range
+/// `[0, 2]`; 0 for a flat, consistently wound surface.
+///
+/// Adjacency is by vertex index (weld first to join by position). Zero-area
+/// faces are skipped. A non-manifold edge with `k` faces contributes all
+/// `k (k - 1) / 2` pairs among them (summed in `O(k)`). A mesh without any
+/// adjacent pair returns [`MetricsError::NoAdjacentFaces`]: an empty mean
+/// has no value, and 0 would score a triangle soup as perfect.
+pub fn normal_consistency(mesh: &Mesh) -> Result<f64, MetricsError> {
+    mesh.validate().map_err(|error| MetricsError::Mesh {
+        which: "input",
+        error,
+    })?;
+    let mut normals = Vec::new();
+    // (edge key, normal slot) for the three edges of every positive-area face.
+    let mut edges: Vec<(u64, usize)> = Vec::new();
+    for f in &mesh.faces {
+        let [p, q, r] = f.map(|i| mesh.positions[i as usize]);
+        // Zero area covers repeated indices, so every edge has two ends.
+        let Some((n, _)) = face_normal(p, q, r) else {
+            continue;
+        };
+        let slot = normals.len();
+        normals.push(n);
+        for (u, v) in [(f[0], f[1]), (f[1], f[2]), (f[2], f[0])] {
+            edges.push(((u.min(v) as u64) << 32 | u.max(v) as u64, slot));
+        }
+    }
+    edges.sort_unstable_by_key(|e| e.0);
+    let mut pairs = 0.0f64;
+    let mut total = 0.0f64;
+    for group in edges.chunk_by(|a, b| a.0 == b.0) {
+        let k = group.len() as f64;
+        // sum_{i<j} n_i . n_j = (|sum n|^2 - sum |n|^2) / 2.
+        let mut s = [0.0f64; 3];
+        let mut sq = 0.0;
+        for &(_, slot) in group {
+            let n = normals[slot];
+            for c in 0..3 {
+                s[c] += n[c];
+            }
+            sq += n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
+        }
+        let dots = 0.5 * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2] - sq);
+        let count = 0.5 * k * (k - 1.0);
+        pairs += count;
+        total += count - dots;
+    }
+    if pairs == 0.0 {
+        return Err(MetricsError::NoAdjacentFaces);
+    }
+    Ok(total / pairs)
+}
+
+/// Settings of [`evaluate_meshes`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalOptions {
+    /// Points sampled on each surface, and on each mesh's edges (paper: 50,000).
+    pub samples: usize,
+    /// Seed of the sampling; the same seed gives the same report.
+    pub seed: u64,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        EvalOptions {
+            samples: 50_000,
+            seed: 0,
+        }
+    }
+}
+
+/// The metrics of one predicted mesh against its ground truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EvalReport {
+    /// Chamfer distance of surface samples.
+    pub cd: f64,
+    /// Hausdorff distance of surface samples.
+    pub hd: f64,
+    /// Chamfer distance of edge samples.
+    pub ecd: f64,
+    /// Normal consistency of the predicted mesh.
+    pub nc: f64,
+}
+
+/// XORed into the seed for the ground truth's stream, so the two meshes
+/// never share samples (a mesh against itself scores the sampling noise).
+const TRUTH_STREAM: u64 = 0x7275_7468_5f73_6565;
+
+/// The unique undirected edges `[min, max]` of `faces`, sorted; repeated
+/// indices within a face give no edge.
+// TODO(merge): use topology::mesh_topology
+fn unique_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
+    let mut edges: Vec<[u32; 2]> = faces
+        .iter()
+        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]])
+        .filter(|e| e[0] != e[1])
+        .map(|e| [e[0].min(e[1]), e[0].max(e[1])])
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    edges
+}
+
+/// Surface and edge samples of one normalized mesh, drawn from `rng` in that order.
+fn sample_for_eval(
+    mesh: &Mesh,
+    samples: usize,
+    rng: &mut Rng,
+    which: &'static str,
+) -> Result<(Vec<[f32; 3]>, Vec<[f32; 3]>), MetricsError> {
+    let wrap = |error| MetricsError::Sample { which, error };
+    let surface = sample_surface(mesh, samples, rng).map_err(wrap)?.points;
+    let welded = weld_by_position(mesh);
+    let edges = unique_edges(&welded.faces);
+    let on_edges = sample_edges(&welded.positions, &edges, samples, rng).map_err(wrap)?;
+    Ok((surface, on_edges))
+}
+
+/// The paper's evaluation of `pred` against `truth` (DESIGN.md section 5).
+///
+/// Each mesh is normalized on its own (bounding-box centre to the origin,
+/// longest side spanning `[-1, 1]`); `samples` points are drawn by area on
+/// each surface for CD and HD, and `samples` points by length on each mesh's
+/// unique edges (after welding by position) for ECD; NC is that of the
+/// normalized `pred`. `pred` draws from `Rng::new(seed)` and `truth` from
+/// `Rng::new(seed ^ TRUTH_STREAM)`, surface samples first, then edges.
+pub fn evaluate_meshes(
+    pred: &Mesh,
+    truth: &Mesh,
+    opts: &EvalOptions,
+) -> Result<EvalReport, MetricsError> {
+    if opts.samples == 0 {
+        return Err(MetricsError::ZeroSamples);
+    }
+    let normalize = |m: &Mesh, which| {
+        m.normalized()
+            .map(|(m, _)| m)
+            .map_err(|error| MetricsError::Mesh { which, error })
+    };
+    let pred = normalize(pred, "predicted")?;
+    let truth = normalize(truth, "ground-truth")?;
+    let (pred_surface, pred_edges) =
+        sample_for_eval(&pred, opts.samples, &mut Rng::new(opts.seed), "predicted")?;
+    let (truth_surface, truth_edges) = sample_for_eval(
+        &truth,
+        opts.samples,
+        &mut Rng::new(opts.seed ^ TRUTH_STREAM),
+        "ground-truth",
+    )?;
+    let surface = chamfer_distance(&pred_surface, &truth_surface)?;
+    let edges = chamfer_distance(&pred_edges, &truth_edges)?;
+    Ok(EvalReport {
+        cd: surface.chamfer,
+        hd: surface.hausdorff,
+        ecd: edges.chamfer,
+        nc: normal_consistency(&pred)?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use alloc::vec;
+    use proptest::prelude::*;
+
+    fn brute_nearest(points: &[[f32; 3]], q: [f32; 3]) -> f64 {
+        points
+            .iter()
+            .map(|&p| {
+                let d: [f64; 3] = core::array::from_fn(|k| q[k] as f64 - p[k] as f64);
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+            })
+            .min_by(f64::total_cmp)
+            .unwrap()
+    }
+
+    fn brute_chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> (f64, f64) {
+        let dir = |x: &[[f32; 3]], y: &[[f32; 3]]| {
+            let d: Vec<f64> = x.iter().map(|&p| brute_nearest(y, p).sqrt()).collect();
+            (
+                d.iter().sum::<f64>() / d.len() as f64,
+                d.iter().cloned().fold(0.0, f64::max),
+            )
+        };
+        let (m1, x1) = dir(a, b);
+        let (m2, x2) = dir(b, a);
+        ((m1 + m2) / 2.0, x1.max(x2))
+    }
+
+    fn point() -> impl Strategy<Value = [f32; 3]> {
+        prop_oneof![
+            // A coarse grid: many duplicates and exact ties.
+            proptest::array::uniform3(-3i8..3).prop_map(|p| p.map(f32::from)),
+            proptest::array::uniform3(-10.0f32..10.0),
+        ]
+    }
+
+    proptest! {
+        #[test]
+        fn kd_tree_matches_brute_force(
+            points in proptest::collection::vec(point(), 1..300),
+            queries in proptest::collection::vec(point(), 1..50),
+        ) {
+            let tree = KdTree::new(&points).unwrap();
+            prop_assert_eq!(tree.len(), points.len());
+            for &q in queries.iter().chain(&points) {
+                let (i, d) = tree.nearest(q);
+                prop_assert_eq!(d, brute_nearest(&points, q));
+                prop_assert_eq!(d, brute_nearest(&points[i..=i], q));
+            }
+        }
+
+        #[test]
+        fn kd_tree_on_all_equal_points(
+            p in point(),
+            n in 1usize..200,
+            q in point(),
+        ) {
+            let points = vec![p; n];
+            let tree = KdTree::new(&points).unwrap();
+            let (i, d) = tree.nearest(q);
+            prop_assert!(i < n);
+            prop_assert_eq!(d, brute_nearest(&points, q));
+        }
+
+        #[test]
+        fn chamfer_matches_brute_force(
+            a in proptest::collection::vec(point(), 1..100),
+            b in proptest::collection::vec(point(), 1..100),
+        ) {
+            let s = chamfer_distance(&a, &b).unwrap();
+            let (cd, hd) = brute_chamfer(&a, &b);
+            prop_assert!((s.chamfer - cd).abs() <= 1e-12 * (1.0 + cd));
+            prop_assert_eq!(s.hausdorff, hd);
+            prop_assert_eq!(s, chamfer_distance(&a, &b).unwrap());
+            let swapped = chamfer_distance(&b, &a).unwrap();
+            prop_assert_eq!((swapped.mean_ab, swapped.max_ab), (s.mean_ba, s.max_ba));
+        }
+    }
+
+    #[test]
+    fn chamfer_of_a_set_with_itself_is_zero() {
+        let mut rng = Rng::new(4);
+        let a: Vec<[f32; 3]> = (0..2000)
+            .map(|_| [rng.next_f32(), rng.next_f32(), rng.next_f32()])
+            .collect();
+        let s = chamfer_distance(&a, &a).unwrap();
+        assert_eq!((s.chamfer, s.hausdorff), (0.0, 0.0));
+    }
+
+    #[test]
+    fn chamfer_of_a_shifted_grid_is_the_shift() {
+        // A unit grid shifted by 0.25 along x: every point's nearest neighbour
+        // in the other set is its own image (0.25 away; the next is 0.75).
+        let a: Vec<[f32; 3]> = (0..1000)
+            .map(|i| [(i % 10) as f32, (i / 10 % 10) as f32, (i / 100) as f32])
+            .collect();
+        let b: Vec<[f32; 3]> = a.iter().map(|p| [p[0] + 0.25, p[1], p[2]]).collect();
+        let s = chamfer_distance(&a, &b).unwrap();
+        for v in [
+            s.chamfer,
+            s.hausdorff,
+            s.mean_ab,
+            s.mean_ba,
+            s.max_ab,
+            s.max_ba,
+        ] {
+            assert!((v - 0.25).abs() < 1e-12, "{s:?}");
+        }
+    }
+
+    #[test]
+    fn hausdorff_of_a_known_configuration() {
+        // a -> b: all 0. b -> a: 0, 0 and 4 (the outlier at x = 5).
+        let a = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]];
+        let b = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [5.0, 0.0, 0.0]];
+        let s = chamfer_distance(&a, &b).unwrap();
+        assert_eq!((s.mean_ab, s.max_ab, s.max_ba), (0.0, 0.0, 4.0));
+        assert!((s.mean_ba - 4.0 / 3.0).abs() < 1e-15);
+        assert!((s.chamfer - 2.0 / 3.0).abs() < 1e-15);
+        assert_eq!(s.hausdorff, 4.0);
+    }
+
+    #[test]
+    fn chamfer_rejects_empty_and_non_finite_sets() {
+        let p = [[0.0f32; 3]];
+        assert_eq!(
+            chamfer_distance(&[], &p),
+            Err(MetricsError::EmptyPoints { which: "first" })
+        );
+        assert_eq!(
+            chamfer_distance(&p, &[]),
+            Err(MetricsError::EmptyPoints { which: "second" })
+        );
+        assert_eq!(
+            chamfer_distance(&p, &[[0.0; 3], [0.0, f32::NAN, 0.0]]),
+            Err(MetricsError::NonFinite {
+                which: "second",
+                index: 1
+            })
+        );
+        assert!(matches!(
+            KdTree::new(&[[f32::NEG_INFINITY, 0.0, 0.0]]),
+            Err(MetricsError::NonFinite { index: 0, .. })
+        ));
+    }
+
+    /// An `n x n` grid of unit squares in the z = 0 plane, two triangles each,
+    /// wound counter-clockwise seen from +z.
+    fn grid(n: u32) -> Mesh {
+        let positions = (0..=n)
+            .flat_map(|y| (0..=n).map(move |x| [x as f32, y as f32, 0.0]))
+            .collect();
+        let at = |x: u32, y: u32| y * (n + 1) + x;
+        let faces = (0..n)
+            .flat_map(|y| (0..n).map(move |x| (x, y)))
+            .flat_map(|(x, y)| {
+                [
+                    [at(x, y), at(x + 1, y), at(x + 1, y + 1)],
+                    [at(x, y), at(x + 1, y + 1), at(x, y + 1)],
+                ]
+            })
+            .collect();
+        Mesh::new(positions, faces).unwrap()
+    }
+
+    /// The cube `[-1, 1]^3`, 12 triangles wound outward.
+    fn cube() -> Mesh {
+        let positions = (0..8)
+            .map(|i| {
+                [
+                    (i >> 2) as f32 * 2.0 - 1.0,
+                    ((i >> 1) & 1) as f32 * 2.0 - 1.0,
+                    (i & 1) as f32 * 2.0 - 1.0,
+                ]
+            })
+            .collect();
+        let faces = vec![
+            [0, 1, 3],
+            [0, 3, 2], // x = -1
+            [4, 6, 7],
+            [4, 7, 5], // x = +1
+            [0, 4, 5],
+            [0, 5, 1], // y = -1
+            [2, 3, 7],
+            [2, 7, 6], // y = +1
+            [0, 2, 6],
+            [0, 6, 4], // z = -1
+            [1, 5, 7],
+            [1, 7, 3], // z = +1
+        ];
+        Mesh::new(positions, faces).unwrap()
+    }
+
+    #[test]
+    fn cube_fixture_is_wound_outward() {
+        let m = cube();
+        for f in &m.faces {
+            let [p, q, r] = f.map(|i| m.positions[i as usize]);
+            let (n, _) = face_normal(p, q, r).unwrap();
+            let c: [f64; 3] = core::array::from_fn(|k| (p[k] + q[k] + r[k]) as f64 / 3.0);
+            assert!(n[0] * c[0] + n[1] * c[1] + n[2] * c[2] > 0.5, "{f:?}");
+        }
+    }
+
+    #[test]
+    fn normal_consistency_of_flat_grid_is_zero() {
+        let mut m = grid(6);
+        assert!(normal_consistency(&m).unwrap().abs() < 1e-12);
+        // A zero-area face over existing edges changes nothing.
+        m.faces.push([0, 1, 2]);
+        m.faces.push([0, 0, 1]);
+        assert!(normal_consistency(&m).unwrap().abs() < 1e-12);
+    }
+
+    #[test]
+    fn normal_consistency_of_cube_with_a_flipped_triangle() {
+        // 18 adjacent pairs: 12 cube edges between perpendicular faces (cost 1)
+        // and 6 square diagonals between coplanar triangles (cost 0): 12/18.
+        let mut m = cube();
+        assert!((normal_consistency(&m).unwrap() - 12.0 / 18.0).abs() < 1e-12);
+        // Flipping one triangle turns its diagonal pair opposite (cost 2);
+        // its cube edges stay perpendicular: (12 + 2) / 18.
+        m.faces[0] = [0, 3, 1];
+        assert!((normal_consistency(&m).unwrap() - 14.0 / 18.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn normal_consistency_counts_all_pairs_on_a_non_manifold_edge() {
+        // Three fins on the x axis with normals +z, -y and -z: pairs cost
+        // 1 (+z,-y), 2 (+z,-z) and 1 (-y,-z), a mean of 4/3.
+        let m = Mesh::new(
+            vec![
+                [0.0, 0.0, 0.0],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [0.0, -1.0, 0.0],
+            ],
+            vec![[0, 1, 2], [0, 1, 3], [0, 1, 4]],
+        )
+        .unwrap();
+        assert!((normal_consistency(&m).unwrap() - 4.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn normal_consistency_rejects_meshes_without_adjacent_faces() {
+        let soup = Mesh::new(
+            vec![
+                [0.0; 3],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [5.0, 0.0, 0.0],
+                [6.0, 0.0, 0.0],
+                [5.0, 1.0, 0.0],
+            ],
+            vec![[0, 1, 2], [3, 4, 5]],
+        )
+        .unwrap();
+        assert_eq!(
+            normal_consistency(&soup),
+            Err(MetricsError::NoAdjacentFaces)
+        );
+        // Its only neighbour has zero area.
+        let flat = Mesh::new(
+            vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 0.0, 0.0]],
+            vec![[0, 1, 2], [0, 1, 3]],
+        )
+        .unwrap();
+        assert_eq!(
+            normal_consistency(&flat),
+            Err(MetricsError::NoAdjacentFaces)
+        );
+        assert_eq!(
+            normal_consistency(&Mesh::default()),
+            Err(MetricsError::Mesh {
+                which: "input",
+                error: MeshError::Empty
+            })
+        );
+    }
+
+    #[test]
+    fn unique_edges_of_two_triangles() {
+        assert_eq!(
+            unique_edges(&[[0, 1, 2], [2, 1, 3], [4, 4, 5]]),
+            vec![[0, 1], [0, 2], [1, 2], [1, 3], [2, 3], [4, 5]]
+        );
+    }
+
+    fn eval(samples: usize) -> EvalOptions {
+        EvalOptions { samples, seed: 1 }
+    }
+
+    #[test]
+    fn evaluate_a_mesh_against_itself_and_a_similar_copy() {
+        let m = cube();
+        let r = evaluate_meshes(&m, &m, &eval(4000)).unwrap();
+        // Independent samples of 4000 points on area 24: the mean
+        // nearest-neighbour distance of a uniform 2D process of density
+        // rho is 1 / (2 sqrt rho) ~ 0.039, so CD is a few hundredths.
+        assert!(r.cd > 0.0 && r.cd < 0.06, "{r:?}");
+        assert!(r.hd < 0.3, "{r:?}");
+        // Edges: 4000 points on 18 edges of total length 24 + 6 * 2 sqrt 2.
+        assert!(r.ecd > 0.0 && r.ecd < 0.02, "{r:?}");
+        assert!((r.nc - 12.0 / 18.0).abs() < 1e-12);
+        // Scaling by 4 and shifting by dyadic amounts normalizes back
+        // exactly, so the report is the same to the bit.
+        let moved = Mesh {
+            positions: m
+                .positions
+                .iter()
+                .map(|p| [p[0] * 4.0 + 8.0, p[1] * 4.0 - 16.0, p[2] * 4.0 + 0.5])
+                .collect(),
+            faces: m.faces.clone(),
+        };
+        assert_eq!(evaluate_meshes(&moved, &m, &eval(4000)).unwrap(), r);
+        // A flat box is far from the cube after normalization.
+        let flat = Mesh {
+            positions: m
+                .positions
+                .iter()
+                .map(|p| [p[0], p[1], p[2] * 0.25])
+                .collect(),
+            faces: m.faces.clone(),
+        };
+        let far = evaluate_meshes(&flat, &m, &eval(4000)).unwrap();
+        assert!(far.cd > 0.2 && far.hd > 0.7 && far.ecd > 0.2, "{far:?}");
+        assert_ne!(
+            evaluate_meshes(
+                &m,
+                &m,
+                &EvalOptions {
+                    samples: 4000,
+                    seed: 2
+                }
+            )
+            .unwrap(),
+            r
+        );
+    }
+
+    #[test]
+    fn evaluate_rejects_bad_meshes_and_options() {
+        let m = cube();
+        assert_eq!(
+            evaluate_meshes(&m, &m, &eval(0)),
+            Err(MetricsError::ZeroSamples)
+        );
+        let points = Mesh::new(vec![[0.0; 3]; 3], vec![]).unwrap();
+        assert_eq!(
+            evaluate_meshes(&points, &m, &eval(10)),
+            Err(MetricsError::Sample {
+                which: "predicted",
+                error: SampleError::NoFaces
+            })
+        );
+        let nan = Mesh {
+            positions: vec![[f32::NAN; 3]],
+            faces: vec![],
+        };
+        assert_eq!(
+            evaluate_meshes(&m, &nan, &eval(10)),
+            Err(MetricsError::Mesh {
+                which: "ground-truth",
+                error: MeshError::NonFinite { vertex: 0 }
+            })
+        );
+    }
+}
