@@ -367,19 +367,28 @@ fn unique_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
     edges
 }
 
+/// The points [`evaluate_meshes`] draws on one normalized mesh.
+struct EvalSamples {
+    surface: Vec<[f32; 3]>,
+    edges: Vec<[f32; 3]>,
+}
+
 /// Surface and edge samples of one normalized mesh, drawn from `rng` in that order.
 fn sample_for_eval(
     mesh: &Mesh,
     samples: usize,
     rng: &mut Rng,
     which: &'static str,
-) -> Result<(Vec<[f32; 3]>, Vec<[f32; 3]>), MetricsError> {
+) -> Result<EvalSamples, MetricsError> {
     let wrap = |error| MetricsError::Sample { which, error };
     let surface = sample_surface(mesh, samples, rng).map_err(wrap)?.points;
     let welded = weld_by_position(mesh);
     let edges = unique_edges(&welded.faces);
     let on_edges = sample_edges(&welded.positions, &edges, samples, rng).map_err(wrap)?;
-    Ok((surface, on_edges))
+    Ok(EvalSamples {
+        surface,
+        edges: on_edges,
+    })
 }
 
 /// The paper's evaluation of `pred` against `truth` (DESIGN.md section 5).
@@ -405,16 +414,15 @@ pub fn evaluate_meshes(
     };
     let pred = normalize(pred, "predicted")?;
     let truth = normalize(truth, "ground-truth")?;
-    let (pred_surface, pred_edges) =
-        sample_for_eval(&pred, opts.samples, &mut Rng::new(opts.seed), "predicted")?;
-    let (truth_surface, truth_edges) = sample_for_eval(
+    let p = sample_for_eval(&pred, opts.samples, &mut Rng::new(opts.seed), "predicted")?;
+    let t = sample_for_eval(
         &truth,
         opts.samples,
         &mut Rng::new(opts.seed ^ TRUTH_STREAM),
         "ground-truth",
     )?;
-    let surface = chamfer_distance(&pred_surface, &truth_surface)?;
-    let edges = chamfer_distance(&pred_edges, &truth_edges)?;
+    let surface = chamfer_distance(&p.surface, &t.surface)?;
+    let edges = chamfer_distance(&p.edges, &t.edges)?;
     Ok(EvalReport {
         cd: surface.chamfer,
         hd: surface.hausdorff,
