@@ -80,7 +80,7 @@ struct Entry {
 /// The tree is implicit and complete: node `i` has children `2i + 1` and
 /// `2i + 2`, a node over `lo..hi` splits at `mid = lo + (hi - lo) / 2` on the
 /// axis of largest extent (median by `select_nth_unstable`), and all leaves
-/// sit at the same depth with at most [`MAX_LEAF`] points. The points are
+/// sit at the same depth with at most 12 points. The points are
 /// stored reordered in one flat array, so only the split planes are kept per
 /// node. Build is `O(N log N)`.
 #[derive(Clone, Debug)]
@@ -350,7 +350,7 @@ pub struct EvalReport {
 
 /// XORed into the seed for the ground truth's stream, so the two meshes
 /// never share samples (a mesh against itself scores the sampling noise).
-const TRUTH_STREAM: u64 = 0x7275_7468_5f73_6565;
+pub const TRUTH_STREAM: u64 = 0x7275_7468_5f73_6565;
 
 /// The unique undirected edges `[min, max]` of `faces`, sorted; repeated
 /// indices within a face give no edge.
@@ -398,7 +398,7 @@ fn sample_for_eval(
 /// each surface for CD and HD, and `samples` points by length on each mesh's
 /// unique edges (after welding by position) for ECD; NC is that of the
 /// normalized `pred`. `pred` draws from `Rng::new(seed)` and `truth` from
-/// `Rng::new(seed ^ TRUTH_STREAM)`, surface samples first, then edges.
+/// `Rng::new(seed ^ `[`TRUTH_STREAM`]`)`, surface samples first, then edges.
 pub fn evaluate_meshes(
     pred: &Mesh,
     truth: &Mesh,

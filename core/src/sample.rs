@@ -7,7 +7,7 @@
 //! Untrusted input: every function validates its input (finite coordinates,
 //! indices in range) and returns `Err` instead of panicking. Allocation is
 //! `O(count)` plus `O(faces)` or `O(edges)`; `count` is the caller's choice,
-//! never read from data.
+//! never read from data, and an impossible one is an `Err`, not an abort.
 
 use alloc::vec::Vec;
 use core::fmt;
@@ -42,6 +42,8 @@ pub enum SampleError {
     StartOutOfRange { start: usize, len: usize },
     /// More points than a `u32` index can address.
     TooManyPoints(usize),
+    /// The requested number of samples cannot be allocated.
+    TooManySamples(usize),
 }
 
 impl fmt::Display for SampleError {
@@ -77,6 +79,7 @@ impl fmt::Display for SampleError {
             SampleError::TooManyPoints(n) => {
                 write!(f, "{n} points exceed the u32 index range")
             }
+            SampleError::TooManySamples(n) => write!(f, "cannot allocate {n} samples"),
         }
     }
 }
@@ -164,6 +167,15 @@ impl Cumulative {
     }
 }
 
+/// An empty vector with room for `count` items, or `Err` instead of an
+/// allocation panic when `count` is absurd.
+fn reserve<T>(count: usize) -> Result<Vec<T>, SampleError> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(count)
+        .map_err(|_| SampleError::TooManySamples(count))?;
+    Ok(v)
+}
+
 /// `count` points drawn uniformly by area on the surface of `mesh`, with the
 /// unit normal of their face.
 ///
@@ -191,8 +203,8 @@ pub fn sample_surface(
         faces: mesh.faces.len(),
     })?;
     let mut out = SurfaceSamples {
-        points: Vec::with_capacity(count),
-        normals: Vec::with_capacity(count),
+        points: reserve(count)?,
+        normals: reserve(count)?,
     };
     for _ in 0..count {
         let face = cumulative.draw(rng);
@@ -236,13 +248,15 @@ pub fn sample_edges(
     });
     let cumulative =
         Cumulative::new(lengths).ok_or(SampleError::ZeroLength { edges: edges.len() })?;
-    Ok((0..count)
-        .map(|_| {
-            let [a, b] = ends(&edges[cumulative.draw(rng)]);
-            let u = rng.next_f64();
-            core::array::from_fn(|k| (a[k] as f64 + u * (b[k] as f64 - a[k] as f64)) as f32)
-        })
-        .collect())
+    let mut out = reserve(count)?;
+    for _ in 0..count {
+        let [a, b] = ends(&edges[cumulative.draw(rng)]);
+        let u = rng.next_f64();
+        out.push(core::array::from_fn(|k| {
+            (a[k] as f64 + u * (b[k] as f64 - a[k] as f64)) as f32
+        }));
+    }
+    Ok(out)
 }
 
 fn dist2_64(a: [f32; 3], b: [f32; 3]) -> f64 {
@@ -453,6 +467,10 @@ mod tests {
                 ..
             }))
         ));
+        assert_eq!(
+            sample_surface(&two_triangles(), usize::MAX, &mut rng),
+            Err(SampleError::TooManySamples(usize::MAX))
+        );
         // Huge but finite coordinates do not overflow the f64 areas.
         let big = Mesh::new(
             vec![[0.0; 3], [f32::MAX, 0.0, 0.0], [0.0, f32::MAX, 0.0]],
