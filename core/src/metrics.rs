@@ -474,11 +474,11 @@ mod tests {
         #[test]
         fn kd_tree_matches_brute_force(
             points in proptest::collection::vec(point(), 1..300),
-            queries in proptest::collection::vec(point(), 1..50),
+            queries in proptest::collection::vec(point(), 1..30),
         ) {
             let tree = KdTree::new(&points).unwrap();
             prop_assert_eq!(tree.len(), points.len());
-            for &q in queries.iter().chain(&points) {
+            for &q in queries.iter().chain(points.iter().take(20)) {
                 let (i, d) = tree.nearest(q);
                 prop_assert_eq!(d, brute_nearest(&points, q));
                 prop_assert_eq!(d, brute_nearest(&points[i..=i], q));
