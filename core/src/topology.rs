@@ -1,19 +1,1060 @@
-//! (placeholder: being written)
+//! Topology decoding: per-vertex spacetime embeddings to edges and faces
+//! (paper, "Topology Generation", Inference; DESIGN.md section 3 "Decoding").
+//!
+//! - Edges ([`decode_edges`]): every pair `i < j` whose 1st order interval
+//!   ([`edge_interval`]) is positive, computed tile by tile as a matrix
+//!   product with `d(u,v) = n_u + n_v - 2 z_u^T J z_v`, `n = |s|^2 - |t|^2`,
+//!   `J = diag(I, -I)`. Only upper-triangle tiles are visited and memory stays
+//!   `O(V * width)` plus the edges found; no `V x V` matrix exists.
+//! - Faces ([`decode_faces`]): the triangles of the sparse edge graph
+//!   (degree-ordered forward algorithm) with a positive 2nd order interval
+//!   ([`face_interval`]).
+//! - [`mesh_topology`] is the inverse direction (a mesh's edges and faces),
+//!   and [`compare_topology`] scores a decoded topology against it.
+//!
+//! # Numerics of the matrix-product identity
+//!
+//! `n_u + n_v - 2 z_u^T J z_v` equals the direct formula exactly in real
+//! arithmetic, but in `f32` it cancels: its error grows with
+//! `|z_u|^2 + |z_v|^2` rather than with the (possibly much smaller)
+//! difference `z_u - z_v`. The decoder therefore carries a rigorous (and
+//! generous) error bound `b_u + b_v`, `b_u = (4 width + 64) eps (|z_u|^2 +
+//! f32::MIN_POSITIVE)`: a pair whose product-form value is within the bound
+//! of 0 is recomputed with the direct formula. The decoded edge set is thus
+//! exactly `{ (i, j) : i < j, edge_interval(z_i, z_j) > 0 }`, and the fast
+//! path costs nothing extra on pairs clearly away from 0.
+//!
+//! # Untrusted input
+//!
+//! Embeddings and edge lists may come from anywhere (a network, a file).
+//! Every length, width and index is checked and reported as a
+//! [`TopologyError`]; NaN and infinite values are rejected with the vertex
+//! index. Edge embeddings whose squared norm exceeds `f32::MAX / 4` are
+//! rejected too ([`TopologyError::EmbeddingTooLarge`]), since their interval
+//! overflows. Output sizes are capped by [`DecodeOptions`], so a hostile
+//! embedding cannot make the decoder allocate without bound. Face decoding
+//! runs in `O(E^1.5)` time for `E` edges, itself capped by `max_edges`.
 
+use alloc::vec::Vec;
 use core::fmt;
 
-/// Errors of this module.
+use crate::interval::{edge_interval, face_interval};
+
+/// Default cap on decoded edges: 8 Mi pairs (64 MiB as `[u32; 2]`), far more
+/// than an artist mesh has (a 100k-vertex mesh has about 300k edges).
+pub const DEFAULT_MAX_EDGES: usize = 8 << 20;
+/// Default cap on decoded faces: 8 Mi triangles (96 MiB as `[u32; 3]`).
+pub const DEFAULT_MAX_FACES: usize = 8 << 20;
+/// Default tile: 128 rows by 128 columns, whose panels (with `width = 32`,
+/// 16 KiB each) stay in L1.
+pub const DEFAULT_TILE: usize = 128;
+/// The largest tile honoured; larger requests are clamped.
+pub const MAX_TILE: usize = 1 << 16;
+
+/// Rows of a register micro-tile.
+const MR: usize = 4;
+/// Columns of a register micro-tile (two SSE or one AVX vector).
+const NR: usize = 8;
+
+/// Errors of topology decoding.
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum TopologyError {
-    /// Placeholder until the module lands.
-    Unimplemented,
+    /// The embedding width is zero or odd (it must split into `[s, t]`).
+    InvalidWidth(usize),
+    /// The data length is not a multiple of the width.
+    LengthNotMultiple { len: usize, width: usize },
+    /// Edge and face embeddings describe different numbers of vertices.
+    VertexCountMismatch { edge: usize, face: usize },
+    /// A value is NaN or infinite.
+    NonFinite { vertex: usize, channel: usize },
+    /// An edge embedding is so large that its squared norm overflows.
+    EmbeddingTooLarge { vertex: usize },
+    /// More vertices than a `u32` index can address.
+    TooManyVertices(usize),
+    /// An edge refers to a vertex that does not exist.
+    EdgeIndexOutOfRange {
+        edge: usize,
+        index: u32,
+        vertex_count: usize,
+    },
+    /// More edges than [`DecodeOptions::max_edges`].
+    TooManyEdges { limit: usize },
+    /// More faces than [`DecodeOptions::max_faces`].
+    TooManyFaces { limit: usize },
 }
 
 impl fmt::Display for TopologyError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str("not implemented")
+        match self {
+            TopologyError::InvalidWidth(w) => {
+                write!(f, "embedding width {w} is not a positive even number")
+            }
+            TopologyError::LengthNotMultiple { len, width } => write!(
+                f,
+                "embedding data of length {len} is not a multiple of the width {width}"
+            ),
+            TopologyError::VertexCountMismatch { edge, face } => write!(
+                f,
+                "edge embeddings have {edge} vertices but face embeddings have {face}"
+            ),
+            TopologyError::NonFinite { vertex, channel } => write!(
+                f,
+                "vertex {vertex} has a NaN or infinite value in channel {channel}"
+            ),
+            TopologyError::EmbeddingTooLarge { vertex } => write!(
+                f,
+                "the edge embedding of vertex {vertex} is too large: its squared norm overflows f32"
+            ),
+            TopologyError::TooManyVertices(n) => {
+                write!(f, "{n} vertices exceed the u32 index range")
+            }
+            TopologyError::EdgeIndexOutOfRange {
+                edge,
+                index,
+                vertex_count,
+            } => write!(
+                f,
+                "edge {edge} refers to vertex {index}, but there are {vertex_count} vertices"
+            ),
+            TopologyError::TooManyEdges { limit } => {
+                write!(f, "more than {limit} edges decoded (the limit)")
+            }
+            TopologyError::TooManyFaces { limit } => {
+                write!(f, "more than {limit} faces decoded (the limit)")
+            }
+        }
     }
 }
 
 impl core::error::Error for TopologyError {}
+
+/// Caps and tuning of the decoders.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DecodeOptions {
+    /// Most edges [`decode_edges`] may return before failing with
+    /// [`TopologyError::TooManyEdges`].
+    pub max_edges: usize,
+    /// Most faces [`decode_faces`] may return before failing with
+    /// [`TopologyError::TooManyFaces`].
+    pub max_faces: usize,
+    /// Rows (and columns) per cache tile of the edge decoder; rounded up to a
+    /// multiple of 8 and clamped to `8..=MAX_TILE`. Does not change results.
+    pub tile: usize,
+}
+
+impl Default for DecodeOptions {
+    fn default() -> Self {
+        Self {
+            max_edges: DEFAULT_MAX_EDGES,
+            max_faces: DEFAULT_MAX_FACES,
+            tile: DEFAULT_TILE,
+        }
+    }
+}
+
+/// A mesh's connectivity: canonical edges `[i, j]` with `i < j` and faces
+/// `[i, j, k]`, each list sorted lexicographically. Decoded faces are sorted
+/// with `i < j < k` (no winding yet: see [`crate::orient`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Topology {
+    pub edges: Vec<[u32; 2]>,
+    pub faces: Vec<[u32; 3]>,
+}
+
+/// Precision, recall and F1 of one predicted set against the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scores {
+    pub precision: f64,
+    pub recall: f64,
+    pub f1: f64,
+}
+
+/// Edge and face [`Scores`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TopologyScores {
+    pub edge: Scores,
+    pub face: Scores,
+}
+
+/// Checks `width` and `len` and returns the vertex count.
+fn vertex_count(len: usize, width: usize) -> Result<usize, TopologyError> {
+    if width == 0 || width % 2 != 0 {
+        return Err(TopologyError::InvalidWidth(width));
+    }
+    if len % width != 0 {
+        return Err(TopologyError::LengthNotMultiple { len, width });
+    }
+    let v = len / width;
+    if v > u32::MAX as usize {
+        return Err(TopologyError::TooManyVertices(v));
+    }
+    Ok(v)
+}
+
+fn check_finite(data: &[f32], width: usize) -> Result<(), TopologyError> {
+    match data.iter().position(|x| !x.is_finite()) {
+        Some(p) => Err(TopologyError::NonFinite {
+            vertex: p / width,
+            channel: p % width,
+        }),
+        None => Ok(()),
+    }
+}
+
+/// The tile actually used for `opts.tile`.
+fn effective_tile(tile: usize) -> usize {
+    tile.clamp(NR, MAX_TILE).next_multiple_of(NR)
+}
+
+/// Per-vertex quantities of the edge decoder.
+struct EdgePrep {
+    /// `n = |s|^2 - |t|^2` per vertex.
+    n: Vec<f32>,
+    /// The error bound `b` per vertex.
+    b: Vec<f32>,
+    /// `n + b`, padded with `-inf` to a whole number of micro-tiles.
+    nb: Vec<f32>,
+    /// Rows in blocks of `MR`, laid out `[block][channel][row]`.
+    a: Vec<f32>,
+    /// `2 J z` in panels of `NR` columns, laid out `[panel][channel][col]`.
+    bp: Vec<f32>,
+}
+
+fn prepare_edges(z: &[f32], width: usize, v: usize) -> Result<EdgePrep, TopologyError> {
+    let h = width / 2;
+    // Generous rigorous bound on the product-form error plus the direct
+    // formula's error (both are a few `width * eps * (|z_u|^2 + |z_v|^2)`).
+    let factor = (4 * width + 64) as f32 * f32::EPSILON;
+    let padded = v.next_multiple_of(NR);
+    let mut n = Vec::with_capacity(v);
+    let mut b = Vec::with_capacity(v);
+    let mut nb = alloc::vec![f32::NEG_INFINITY; padded];
+    for (i, zi) in z.chunks_exact(width).enumerate() {
+        let (s, t) = zi.split_at(h);
+        let ss: f32 = s.iter().map(|x| x * x).sum();
+        let tt: f32 = t.iter().map(|x| x * x).sum();
+        let m = ss + tt;
+        if m > f32::MAX / 4.0 {
+            return Err(TopologyError::EmbeddingTooLarge { vertex: i });
+        }
+        let bi = factor * (m + f32::MIN_POSITIVE);
+        n.push(ss - tt);
+        b.push(bi);
+        nb[i] = (ss - tt) + bi;
+    }
+    let mut a = alloc::vec![0.0f32; padded * width];
+    let mut bp = alloc::vec![0.0f32; padded * width];
+    for (i, zi) in z.chunks_exact(width).enumerate() {
+        let (blk, r) = (i / MR, i % MR);
+        let (pan, c) = (i / NR, i % NR);
+        for (k, &x) in zi.iter().enumerate() {
+            a[blk * width * MR + k * MR + r] = x;
+            let jx = if k < h { 2.0 * x } else { -2.0 * x };
+            bp[pan * width * NR + k * NR + c] = jx;
+        }
+    }
+    Ok(EdgePrep { n, b, nb, a, bp })
+}
+
+/// The `MR x NR` block of `z_r^T (2 J z_c)`: `a` is `[channel][row]`, `b` is
+/// `[channel][col]`, both `width` channels long.
+#[inline(always)]
+fn micro_tile(a: &[f32], b: &[f32]) -> [[f32; NR]; MR] {
+    let mut acc = [[0.0f32; NR]; MR];
+    for (ak, bk) in a.chunks_exact(MR).zip(b.chunks_exact(NR)) {
+        for r in 0..MR {
+            let x = ak[r];
+            for c in 0..NR {
+                acc[r][c] += x * bk[c];
+            }
+        }
+    }
+    acc
+}
+
+/// All pairs `i < j` with [`edge_interval`]`(z_i, z_j) > 0`, sorted, from
+/// `edge` (vertex-major, `width` channels per vertex). See the module docs
+/// for the numerics and the input contract.
+pub fn decode_edges(
+    edge: &[f32],
+    width: usize,
+    opts: &DecodeOptions,
+) -> Result<Vec<[u32; 2]>, TopologyError> {
+    let v = vertex_count(edge.len(), width)?;
+    check_finite(edge, width)?;
+    let prep = prepare_edges(edge, width, v)?;
+    let tile = effective_tile(opts.tile);
+    let panels = v.div_ceil(NR);
+    let mut edges: Vec<[u32; 2]> = Vec::new();
+    // Pairs of the current row tile, as `i << 32 | j`, sorted before output.
+    let mut pending: Vec<u64> = Vec::new();
+    let mut it = 0;
+    while it < v {
+        let it_end = (it + tile).min(v);
+        pending.clear();
+        // Column tiles from the diagonal on: the upper triangle only.
+        let mut pt = it / NR;
+        while pt < panels {
+            let pt_end = (pt + tile / NR).min(panels);
+            for blk in it / MR..it_end.div_ceil(MR) {
+                let a = &prep.a[blk * width * MR..(blk + 1) * width * MR];
+                let i0 = blk * MR;
+                let nba = &prep.nb[i0..i0 + MR];
+                // Panels entirely left of the block's first row hold no `j > i`.
+                for p in pt.max(i0 / NR)..pt_end {
+                    let bpan = &prep.bp[p * width * NR..(p + 1) * width * NR];
+                    let acc = micro_tile(a, bpan);
+                    let nbb = &prep.nb[p * NR..p * NR + NR];
+                    let mut mask = 0u32;
+                    for r in 0..MR {
+                        for c in 0..NR {
+                            let hit = acc[r][c] < nba[r] + nbb[c];
+                            mask |= (hit as u32) << (r * NR + c);
+                        }
+                    }
+                    while mask != 0 {
+                        let bit = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        let (i, j) = (i0 + bit / NR, p * NR + bit % NR);
+                        if j <= i || j >= v {
+                            continue;
+                        }
+                        if edge_positive(&prep, edge, width, i, j, acc[bit / NR][bit % NR]) {
+                            if edges.len() + pending.len() >= opts.max_edges {
+                                return Err(TopologyError::TooManyEdges {
+                                    limit: opts.max_edges,
+                                });
+                            }
+                            pending.push(((i as u64) << 32) | j as u64);
+                        }
+                    }
+                }
+            }
+            pt = pt_end;
+        }
+        pending.sort_unstable();
+        edges.extend(pending.iter().map(|&k| [(k >> 32) as u32, k as u32]));
+        it = it_end;
+    }
+    Ok(edges)
+}
+
+/// Whether the candidate pair `(i, j)` with product `2 z_i^T J z_j = dot2`
+/// is an edge: decided by the product form when it is clear of the error
+/// bound, by the direct formula otherwise.
+#[inline]
+fn edge_positive(prep: &EdgePrep, z: &[f32], width: usize, i: usize, j: usize, dot2: f32) -> bool {
+    let d = (prep.n[i] + prep.n[j]) - dot2;
+    let bound = prep.b[i] + prep.b[j];
+    if d > bound {
+        true
+    } else if d < -bound {
+        false
+    } else {
+        let zi = &z[i * width..(i + 1) * width];
+        let zj = &z[j * width..(j + 1) * width];
+        edge_interval(zi, zj) > 0.0
+    }
+}
+
+/// The triangles `[i, j, k]` (`i < j < k`, sorted) of the graph `edges` whose
+/// 2nd order interval `face_interval(z_i, z_j, z_k)` is positive, from `face`
+/// (vertex-major, `width` channels per vertex). `edges` may be in any order,
+/// either direction, with duplicates; self-loops are ignored. The interval is
+/// always evaluated on the sorted triple, so the result does not depend on
+/// the order of `edges`.
+pub fn decode_faces(
+    face: &[f32],
+    width: usize,
+    edges: &[[u32; 2]],
+    opts: &DecodeOptions,
+) -> Result<Vec<[u32; 3]>, TopologyError> {
+    let v = vertex_count(face.len(), width)?;
+    check_finite(face, width)?;
+    for (e, pair) in edges.iter().enumerate() {
+        if let Some(&index) = pair.iter().find(|&&i| i as usize >= v) {
+            return Err(TopologyError::EdgeIndexOutOfRange {
+                edge: e,
+                index,
+                vertex_count: v,
+            });
+        }
+    }
+    let mut keys: Vec<u64> = edges
+        .iter()
+        .filter(|p| p[0] != p[1])
+        .map(|p| {
+            let (i, j) = (p[0].min(p[1]), p[0].max(p[1]));
+            ((i as u64) << 32) | j as u64
+        })
+        .collect();
+    keys.sort_unstable();
+    keys.dedup();
+    let mut degree = alloc::vec![0u32; v];
+    for &k in &keys {
+        degree[(k >> 32) as usize] += 1;
+        degree[k as u32 as usize] += 1;
+    }
+    // Orient each edge from the lower (degree, index) to the higher.
+    let rank = |x: u32| (degree[x as usize], x);
+    let forward = |k: u64| {
+        let (i, j) = ((k >> 32) as u32, k as u32);
+        if rank(i) < rank(j) {
+            (i, j)
+        } else {
+            (j, i)
+        }
+    };
+    let mut start = alloc::vec![0usize; v + 1];
+    for &k in &keys {
+        start[forward(k).0 as usize + 1] += 1;
+    }
+    for x in 0..v {
+        start[x + 1] += start[x];
+    }
+    let mut fill = start.clone();
+    let mut adj = alloc::vec![0u32; keys.len()];
+    for &k in &keys {
+        let (from, to) = forward(k);
+        adj[fill[from as usize]] = to;
+        fill[from as usize] += 1;
+    }
+    for x in 0..v {
+        adj[start[x]..start[x + 1]].sort_unstable();
+    }
+    let mut faces = Vec::new();
+    for u in 0..v {
+        let fu = &adj[start[u]..start[u + 1]];
+        for &w in fu {
+            let fw = &adj[start[w as usize]..start[w as usize + 1]];
+            // Sorted-list intersection of the two forward neighbourhoods.
+            let (mut x, mut y) = (0, 0);
+            while x < fu.len() && y < fw.len() {
+                match fu[x].cmp(&fw[y]) {
+                    core::cmp::Ordering::Less => x += 1,
+                    core::cmp::Ordering::Greater => y += 1,
+                    core::cmp::Ordering::Equal => {
+                        let mut tri = [u as u32, w, fu[x]];
+                        tri.sort_unstable();
+                        let z = |q: u32| &face[q as usize * width..(q as usize + 1) * width];
+                        if face_interval(z(tri[0]), z(tri[1]), z(tri[2])) > 0.0 {
+                            if faces.len() >= opts.max_faces {
+                                return Err(TopologyError::TooManyFaces {
+                                    limit: opts.max_faces,
+                                });
+                            }
+                            faces.push(tri);
+                        }
+                        x += 1;
+                        y += 1;
+                    }
+                }
+            }
+        }
+    }
+    faces.sort_unstable();
+    Ok(faces)
+}
+
+/// Edges and faces from edge and face embeddings of the same vertices.
+/// Widths and lengths of both are checked before any decoding.
+pub fn decode_topology(
+    edge: &[f32],
+    edge_width: usize,
+    face: &[f32],
+    face_width: usize,
+    opts: &DecodeOptions,
+) -> Result<Topology, TopologyError> {
+    let ve = vertex_count(edge.len(), edge_width)?;
+    let vf = vertex_count(face.len(), face_width)?;
+    if ve != vf {
+        return Err(TopologyError::VertexCountMismatch { edge: ve, face: vf });
+    }
+    let edges = decode_edges(edge, edge_width, opts)?;
+    let faces = decode_faces(face, face_width, &edges, opts)?;
+    Ok(Topology { edges, faces })
+}
+
+/// A face's canonical key (sorted indices), `None` if degenerate.
+fn canonical_face(f: [u32; 3]) -> Option<[u32; 3]> {
+    let mut k = f;
+    k.sort_unstable();
+    (k[0] != k[1] && k[1] != k[2]).then_some(k)
+}
+
+fn canonical_faces(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let mut out: Vec<[u32; 3]> = faces.iter().filter_map(|&f| canonical_face(f)).collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+fn canonical_edges(edges: &[[u32; 2]]) -> Vec<[u32; 2]> {
+    let mut out: Vec<[u32; 2]> = edges
+        .iter()
+        .filter(|e| e[0] != e[1])
+        .map(|e| [e[0].min(e[1]), e[0].max(e[1])])
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// The canonical topology of a face list: its unique faces (sorted indices,
+/// any winding, degenerate faces dropped) and the unique edges of those
+/// faces.
+pub fn mesh_topology(faces: &[[u32; 3]]) -> Topology {
+    let faces = canonical_faces(faces);
+    let mut edges: Vec<[u32; 2]> = faces
+        .iter()
+        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]])
+        .collect();
+    edges.sort_unstable();
+    edges.dedup();
+    Topology { edges, faces }
+}
+
+/// Size of the intersection of two sorted, deduplicated lists.
+fn intersection_len<T: Ord>(a: &[T], b: &[T]) -> usize {
+    let (mut i, mut j, mut n) = (0, 0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            core::cmp::Ordering::Less => i += 1,
+            core::cmp::Ordering::Greater => j += 1,
+            core::cmp::Ordering::Equal => {
+                n += 1;
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    n
+}
+
+fn scores(hits: usize, pred: usize, truth: usize) -> Scores {
+    if pred == 0 && truth == 0 {
+        return Scores {
+            precision: 1.0,
+            recall: 1.0,
+            f1: 1.0,
+        };
+    }
+    let ratio = |n: usize, d: usize| if d == 0 { 0.0 } else { n as f64 / d as f64 };
+    let (precision, recall) = (ratio(hits, pred), ratio(hits, truth));
+    let f1 = if precision + recall == 0.0 {
+        0.0
+    } else {
+        2.0 * precision * recall / (precision + recall)
+    };
+    Scores {
+        precision,
+        recall,
+        f1,
+    }
+}
+
+/// Edge and face precision, recall and F1 of `pred` against `truth`, as sets
+/// of canonical edges and faces (index order and winding ignored, duplicates
+/// and degenerate entries dropped), over the same vertex indices.
+///
+/// Empty sets: two empty sets match perfectly (all scores 1). Otherwise a
+/// ratio with an empty denominator is 0, so an empty prediction of a
+/// non-empty truth, or any prediction of an empty truth, scores 0.
+pub fn compare_topology(pred: &Topology, truth: &Topology) -> TopologyScores {
+    let (pe, te) = (canonical_edges(&pred.edges), canonical_edges(&truth.edges));
+    let (pf, tf) = (canonical_faces(&pred.faces), canonical_faces(&truth.faces));
+    TopologyScores {
+        edge: scores(intersection_len(&pe, &te), pe.len(), te.len()),
+        face: scores(intersection_len(&pf, &tf), pf.len(), tf.len()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+    use proptest::prelude::*;
+
+    /// Brute-force edges by the direct formula.
+    fn brute_edges(z: &[f32], w: usize) -> Vec<[u32; 2]> {
+        let v = z.len() / w;
+        let mut out = Vec::new();
+        for i in 0..v {
+            for j in i + 1..v {
+                if edge_interval(&z[i * w..(i + 1) * w], &z[j * w..(j + 1) * w]) > 0.0 {
+                    out.push([i as u32, j as u32]);
+                }
+            }
+        }
+        out
+    }
+
+    /// The direct formula in f64.
+    fn edge64(z: &[f32], w: usize, i: usize, j: usize) -> f64 {
+        let h = w / 2;
+        (0..w)
+            .map(|k| {
+                let d = z[i * w + k] as f64 - z[j * w + k] as f64;
+                if k < h {
+                    d * d
+                } else {
+                    -d * d
+                }
+            })
+            .sum()
+    }
+
+    /// Brute-force O(V^3) faces: triangles of the edge set with a positive
+    /// interval.
+    fn brute_faces(z: &[f32], w: usize, edges: &[[u32; 2]]) -> Vec<[u32; 3]> {
+        let v = z.len() / w;
+        let has = |i: usize, j: usize| edges.contains(&[i as u32, j as u32]);
+        let zz = |i: usize| &z[i * w..(i + 1) * w];
+        let mut out = Vec::new();
+        for i in 0..v {
+            for j in i + 1..v {
+                for k in j + 1..v {
+                    if has(i, j)
+                        && has(j, k)
+                        && has(i, k)
+                        && face_interval(zz(i), zz(j), zz(k)) > 0.0
+                    {
+                        out.push([i as u32, j as u32, k as u32]);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Random embeddings with the temporal half scaled by `t_scale`.
+    fn random_embeddings(rng: &mut Rng, v: usize, w: usize, t_scale: f32, offset: f32) -> Vec<f32> {
+        let mut z = alloc::vec![0.0f32; v * w];
+        rng.fill_normal(&mut z);
+        for (p, x) in z.iter_mut().enumerate() {
+            if p % w >= w / 2 {
+                *x *= t_scale;
+            }
+            *x += offset;
+        }
+        z
+    }
+
+    fn icosahedron() -> Vec<[u32; 3]> {
+        alloc::vec![
+            [0, 11, 5],
+            [0, 5, 1],
+            [0, 1, 7],
+            [0, 7, 10],
+            [0, 10, 11],
+            [1, 5, 9],
+            [5, 11, 4],
+            [11, 10, 2],
+            [10, 7, 6],
+            [7, 1, 8],
+            [3, 9, 4],
+            [3, 4, 2],
+            [3, 2, 6],
+            [3, 6, 8],
+            [3, 8, 9],
+            [4, 9, 5],
+            [2, 4, 11],
+            [6, 2, 10],
+            [8, 6, 7],
+            [9, 8, 1],
+        ]
+    }
+
+    fn octahedron() -> Vec<[u32; 3]> {
+        // Vertices +x, -x, +y, -y, +z, -z: every face takes one of each pair.
+        let mut f = Vec::new();
+        for x in [0, 1] {
+            for y in [2, 3] {
+                for z in [4, 5] {
+                    f.push([x, y, z]);
+                }
+            }
+        }
+        f
+    }
+
+    /// Edge embeddings that realize exactly `edges` on `v` vertices:
+    /// `s_u = a e_u` gives `|s_u - s_v|^2 = 2a^2` for every pair; each non-edge
+    /// `{u, w}` owns a temporal channel with `t_u = 1`, `t_w = -1`, and each
+    /// vertex a private channel with `sqrt(M - m_u)` (`m_u` its non-edges,
+    /// `M` their maximum). Then `|t_u - t_w|^2 = 2M + 2 [uw is a non-edge]`,
+    /// and with `2a^2 = 2M + 1` every edge has interval +1, every non-edge -1.
+    fn realize_edges(v: usize, edges: &[[u32; 2]]) -> (Vec<f32>, usize) {
+        let mut non_edges = Vec::new();
+        for i in 0..v {
+            for j in i + 1..v {
+                if !edges.contains(&[i as u32, j as u32]) {
+                    non_edges.push((i, j));
+                }
+            }
+        }
+        let mut m = alloc::vec![0usize; v];
+        for &(i, j) in &non_edges {
+            m[i] += 1;
+            m[j] += 1;
+        }
+        let mm = m.iter().copied().max().unwrap_or(0);
+        let h = v.max(non_edges.len() + v);
+        let w = 2 * h;
+        let mut z = alloc::vec![0.0f32; v * w];
+        let a = crate::math::sqrt(mm as f32 + 0.5);
+        for u in 0..v {
+            z[u * w + u] = a;
+            z[u * w + h + non_edges.len() + u] = crate::math::sqrt((mm - m[u]) as f32);
+        }
+        for (c, &(i, j)) in non_edges.iter().enumerate() {
+            z[i * w + h + c] = 1.0;
+            z[j * w + h + c] = -1.0;
+        }
+        (z, w)
+    }
+
+    /// Face embeddings with only a spatial part in general position: every
+    /// triangle gets a positive interval.
+    fn all_faces_embedding(rng: &mut Rng, v: usize) -> (Vec<f32>, usize) {
+        let w = 8;
+        let mut z = alloc::vec![0.0f32; v * w];
+        for (p, x) in z.iter_mut().enumerate() {
+            if p % w < w / 2 {
+                *x = rng.next_normal();
+            }
+        }
+        (z, w)
+    }
+
+    fn check_realized(faces: &[[u32; 3]], v: usize) {
+        let truth = mesh_topology(faces);
+        let (ze, we) = realize_edges(v, &truth.edges);
+        let mut rng = Rng::new(7);
+        let (zf, wf) = all_faces_embedding(&mut rng, v);
+        let topo = decode_topology(&ze, we, &zf, wf, &DecodeOptions::default()).unwrap();
+        assert_eq!(topo, truth);
+        let s = compare_topology(&topo, &truth);
+        assert_eq!((s.edge.f1, s.face.f1), (1.0, 1.0));
+    }
+
+    #[test]
+    fn decodes_an_octahedron() {
+        let t = mesh_topology(&octahedron());
+        // 6 vertices, each adjacent to all but its antipode: 15 - 3 = 12.
+        assert_eq!(t.edges.len(), 12);
+        assert_eq!(t.faces.len(), 8);
+        check_realized(&octahedron(), 6);
+    }
+
+    #[test]
+    fn decodes_an_icosahedron() {
+        let t = mesh_topology(&icosahedron());
+        assert_eq!((t.edges.len(), t.faces.len()), (30, 20));
+        check_realized(&icosahedron(), 12);
+    }
+
+    #[test]
+    fn decodes_an_irregular_open_mesh() {
+        // A fan of 4 triangles around vertex 0 plus a detached triangle and
+        // an isolated vertex 8: irregular degrees need the padding channels.
+        let faces = [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1], [5, 6, 7]];
+        check_realized(&faces, 9);
+    }
+
+    #[test]
+    fn face_embedding_rejects_chosen_triangles() {
+        // K4 on the unit square; t_2 = (0, 2), t_3 = (2, 0). Triangles with
+        // both 2 and 3 have At^2 = 2^4 = 16 > As^2 = (2 * 0.5)^2 = 1.
+        let zf = [
+            0.0, 0.0, 0.0, 0.0, //
+            1.0, 0.0, 0.0, 0.0, //
+            1.0, 1.0, 0.0, 2.0, //
+            0.0, 1.0, 2.0, 0.0,
+        ];
+        let edges = [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]];
+        let faces = decode_faces(&zf, 4, &edges, &DecodeOptions::default()).unwrap();
+        assert_eq!(faces, [[0, 1, 2], [0, 1, 3]]);
+        // Edge lists in any direction, with duplicates and self-loops.
+        let messy = [
+            [3, 2],
+            [1, 0],
+            [2, 0],
+            [0, 3],
+            [2, 1],
+            [3, 1],
+            [1, 0],
+            [2, 2],
+        ];
+        let again = decode_faces(&zf, 4, &messy, &DecodeOptions::default()).unwrap();
+        assert_eq!(again, faces);
+    }
+
+    #[test]
+    fn random_embeddings_match_brute_force() {
+        let mut rng = Rng::new(1);
+        for &(v, w, ts) in &[
+            (1, 2, 1.0),
+            (2, 2, 1.0),
+            (37, 4, 1.2),
+            (150, 32, 1.6),
+            (203, 10, 1.3),
+        ] {
+            let z = random_embeddings(&mut rng, v, w, ts, 0.0);
+            let want = brute_edges(&z, w);
+            for tile in [1, 8, 13, 64, 1000] {
+                let opts = DecodeOptions {
+                    tile,
+                    ..DecodeOptions::default()
+                };
+                let got = decode_edges(&z, w, &opts).unwrap();
+                assert_eq!(got, want, "v {v} w {w} tile {tile}");
+            }
+            // Against the f64 direct formula wherever it is clear of 0.
+            let got = decode_edges(&z, w, &DecodeOptions::default()).unwrap();
+            for i in 0..v {
+                for j in i + 1..v {
+                    let d = edge64(&z, w, i, j);
+                    if d.abs() > 1e-3 {
+                        let found = got.binary_search(&[i as u32, j as u32]).is_ok();
+                        assert_eq!(found, d > 0.0, "pair {i} {j}: {d}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn cancellation_prone_embeddings_match_brute_force() {
+        // A large common offset makes the product form cancel badly: the
+        // error bound must send those pairs to the direct formula.
+        let mut rng = Rng::new(2);
+        for offset in [100.0, 3.0e3] {
+            let z = random_embeddings(&mut rng, 120, 16, 1.0, offset);
+            assert_eq!(
+                decode_edges(&z, 16, &DecodeOptions::default()).unwrap(),
+                brute_edges(&z, 16)
+            );
+        }
+        // Many exact ties (d = 0): equal spatial and temporal distances.
+        let z: Vec<f32> = (0..64)
+            .flat_map(|i| {
+                let x = (i % 8) as f32;
+                [x, 1.0, x, -1.0]
+            })
+            .collect();
+        assert_eq!(
+            decode_edges(&z, 4, &DecodeOptions::default()).unwrap(),
+            brute_edges(&z, 4)
+        );
+        assert!(brute_edges(&z, 4).is_empty());
+    }
+
+    #[test]
+    fn random_faces_match_brute_force() {
+        let mut rng = Rng::new(3);
+        let ze = random_embeddings(&mut rng, 60, 8, 1.25, 0.0);
+        let edges = decode_edges(&ze, 8, &DecodeOptions::default()).unwrap();
+        let zf = random_embeddings(&mut rng, 60, 6, 0.8, 0.0);
+        let faces = decode_faces(&zf, 6, &edges, &DecodeOptions::default()).unwrap();
+        let want = brute_faces(&zf, 6, &edges);
+        assert!(
+            want.len() > 20,
+            "too few faces to be a test: {}",
+            want.len()
+        );
+        assert_eq!(faces, want);
+    }
+
+    #[test]
+    fn rejects_bad_widths_and_lengths() {
+        let o = DecodeOptions::default();
+        assert_eq!(
+            decode_edges(&[0.0; 6], 3, &o),
+            Err(TopologyError::InvalidWidth(3))
+        );
+        assert_eq!(
+            decode_edges(&[], 0, &o),
+            Err(TopologyError::InvalidWidth(0))
+        );
+        assert_eq!(
+            decode_edges(&[0.0; 6], 4, &o),
+            Err(TopologyError::LengthNotMultiple { len: 6, width: 4 })
+        );
+        assert_eq!(
+            decode_faces(&[0.0; 5], 2, &[], &o),
+            Err(TopologyError::LengthNotMultiple { len: 5, width: 2 })
+        );
+        assert_eq!(
+            decode_topology(&[0.0; 8], 4, &[0.0; 12], 4, &o),
+            Err(TopologyError::VertexCountMismatch { edge: 2, face: 3 })
+        );
+        assert_eq!(
+            decode_topology(&[0.0; 8], 4, &[0.0; 12], 5, &o),
+            Err(TopologyError::InvalidWidth(5))
+        );
+        // Empty input is fine: no vertices, no edges.
+        assert_eq!(decode_topology(&[], 4, &[], 2, &o), Ok(Topology::default()));
+    }
+
+    #[cfg(target_pointer_width = "64")]
+    #[test]
+    fn rejects_too_many_vertices() {
+        let v = u32::MAX as usize + 1;
+        assert_eq!(
+            vertex_count(v * 2, 2),
+            Err(TopologyError::TooManyVertices(v))
+        );
+        assert_eq!(vertex_count((v - 1) * 2, 2), Ok(v - 1));
+    }
+
+    #[test]
+    fn rejects_non_finite_and_huge_values() {
+        let o = DecodeOptions::default();
+        let mut z = [0.0f32; 12];
+        z[7] = f32::NAN;
+        assert_eq!(
+            decode_edges(&z, 4, &o),
+            Err(TopologyError::NonFinite {
+                vertex: 1,
+                channel: 3
+            })
+        );
+        z[7] = f32::INFINITY;
+        assert_eq!(
+            decode_faces(&z, 2, &[], &o),
+            Err(TopologyError::NonFinite {
+                vertex: 3,
+                channel: 1
+            })
+        );
+        assert_eq!(
+            decode_topology(&[0.0; 12], 4, &z, 4, &o),
+            Err(TopologyError::NonFinite {
+                vertex: 1,
+                channel: 3
+            })
+        );
+        z[7] = 3.0e19;
+        assert_eq!(
+            decode_edges(&z, 4, &o),
+            Err(TopologyError::EmbeddingTooLarge { vertex: 1 })
+        );
+        // Huge face values are allowed: their interval overflows harmlessly.
+        assert!(decode_faces(&z, 4, &[[0, 1], [1, 2], [0, 2]], &o).is_ok());
+    }
+
+    #[test]
+    fn rejects_bad_edge_indices() {
+        let o = DecodeOptions::default();
+        assert_eq!(
+            decode_faces(&[0.0; 6], 2, &[[0, 1], [2, 3]], &o),
+            Err(TopologyError::EdgeIndexOutOfRange {
+                edge: 1,
+                index: 3,
+                vertex_count: 3
+            })
+        );
+        assert_eq!(
+            decode_faces(&[], 2, &[[0, 0]], &o),
+            Err(TopologyError::EdgeIndexOutOfRange {
+                edge: 0,
+                index: 0,
+                vertex_count: 0
+            })
+        );
+    }
+
+    #[test]
+    fn enforces_limits() {
+        // Spatial spread only: every pair is an edge, every triangle a face.
+        let mut rng = Rng::new(4);
+        let (z, w) = all_faces_embedding(&mut rng, 10);
+        let all = decode_edges(&z, w, &DecodeOptions::default()).unwrap();
+        assert_eq!(all.len(), 45);
+        let tight = |max_edges, max_faces| DecodeOptions {
+            max_edges,
+            max_faces,
+            tile: 8,
+        };
+        assert_eq!(decode_edges(&z, w, &tight(45, 0)).map(|e| e.len()), Ok(45));
+        assert_eq!(
+            decode_edges(&z, w, &tight(44, 0)),
+            Err(TopologyError::TooManyEdges { limit: 44 })
+        );
+        assert_eq!(
+            decode_faces(&z, w, &all, &tight(0, 120)).map(|f| f.len()),
+            Ok(120)
+        );
+        assert_eq!(
+            decode_faces(&z, w, &all, &tight(0, 119)),
+            Err(TopologyError::TooManyFaces { limit: 119 })
+        );
+        assert_eq!(
+            decode_topology(&z, w, &z, w, &tight(10, 10)),
+            Err(TopologyError::TooManyEdges { limit: 10 })
+        );
+    }
+
+    #[test]
+    fn mesh_topology_canonicalizes() {
+        let faces = [[2, 1, 0], [0, 1, 2], [1, 3, 2], [4, 4, 5], [3, 1, 2]];
+        let t = mesh_topology(&faces);
+        assert_eq!(t.faces, [[0, 1, 2], [1, 2, 3]]);
+        assert_eq!(t.edges, [[0, 1], [0, 2], [1, 2], [1, 3], [2, 3]]);
+    }
+
+    #[test]
+    fn scores_by_hand() {
+        let truth = Topology {
+            edges: alloc::vec![[0, 1], [1, 2], [0, 2], [2, 3]],
+            faces: alloc::vec![[0, 1, 2], [1, 2, 3]],
+        };
+        // 2 of 3 predicted edges right (one reversed), 1 of 1 face (wound
+        // differently).
+        let pred = Topology {
+            edges: alloc::vec![[1, 0], [2, 1], [3, 0], [3, 0]],
+            faces: alloc::vec![[2, 1, 0]],
+        };
+        let s = compare_topology(&pred, &truth);
+        assert_eq!((s.edge.precision, s.edge.recall), (2.0 / 3.0, 0.5));
+        assert!((s.edge.f1 - 4.0 / 7.0).abs() < 1e-12);
+        assert_eq!((s.face.precision, s.face.recall), (1.0, 0.5));
+        assert!((s.face.f1 - 2.0 / 3.0).abs() < 1e-12);
+        let empty = Topology::default();
+        let one = |x: f64| Scores {
+            precision: x,
+            recall: x,
+            f1: x,
+        };
+        assert_eq!(compare_topology(&empty, &empty).edge, one(1.0));
+        assert_eq!(compare_topology(&empty, &truth).face, one(0.0));
+        assert_eq!(compare_topology(&truth, &empty).edge, one(0.0));
+    }
+
+    proptest! {
+        #[test]
+        fn decode_matches_brute_force(
+            h in 1usize..6,
+            v in 0usize..30,
+            seed in any::<u64>(),
+            ts in 0.5f32..2.0,
+            tile in 1usize..40,
+        ) {
+            let w = 2 * h;
+            let mut rng = Rng::new(seed);
+            let ze = random_embeddings(&mut rng, v, w, ts, 0.0);
+            let opts = DecodeOptions { tile, ..DecodeOptions::default() };
+            let edges = decode_edges(&ze, w, &opts).unwrap();
+            prop_assert_eq!(&edges, &brute_edges(&ze, w));
+            let zf = random_embeddings(&mut rng, v, w, ts, 0.0);
+            let faces = decode_faces(&zf, w, &edges, &opts).unwrap();
+            prop_assert_eq!(&faces, &brute_faces(&zf, w, &edges));
+            // The inverse sees at least the decoded faces' edges.
+            let back = mesh_topology(&faces);
+            prop_assert_eq!(&back.faces, &faces);
+            prop_assert!(back.edges.iter().all(|e| edges.binary_search(e).is_ok()));
+        }
+    }
+}
