@@ -259,18 +259,23 @@ fn prepare_edges(z: &[f32], width: usize, v: usize) -> Result<EdgePrep, Topology
 
 /// The `MR x NR` block of `z_r^T (2 J z_c)`: `a` is `[channel][row]`, `b` is
 /// `[channel][col]`, both `width` channels long.
-#[inline(always)]
-fn micro_tile(a: &[f32], b: &[f32]) -> [[f32; NR]; MR] {
-    let mut acc = [[0.0f32; NR]; MR];
+///
+/// Kept out of line: inlined, LLVM splits `acc` into scalars for the
+/// threshold code that follows and the loop stops vectorizing.
+#[inline(never)]
+fn micro_tile(a: &[f32], b: &[f32], acc: &mut [[f32; NR]; MR]) {
+    *acc = [[0.0f32; NR]; MR];
     for (ak, bk) in a.chunks_exact(MR).zip(b.chunks_exact(NR)) {
-        for r in 0..MR {
-            let x = ak[r];
-            for c in 0..NR {
-                acc[r][c] += x * bk[c];
+        // Fixed-size copies let LLVM keep `acc` in registers and vectorize
+        // over the columns (the conversions cannot fail: exact chunks).
+        let ak: [f32; MR] = ak.try_into().unwrap_or([0.0; MR]);
+        let bk: [f32; NR] = bk.try_into().unwrap_or([0.0; NR]);
+        for (row, x) in acc.iter_mut().zip(ak) {
+            for (o, y) in row.iter_mut().zip(bk) {
+                *o += x * y;
             }
         }
     }
-    acc
 }
 
 /// All pairs `i < j` with [`edge_interval`]`(z_i, z_j) > 0`, sorted, from
@@ -289,6 +294,7 @@ pub fn decode_edges(
     let mut edges: Vec<[u32; 2]> = Vec::new();
     // Pairs of the current row tile, as `i << 32 | j`, sorted before output.
     let mut pending: Vec<u64> = Vec::new();
+    let mut acc = [[0.0f32; NR]; MR];
     let mut it = 0;
     while it < v {
         let it_end = (it + tile).min(v);
@@ -304,7 +310,7 @@ pub fn decode_edges(
                 // Panels entirely left of the block's first row hold no `j > i`.
                 for p in pt.max(i0 / NR)..pt_end {
                     let bpan = &prep.bp[p * width * NR..(p + 1) * width * NR];
-                    let acc = micro_tile(a, bpan);
+                    micro_tile(a, bpan, &mut acc);
                     let nbb = &prep.nb[p * NR..p * NR + NR];
                     let mut mask = 0u32;
                     for r in 0..MR {
