@@ -1,1 +1,264 @@
-//! (placeholder: being written)
+//! Mesh and point-cloud files for Nexus: readers for PLY, OBJ, STL, glTF and
+//! GLB, writers for OBJ, PLY and GLB.
+//!
+//! Everything works from bytes ([`read_mesh`], [`write_mesh`]), so the same
+//! code runs in WebAssembly without a file system; [`read_mesh_file`] and
+//! [`write_mesh_file`] add paths (and external glTF buffers) on top.
+//!
+//! # Untrusted input
+//!
+//! The readers are safe for untrusted input: malformed data returns a
+//! [`FormatError`], never a panic. No buffer is sized from a header count
+//! before checking that the remaining bytes could hold that many elements,
+//! and at most [`MAX_ELEMENTS`] vertices and faces are accepted. Every decoded
+//! mesh is validated as [`nexus_core::Mesh::validate`] does (at least one
+//! vertex, finite coordinates, face indices in range) plus finite normals.
+//! The four readers are fuzzed (`fuzz/fuzz_targets/read_*.rs`), with a
+//! write-then-read round trip as the oracle.
+//!
+//! # What each reader supports
+//!
+//! | format | supported | not supported (error) / dropped |
+//! |---|---|---|
+//! | PLY | `ascii`, `binary_little_endian`, `binary_big_endian`; `vertex` `x y z` of any numeric type, optional `nx ny nz`; faces as `vertex_indices` or `vertex_index` lists of any integer type, polygons fan-triangulated; unknown elements and properties (lists too) skipped | faces with fewer than 3 corners, negative or float indices (error); trailing bytes after a binary body (error) |
+//! | OBJ | `v` (extra `w` or colour values ignored), `vn`, `f` with `v`, `v/vt`, `v//vn`, `v/vt/vn`, negative (relative) indices, polygons fan-triangulated, all objects and groups merged, `#` comments, `\` line continuations | `vt`, `l`, `p`, materials and other statements are ignored |
+//! | STL | ascii (several `solid`s merged) and binary; exactly equal positions are welded into an indexed mesh | facet normals are dropped; degenerate and duplicate triangles are dropped by the weld; a binary triangle count that disagrees with the length is an error |
+//! | glTF / GLB | every mesh and primitive of the scene (`scene`, else scene 0, else all root nodes, else all meshes), node transforms (matrix or TRS) through the hierarchy, meshes instanced per node; modes TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN (faces) and POINTS (points); indexed and non-indexed; all accessor component types, `normalized` and `KHR_mesh_quantization` positions, `byteStride`; buffers in the GLB BIN chunk, `data:` URIs, and (from a path) external files | LINES primitives are ignored; sparse accessors, accessors without a bufferView, `KHR_draco_mesh_compression`, `EXT_meshopt_compression`, `KHR_meshopt_compression` and `EXT_mesh_gpu_instancing` are errors; external URIs from bytes alone are errors |
+//!
+//! Normals: PLY keeps `nx ny nz`. OBJ keeps per-vertex normals only when every
+//! vertex gets exactly one normal value from the faces that use it (or, with no
+//! faces, when there are as many `vn` as `v` lines); otherwise they are dropped.
+//! glTF keeps normals only when every contributing primitive has them; they
+//! are transformed by the inverse transpose of the node matrix and
+//! renormalized. STL normals are per facet and are dropped.
+//!
+//! # Writers
+//!
+//! OBJ writes `v`, `vn` and `f` lines with shortest round-trip float
+//! formatting, so reading gives back the same bits. PLY writes
+//! `binary_little_endian` with `float` coordinates (and normals) and
+//! `list uchar uint vertex_indices`. GLB writes one mesh with one primitive
+//! (POSITION with min/max, NORMAL when present, `u32` indices; POINTS when
+//! there are no faces). STL and glTF (JSON) writing is not supported.
+
+mod error;
+mod glb;
+mod gltf;
+mod obj;
+mod ply;
+mod stl;
+
+use std::path::Path;
+
+use nexus_core::mesh::MeshError;
+use nexus_core::Mesh;
+
+pub use error::{FormatError, Location};
+
+/// The most vertices, and the most faces, any reader accepts.
+pub const MAX_ELEMENTS: usize = 1 << 28;
+
+/// A decoded mesh or point cloud (a point cloud has no faces).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct MeshData {
+    pub positions: Vec<[f32; 3]>,
+    /// Per-vertex normals, one per position, when the file has them.
+    pub normals: Option<Vec<[f32; 3]>>,
+    pub faces: Vec<[u32; 3]>,
+}
+
+impl MeshData {
+    /// The core mesh (positions and faces), dropping the normals.
+    pub fn into_mesh(self) -> Mesh {
+        Mesh {
+            positions: self.positions,
+            faces: self.faces,
+        }
+    }
+
+    /// A copy of the positions and faces as a core mesh.
+    pub fn mesh(&self) -> Mesh {
+        Mesh {
+            positions: self.positions.clone(),
+            faces: self.faces.clone(),
+        }
+    }
+
+    /// Checks what [`Mesh::validate`] checks (vertices present, finite,
+    /// indices in range), without copying, plus one finite normal per vertex.
+    pub fn validate(&self) -> Result<(), FormatError> {
+        if self.positions.is_empty() {
+            return Err(MeshError::Empty.into());
+        }
+        if self.positions.len() > u32::MAX as usize {
+            return Err(MeshError::TooManyVertices(self.positions.len()).into());
+        }
+        nexus_core::mesh::check_finite(&self.positions)?;
+        nexus_core::mesh::check_faces(&self.faces, self.positions.len())?;
+        if let Some(normals) = &self.normals {
+            if normals.len() != self.positions.len() {
+                return Err(FormatError::NormalCount {
+                    normals: normals.len(),
+                    vertices: self.positions.len(),
+                });
+            }
+            if let Some(vertex) = normals
+                .iter()
+                .position(|n| !n.iter().all(|c| c.is_finite()))
+            {
+                return Err(FormatError::NonFiniteNormal { vertex });
+            }
+        }
+        Ok(())
+    }
+}
+
+impl From<Mesh> for MeshData {
+    fn from(mesh: Mesh) -> Self {
+        MeshData {
+            positions: mesh.positions,
+            normals: None,
+            faces: mesh.faces,
+        }
+    }
+}
+
+/// A mesh file format.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Format {
+    Ply,
+    Obj,
+    Stl,
+    /// glTF 2.0 JSON (`.gltf`).
+    Gltf,
+    /// Binary glTF 2.0 (`.glb`).
+    Glb,
+}
+
+impl core::fmt::Display for Format {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            Format::Ply => "PLY",
+            Format::Obj => "OBJ",
+            Format::Stl => "STL",
+            Format::Gltf => "glTF",
+            Format::Glb => "GLB",
+        })
+    }
+}
+
+impl Format {
+    /// The format named by the file extension (case-insensitive).
+    pub fn from_path(path: &Path) -> Option<Format> {
+        let ext = path.extension()?.to_str()?.to_ascii_lowercase();
+        Some(match ext.as_str() {
+            "ply" => Format::Ply,
+            "obj" => Format::Obj,
+            "stl" => Format::Stl,
+            "gltf" => Format::Gltf,
+            "glb" => Format::Glb,
+            _ => return None,
+        })
+    }
+
+    /// The format recognised from the content: the `ply` and `glTF` magics,
+    /// a JSON object (glTF), a binary STL whose length matches its triangle
+    /// count or a text file starting with `solid` (STL), and last a text file
+    /// with a `v ` line (OBJ).
+    pub fn sniff(bytes: &[u8]) -> Option<Format> {
+        if bytes.starts_with(b"ply\n") || bytes.starts_with(b"ply\r\n") {
+            return Some(Format::Ply);
+        }
+        if bytes.starts_with(b"glTF") {
+            return Some(Format::Glb);
+        }
+        let text = bytes.trim_ascii_start();
+        if text.starts_with(b"{") {
+            return Some(Format::Gltf);
+        }
+        if stl::binary_size_matches(bytes) || text.starts_with(b"solid") {
+            return Some(Format::Stl);
+        }
+        if obj::looks_like_obj(bytes) {
+            return Some(Format::Obj);
+        }
+        None
+    }
+}
+
+/// Reads a mesh from bytes. glTF buffers must be in the GLB BIN chunk or in
+/// `data:` URIs; an external URI is an [`FormatError::Unsupported`] error
+/// (use [`read_mesh_file`]).
+pub fn read_mesh(bytes: &[u8], format: Format) -> Result<MeshData, FormatError> {
+    read_with(bytes, format, None)
+}
+
+/// Reads a mesh file; the format comes from the extension, else from the
+/// content. External glTF buffers are read relative to the file.
+pub fn read_mesh_file(path: &Path) -> Result<MeshData, FormatError> {
+    let bytes = std::fs::read(path).map_err(|e| io_error(path, &e))?;
+    let format = Format::from_path(path)
+        .or_else(|| Format::sniff(&bytes))
+        .ok_or_else(|| FormatError::UnknownFormat {
+            name: path.display().to_string(),
+        })?;
+    read_with(&bytes, format, path.parent())
+}
+
+fn read_with(bytes: &[u8], format: Format, dir: Option<&Path>) -> Result<MeshData, FormatError> {
+    let mesh = match format {
+        Format::Ply => ply::read(bytes)?,
+        Format::Obj => obj::read(bytes)?,
+        Format::Stl => stl::read(bytes)?,
+        Format::Gltf | Format::Glb => gltf::read(bytes, format, dir)?,
+    };
+    mesh.validate()?;
+    Ok(mesh)
+}
+
+/// Encodes a mesh as OBJ, PLY or GLB (after [`MeshData::validate`]).
+pub fn write_mesh(mesh: &MeshData, format: Format) -> Result<Vec<u8>, FormatError> {
+    mesh.validate()?;
+    match format {
+        Format::Obj => Ok(obj::write(mesh)),
+        Format::Ply => Ok(ply::write(mesh)),
+        Format::Glb => glb::write(mesh),
+        Format::Stl | Format::Gltf => Err(FormatError::unsupported(format, "writing")),
+    }
+}
+
+/// Writes a mesh file in the format named by the extension.
+pub fn write_mesh_file(path: &Path, mesh: &MeshData) -> Result<(), FormatError> {
+    let format = Format::from_path(path).ok_or_else(|| FormatError::UnknownFormat {
+        name: path.display().to_string(),
+    })?;
+    let bytes = write_mesh(mesh, format)?;
+    std::fs::write(path, bytes).map_err(|e| io_error(path, &e))
+}
+
+fn io_error(path: &Path, e: &std::io::Error) -> FormatError {
+    FormatError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// `Err(TooLarge)` when `count` exceeds [`MAX_ELEMENTS`].
+fn check_count(format: Format, what: &'static str, count: u64) -> Result<usize, FormatError> {
+    if count > MAX_ELEMENTS as u64 {
+        return Err(FormatError::TooLarge {
+            format,
+            what,
+            count,
+            limit: MAX_ELEMENTS as u64,
+        });
+    }
+    Ok(count as usize)
+}
+
+/// Appends the fan triangulation `(c0, ci, ci+1)` of a polygon.
+fn fan(corners: &[u32], faces: &mut Vec<[u32; 3]>) {
+    for i in 1..corners.len().saturating_sub(1) {
+        faces.push([corners[0], corners[i], corners[i + 1]]);
+    }
+}

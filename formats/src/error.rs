@@ -1,0 +1,169 @@
+//! The error type of every reader and writer.
+
+use core::fmt;
+use std::path::PathBuf;
+
+use nexus_core::mesh::MeshError;
+
+use crate::Format;
+
+/// Where in a file an error was found.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Location {
+    /// A 1-based line of a text format.
+    Line(usize),
+    /// A 0-based byte offset of a binary format.
+    Byte(usize),
+    /// A glTF object, such as `accessor 3` or `node 7`.
+    Item(String),
+}
+
+impl fmt::Display for Location {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Location::Line(n) => write!(f, "line {n}"),
+            Location::Byte(n) => write!(f, "byte {n}"),
+            Location::Item(s) => f.write_str(s),
+        }
+    }
+}
+
+/// Errors of reading and writing mesh files.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum FormatError {
+    /// The file system refused a read or a write.
+    Io { path: PathBuf, message: String },
+    /// Neither the extension nor the content says which format this is.
+    UnknownFormat { name: String },
+    /// The content breaks the format's grammar.
+    Malformed {
+        format: Format,
+        at: Option<Location>,
+        message: String,
+    },
+    /// The content ends before the data it announces.
+    Truncated {
+        format: Format,
+        at: Option<Location>,
+        message: String,
+    },
+    /// Valid in the format, but not supported here (an extension, a feature, writing).
+    Unsupported { format: Format, what: String },
+    /// More elements than [`crate::MAX_ELEMENTS`].
+    TooLarge {
+        format: Format,
+        what: &'static str,
+        count: u64,
+        limit: u64,
+    },
+    /// Per-vertex normals whose count differs from the vertex count.
+    NormalCount { normals: usize, vertices: usize },
+    /// A normal with a NaN or infinite component.
+    NonFiniteNormal { vertex: usize },
+    /// The decoded mesh fails [`nexus_core::Mesh::validate`].
+    InvalidMesh(MeshError),
+}
+
+impl fmt::Display for FormatError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let prefix = |f: &mut fmt::Formatter<'_>, format: &Format, at: &Option<Location>| {
+            write!(f, "{format}: ")?;
+            match at {
+                Some(at) => write!(f, "{at}: "),
+                None => Ok(()),
+            }
+        };
+        match self {
+            FormatError::Io { path, message } => write!(f, "{}: {message}", path.display()),
+            FormatError::UnknownFormat { name } => write!(
+                f,
+                "{name}: unknown mesh format (expected .ply, .obj, .stl, .gltf or .glb)"
+            ),
+            FormatError::Malformed {
+                format,
+                at,
+                message,
+            } => {
+                prefix(f, format, at)?;
+                f.write_str(message)
+            }
+            FormatError::Truncated {
+                format,
+                at,
+                message,
+            } => {
+                prefix(f, format, at)?;
+                write!(f, "truncated: {message}")
+            }
+            FormatError::Unsupported { format, what } => {
+                write!(f, "{format}: unsupported: {what}")
+            }
+            FormatError::TooLarge {
+                format,
+                what,
+                count,
+                limit,
+            } => write!(f, "{format}: {count} {what} exceed the limit of {limit}"),
+            FormatError::NormalCount { normals, vertices } => {
+                write!(f, "{normals} normals for {vertices} vertices")
+            }
+            FormatError::NonFiniteNormal { vertex } => {
+                write!(
+                    f,
+                    "the normal of vertex {vertex} has a NaN or infinite component"
+                )
+            }
+            FormatError::InvalidMesh(e) => write!(f, "invalid mesh: {e}"),
+        }
+    }
+}
+
+impl core::error::Error for FormatError {
+    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
+        match self {
+            FormatError::InvalidMesh(e) => Some(e),
+            _ => None,
+        }
+    }
+}
+
+impl From<MeshError> for FormatError {
+    fn from(e: MeshError) -> Self {
+        FormatError::InvalidMesh(e)
+    }
+}
+
+/// Shorthand constructors used by the readers.
+impl FormatError {
+    pub(crate) fn malformed(
+        format: Format,
+        at: Option<Location>,
+        message: impl Into<String>,
+    ) -> Self {
+        FormatError::Malformed {
+            format,
+            at,
+            message: message.into(),
+        }
+    }
+
+    pub(crate) fn truncated(
+        format: Format,
+        at: Option<Location>,
+        message: impl Into<String>,
+    ) -> Self {
+        FormatError::Truncated {
+            format,
+            at,
+            message: message.into(),
+        }
+    }
+
+    pub(crate) fn unsupported(format: Format, what: impl Into<String>) -> Self {
+        FormatError::Unsupported {
+            format,
+            what: what.into(),
+        }
+    }
+}

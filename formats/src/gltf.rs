@@ -1,0 +1,898 @@
+//! glTF 2.0 and GLB reader: every mesh instance of the scene, with node
+//! transforms applied.
+//!
+//! Untrusted input: every index into the JSON arrays is checked, every
+//! accessor's last element must lie inside its bufferView and the view inside
+//! its buffer before anything is decoded (so decoded data is bounded by the
+//! input size), the node hierarchy is walked with an explicit stack and each
+//! node may be reached once (cycles and shared children are errors), and the
+//! output is capped at [`crate::MAX_ELEMENTS`] vertices and faces.
+
+use std::borrow::Cow;
+use std::path::Path;
+
+use glam::{DMat3, DMat4, DQuat, DVec3};
+use serde_json::Value;
+
+use crate::{check_count, Format, FormatError, Location, MeshData};
+
+const GLB_MAGIC: &[u8; 4] = b"glTF";
+pub(crate) const CHUNK_JSON: u32 = 0x4E4F_534A;
+pub(crate) const CHUNK_BIN: u32 = 0x004E_4942;
+
+/// Extensions that change the geometry and that this reader cannot decode.
+const UNSUPPORTED_EXTENSIONS: [&str; 4] = [
+    "KHR_draco_mesh_compression",
+    "EXT_meshopt_compression",
+    "KHR_meshopt_compression",
+    "EXT_mesh_gpu_instancing",
+];
+
+const MODE_POINTS: u64 = 0;
+const MODE_TRIANGLES: u64 = 4;
+const MODE_TRIANGLE_STRIP: u64 = 5;
+const MODE_TRIANGLE_FAN: u64 = 6;
+
+pub(crate) fn read(
+    bytes: &[u8],
+    format: Format,
+    dir: Option<&Path>,
+) -> Result<MeshData, FormatError> {
+    let (json, bin) = if bytes.starts_with(GLB_MAGIC) {
+        split_glb(bytes)?
+    } else if format == Format::Glb {
+        return Err(FormatError::malformed(
+            format,
+            Some(Location::Byte(0)),
+            "missing the magic \"glTF\"",
+        ));
+    } else {
+        (bytes, None)
+    };
+    let format = if bin.is_some() || bytes.starts_with(GLB_MAGIC) {
+        Format::Glb
+    } else {
+        Format::Gltf
+    };
+    // Some writers pad the JSON chunk with NULs instead of spaces.
+    let end = json.iter().rposition(|&b| b != 0).map_or(0, |e| e + 1);
+    let json = &json[..end];
+    let json: Value = serde_json::from_slice(json).map_err(|e| {
+        FormatError::malformed(
+            format,
+            Some(Location::Line(e.line())),
+            format!("invalid JSON: {e}"),
+        )
+    })?;
+    let mut doc = Document::new(format, &json, bin, dir)?;
+    doc.read_scene()
+}
+
+/// The JSON and BIN chunks of a GLB container.
+fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), FormatError> {
+    const F: Format = Format::Glb;
+    let word = |o: usize| -> Option<u32> {
+        let b = bytes.get(o..o + 4)?;
+        Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    };
+    let (Some(version), Some(length)) = (word(4), word(8)) else {
+        return Err(FormatError::truncated(
+            F,
+            Some(Location::Byte(bytes.len())),
+            "the 12-byte header is incomplete",
+        ));
+    };
+    if version != 2 {
+        return Err(FormatError::unsupported(
+            F,
+            format!("GLB version {version}"),
+        ));
+    }
+    let length = length as usize;
+    if length > bytes.len() {
+        return Err(FormatError::truncated(
+            F,
+            Some(Location::Byte(8)),
+            format!(
+                "the header announces {length} bytes, the input has {}",
+                bytes.len()
+            ),
+        ));
+    }
+    if length < bytes.len() {
+        return Err(FormatError::malformed(
+            F,
+            Some(Location::Byte(length)),
+            format!(
+                "{} trailing bytes after the announced length",
+                bytes.len() - length
+            ),
+        ));
+    }
+    let mut pos = 12;
+    let mut json = None;
+    let mut bin = None;
+    while pos < length {
+        let (Some(len), Some(kind)) = (word(pos), word(pos + 4)) else {
+            return Err(FormatError::truncated(
+                F,
+                Some(Location::Byte(pos)),
+                "an incomplete chunk header",
+            ));
+        };
+        let start = pos + 8;
+        let Some(data) = start
+            .checked_add(len as usize)
+            .and_then(|end| bytes.get(start..end))
+        else {
+            return Err(FormatError::truncated(
+                F,
+                Some(Location::Byte(pos)),
+                format!("a chunk of {len} bytes runs past the end"),
+            ));
+        };
+        match kind {
+            CHUNK_JSON if json.is_none() && pos == 12 => json = Some(data),
+            CHUNK_BIN if bin.is_none() && json.is_some() => bin = Some(data),
+            CHUNK_JSON | CHUNK_BIN => {
+                return Err(FormatError::malformed(
+                    F,
+                    Some(Location::Byte(pos)),
+                    "a JSON or BIN chunk out of place",
+                ))
+            }
+            _ => {}
+        }
+        pos = start + data.len();
+    }
+    let json = json.ok_or_else(|| {
+        FormatError::malformed(F, Some(Location::Byte(12)), "the first chunk is not JSON")
+    })?;
+    Ok((json, bin))
+}
+
+/// A decoded accessor's layout, checked against its buffer.
+struct Accessor {
+    buffer: usize,
+    view: usize,
+    /// Where the bufferView ends in the buffer.
+    view_end: u64,
+    /// Absolute offset of element 0 in the buffer.
+    start: usize,
+    stride: usize,
+    count: usize,
+    components: usize,
+    component_type: u64,
+    normalized: bool,
+}
+
+struct Document<'a> {
+    f: Format,
+    json: &'a Value,
+    bin: Option<&'a [u8]>,
+    dir: Option<&'a Path>,
+    buffers: Vec<Option<Cow<'a, [u8]>>>,
+    out: MeshData,
+    normals: Vec<[f32; 3]>,
+    all_normals: bool,
+}
+
+/// Adds the object's name to an error location.
+fn item(kind: &str, i: usize) -> Option<Location> {
+    Some(Location::Item(format!("{kind} {i}")))
+}
+
+impl<'a> Document<'a> {
+    fn new(
+        f: Format,
+        json: &'a Value,
+        bin: Option<&'a [u8]>,
+        dir: Option<&'a Path>,
+    ) -> Result<Self, FormatError> {
+        if !json.is_object() {
+            return Err(FormatError::malformed(f, None, "the JSON is not an object"));
+        }
+        let version = json
+            .get("asset")
+            .and_then(|a| a.get("version"))
+            .and_then(Value::as_str);
+        match version {
+            Some(v) if v.starts_with("2.") => {}
+            Some(v) => return Err(FormatError::unsupported(f, format!("glTF version {v}"))),
+            None => return Err(FormatError::malformed(f, None, "missing asset.version")),
+        }
+        for name in strings(json.get("extensionsRequired")) {
+            if UNSUPPORTED_EXTENSIONS.contains(&name) {
+                return Err(FormatError::unsupported(f, name));
+            }
+        }
+        let doc = Document {
+            f,
+            json,
+            bin,
+            dir,
+            buffers: Vec::new(),
+            out: MeshData::default(),
+            normals: Vec::new(),
+            all_normals: true,
+        };
+        let buffers = doc.array("buffers")?.len();
+        Ok(Document {
+            buffers: vec![None; buffers],
+            ..doc
+        })
+    }
+
+    fn malformed(&self, at: Option<Location>, message: impl Into<String>) -> FormatError {
+        FormatError::malformed(self.f, at, message)
+    }
+
+    /// A top-level array (missing is empty).
+    fn array(&self, key: &str) -> Result<&'a [Value], FormatError> {
+        match self.json.get(key) {
+            None => Ok(&[]),
+            Some(Value::Array(a)) => Ok(a),
+            Some(_) => Err(self.malformed(None, format!("{key} is not an array"))),
+        }
+    }
+
+    /// Element `i` of the top-level array `key` (`kind` names it in errors).
+    fn object(&self, key: &str, kind: &str, i: usize) -> Result<&'a Value, FormatError> {
+        let list = self.array(key)?;
+        list.get(i).filter(|v| v.is_object()).ok_or_else(|| {
+            self.malformed(
+                item(kind, i),
+                format!("does not exist ({} {key})", list.len()),
+            )
+        })
+    }
+
+    /// An optional non-negative integer property.
+    fn uint(
+        &self,
+        v: &Value,
+        key: &str,
+        at: impl Fn() -> Option<Location>,
+    ) -> Result<Option<u64>, FormatError> {
+        match v.get(key) {
+            None => Ok(None),
+            Some(x) => x.as_u64().map(Some).ok_or_else(|| {
+                self.malformed(at(), format!("{key} is not a non-negative integer"))
+            }),
+        }
+    }
+
+    fn index(
+        &self,
+        v: &Value,
+        key: &str,
+        at: impl Fn() -> Option<Location>,
+    ) -> Result<Option<usize>, FormatError> {
+        Ok(self
+            .uint(v, key, at)?
+            .map(|i| usize::try_from(i).unwrap_or(usize::MAX)))
+    }
+
+    /// `count` numbers of the property `key`, or `None` when absent.
+    fn numbers(
+        &self,
+        v: &Value,
+        key: &str,
+        count: usize,
+        at: &Option<Location>,
+    ) -> Result<Option<Vec<f64>>, FormatError> {
+        let Some(x) = v.get(key) else { return Ok(None) };
+        let values: Option<Vec<f64>> = x
+            .as_array()
+            .filter(|a| a.len() == count)
+            .and_then(|a| a.iter().map(Value::as_f64).collect());
+        values.map(Some).ok_or_else(|| {
+            self.malformed(
+                at.clone(),
+                format!("{key} is not an array of {count} numbers"),
+            )
+        })
+    }
+
+    fn read_scene(&mut self) -> Result<MeshData, FormatError> {
+        let nodes = self.array("nodes")?;
+        let scenes = self.array("scenes")?;
+        let roots: Vec<usize> = if !scenes.is_empty() {
+            let s = self.index(self.json, "scene", || None)?.unwrap_or(0);
+            let scene = self.object("scenes", "scene", s)?;
+            self.index_list(scene, "nodes", item("scene", s))?
+        } else if !nodes.is_empty() {
+            let mut child = vec![false; nodes.len()];
+            for (i, node) in nodes.iter().enumerate() {
+                for c in self.index_list(node, "children", item("node", i))? {
+                    if let Some(slot) = child.get_mut(c) {
+                        *slot = true;
+                    }
+                }
+            }
+            (0..nodes.len()).filter(|&i| !child[i]).collect()
+        } else {
+            for m in 0..self.array("meshes")?.len() {
+                self.read_mesh(m, DMat4::IDENTITY)?;
+            }
+            return self.finish();
+        };
+        let mut visited = vec![false; nodes.len()];
+        let mut stack: Vec<(usize, DMat4)> = roots
+            .into_iter()
+            .rev()
+            .map(|r| (r, DMat4::IDENTITY))
+            .collect();
+        while let Some((n, parent)) = stack.pop() {
+            let node = self.object("nodes", "node", n)?;
+            if core::mem::replace(&mut visited[n], true) {
+                return Err(self.malformed(
+                    item("node", n),
+                    "is reached twice (a cycle, or more than one parent)",
+                ));
+            }
+            if let Some(ext) = node.get("extensions").and_then(Value::as_object) {
+                if let Some(name) = UNSUPPORTED_EXTENSIONS
+                    .iter()
+                    .find(|e| ext.contains_key(**e))
+                {
+                    return Err(FormatError::unsupported(self.f, *name));
+                }
+            }
+            let world = parent * self.local_matrix(node, n)?;
+            if let Some(m) = self.index(node, "mesh", || item("node", n))? {
+                self.read_mesh(m, world)?;
+            }
+            for c in self
+                .index_list(node, "children", item("node", n))?
+                .into_iter()
+                .rev()
+            {
+                stack.push((c, world));
+            }
+        }
+        self.finish()
+    }
+
+    fn finish(&mut self) -> Result<MeshData, FormatError> {
+        let mut out = core::mem::take(&mut self.out);
+        if self.all_normals && !out.positions.is_empty() {
+            out.normals = Some(core::mem::take(&mut self.normals));
+        }
+        Ok(out)
+    }
+
+    fn index_list(
+        &self,
+        v: &Value,
+        key: &str,
+        at: Option<Location>,
+    ) -> Result<Vec<usize>, FormatError> {
+        let Some(x) = v.get(key) else {
+            return Ok(Vec::new());
+        };
+        x.as_array()
+            .and_then(|a| {
+                a.iter()
+                    .map(|i| i.as_u64().and_then(|i| usize::try_from(i).ok()))
+                    .collect()
+            })
+            .ok_or_else(|| self.malformed(at, format!("{key} is not an array of indices")))
+    }
+
+    fn local_matrix(&self, node: &Value, n: usize) -> Result<DMat4, FormatError> {
+        let at = item("node", n);
+        if let Some(m) = self.numbers(node, "matrix", 16, &at)? {
+            return Ok(DMat4::from_cols_slice(&m));
+        }
+        let t = self
+            .numbers(node, "translation", 3, &at)?
+            .map_or(DVec3::ZERO, |v| DVec3::from_slice(&v));
+        let s = self
+            .numbers(node, "scale", 3, &at)?
+            .map_or(DVec3::ONE, |v| DVec3::from_slice(&v));
+        let r = match self.numbers(node, "rotation", 4, &at)? {
+            Some(q) => {
+                let q = DQuat::from_xyzw(q[0], q[1], q[2], q[3]);
+                let len = q.length();
+                if len > 0.0 && len.is_finite() {
+                    q / len
+                } else {
+                    return Err(self.malformed(at, "rotation is not a unit quaternion"));
+                }
+            }
+            None => DQuat::IDENTITY,
+        };
+        Ok(DMat4::from_scale_rotation_translation(s, r, t))
+    }
+
+    fn read_mesh(&mut self, m: usize, world: DMat4) -> Result<(), FormatError> {
+        let mesh = self.object("meshes", "mesh", m)?;
+        let primitives = match mesh.get("primitives") {
+            Some(Value::Array(p)) => p,
+            _ => return Err(self.malformed(item("mesh", m), "has no primitives array")),
+        };
+        for (p, prim) in primitives.iter().enumerate() {
+            self.read_primitive(prim, m, p, world)?;
+        }
+        Ok(())
+    }
+
+    fn read_primitive(
+        &mut self,
+        prim: &Value,
+        m: usize,
+        p: usize,
+        world: DMat4,
+    ) -> Result<(), FormatError> {
+        let at = || Some(Location::Item(format!("mesh {m} primitive {p}")));
+        if let Some(ext) = prim.get("extensions").and_then(Value::as_object) {
+            if let Some(name) = UNSUPPORTED_EXTENSIONS
+                .iter()
+                .find(|e| ext.contains_key(**e))
+            {
+                return Err(FormatError::unsupported(self.f, *name));
+            }
+        }
+        let mode = self.uint(prim, "mode", at)?.unwrap_or(MODE_TRIANGLES);
+        if !matches!(
+            mode,
+            MODE_POINTS | MODE_TRIANGLES | MODE_TRIANGLE_STRIP | MODE_TRIANGLE_FAN
+        ) {
+            if mode <= 3 {
+                return Ok(()); // LINES, LINE_LOOP, LINE_STRIP
+            }
+            return Err(self.malformed(at(), format!("unknown mode {mode}")));
+        }
+        let attributes = prim.get("attributes").filter(|a| a.is_object());
+        let Some(attributes) = attributes else {
+            return Err(self.malformed(at(), "has no attributes object"));
+        };
+        let Some(pos) = self.index(attributes, "POSITION", at)? else {
+            return Ok(()); // The spec says to skip primitives without positions.
+        };
+        let positions = self.read_vec3(pos)?;
+        let normals = match self.index(attributes, "NORMAL", at)? {
+            Some(n) => {
+                let normals = self.read_vec3(n)?;
+                if normals.len() != positions.len() {
+                    return Err(self.malformed(
+                        at(),
+                        format!(
+                            "{} normals for {} positions",
+                            normals.len(),
+                            positions.len()
+                        ),
+                    ));
+                }
+                Some(normals)
+            }
+            None => None,
+        };
+        let indices = match self.index(prim, "indices", at)? {
+            Some(i) => {
+                let indices = self.read_indices(i)?;
+                if let Some(bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
+                    return Err(self.malformed(
+                        at(),
+                        format!(
+                            "index {bad} is out of range for {} vertices",
+                            positions.len()
+                        ),
+                    ));
+                }
+                Some(indices)
+            }
+            None => None,
+        };
+        let base = self.out.positions.len();
+        // Points with indices keep only the indexed vertices.
+        let (positions, normals, corners) = match (mode, indices) {
+            (MODE_POINTS, Some(idx)) => (
+                idx.iter().map(|&i| positions[i as usize]).collect(),
+                normals.map(|n| idx.iter().map(|&i| n[i as usize]).collect()),
+                Vec::new(),
+            ),
+            (MODE_POINTS, None) => (positions, normals, Vec::new()),
+            (_, Some(idx)) => (positions, normals, idx),
+            (_, None) => {
+                let n = positions.len() as u32;
+                (positions, normals, (0..n).collect())
+            }
+        };
+        check_count(self.f, "vertices", (base + positions.len()) as u64)?;
+        let faces = triangulate(mode, &corners).map_err(|e| self.malformed(at(), e))?;
+        check_count(
+            self.f,
+            "triangles",
+            (self.out.faces.len() + faces.len()) as u64,
+        )?;
+        let identity = world == DMat4::IDENTITY;
+        self.out.positions.extend(positions.iter().map(|&q| {
+            if identity {
+                q
+            } else {
+                world
+                    .transform_point3(DVec3::from(q.map(f64::from)))
+                    .as_vec3()
+                    .to_array()
+            }
+        }));
+        match normals {
+            Some(normals) if self.all_normals => {
+                let cof = cofactor(DMat3::from_mat4(world));
+                self.normals.extend(normals.iter().map(|&n| {
+                    if identity {
+                        n
+                    } else {
+                        let t = cof * DVec3::from(n.map(f64::from));
+                        let len = t.length();
+                        let t = if len > 0.0 && len.is_finite() {
+                            t / len
+                        } else {
+                            t
+                        };
+                        t.as_vec3().to_array()
+                    }
+                }));
+            }
+            Some(_) => {}
+            None => {
+                self.all_normals = false;
+                self.normals = Vec::new();
+            }
+        }
+        // `base + i` fits u32: the vertex count is capped far below u32::MAX.
+        self.out
+            .faces
+            .extend(faces.into_iter().map(|f| f.map(|i| (base as u32) + i)));
+        Ok(())
+    }
+
+    fn accessor(&self, i: usize) -> Result<Accessor, FormatError> {
+        let a = self.object("accessors", "accessor", i)?;
+        let at = || item("accessor", i);
+        if a.get("sparse").is_some() {
+            return Err(FormatError::unsupported(
+                self.f,
+                format!("sparse accessors (accessor {i})"),
+            ));
+        }
+        let Some(view_index) = self.index(a, "bufferView", at)? else {
+            return Err(FormatError::unsupported(
+                self.f,
+                format!("accessors without a bufferView (accessor {i})"),
+            ));
+        };
+        let component_type = self
+            .uint(a, "componentType", at)?
+            .ok_or_else(|| self.malformed(at(), "no componentType"))?;
+        let size = component_size(component_type).ok_or_else(|| {
+            self.malformed(at(), format!("unknown componentType {component_type}"))
+        })?;
+        let components = match a.get("type").and_then(Value::as_str) {
+            Some("SCALAR") => 1,
+            Some("VEC2") => 2,
+            Some("VEC3") => 3,
+            Some("VEC4") => 4,
+            Some("MAT2") => 4,
+            Some("MAT3") => 9,
+            Some("MAT4") => 16,
+            _ => return Err(self.malformed(at(), "missing or unknown type")),
+        };
+        let count = self
+            .uint(a, "count", at)?
+            .ok_or_else(|| self.malformed(at(), "no count"))?;
+        let count = check_count(self.f, "accessor elements", count)?;
+        let offset = self.uint(a, "byteOffset", at)?.unwrap_or(0);
+        let normalized = a
+            .get("normalized")
+            .and_then(Value::as_bool)
+            .unwrap_or(false);
+
+        let view = self.object("bufferViews", "bufferView", view_index)?;
+        let vat = || item("bufferView", view_index);
+        if let Some(ext) = view.get("extensions").and_then(Value::as_object) {
+            if let Some(name) = UNSUPPORTED_EXTENSIONS
+                .iter()
+                .find(|e| ext.contains_key(**e))
+            {
+                return Err(FormatError::unsupported(self.f, *name));
+            }
+        }
+        let buffer = self
+            .index(view, "buffer", vat)?
+            .ok_or_else(|| self.malformed(vat(), "no buffer"))?;
+        let view_offset = self.uint(view, "byteOffset", vat)?.unwrap_or(0);
+        let view_length = self
+            .uint(view, "byteLength", vat)?
+            .ok_or_else(|| self.malformed(vat(), "no byteLength"))?;
+        let element = (components * size) as u64;
+        let stride = self.uint(view, "byteStride", vat)?.unwrap_or(element);
+        if stride < element {
+            return Err(self.malformed(
+                vat(),
+                format!("byteStride {stride} is less than the element size {element}"),
+            ));
+        }
+        // The last element must end inside the view.
+        let end = match count {
+            0 => Some(offset),
+            n => stride
+                .checked_mul(n as u64 - 1)
+                .and_then(|x| x.checked_add(offset))
+                .and_then(|x| x.checked_add(element)),
+        };
+        if end.is_none_or(|e| e > view_length) {
+            return Err(FormatError::truncated(
+                self.f,
+                at(),
+                format!("{count} elements of stride {stride} from offset {offset} overrun bufferView {view_index} ({view_length} bytes)"),
+            ));
+        }
+        let (Some(start), Some(stride)) = (
+            view_offset
+                .checked_add(offset)
+                .and_then(|s| usize::try_from(s).ok()),
+            usize::try_from(stride).ok(),
+        ) else {
+            return Err(self.malformed(at(), "offsets out of range"));
+        };
+        let view_end = view_offset
+            .checked_add(view_length)
+            .ok_or_else(|| self.malformed(vat(), "byteOffset + byteLength overflows"))?;
+        Ok(Accessor {
+            buffer,
+            view: view_index,
+            view_end,
+            start,
+            stride,
+            count,
+            components,
+            component_type,
+            normalized,
+        })
+    }
+
+    /// The bytes of accessor `i` (from element 0 to the end of the last) and its layout.
+    fn accessor_bytes(&mut self, i: usize) -> Result<(Accessor, &[u8]), FormatError> {
+        let acc = self.accessor(i)?;
+        let f = self.f;
+        let data = self.buffer(acc.buffer)?;
+        if acc.view_end > data.len() as u64 {
+            return Err(FormatError::truncated(
+                f,
+                item("bufferView", acc.view),
+                format!(
+                    "ends at byte {}, but buffer {} has {} bytes",
+                    acc.view_end,
+                    acc.buffer,
+                    data.len()
+                ),
+            ));
+        }
+        Ok((acc, data))
+    }
+
+    fn read_vec3(&mut self, i: usize) -> Result<Vec<[f32; 3]>, FormatError> {
+        let (acc, data) = self.accessor_bytes(i)?;
+        if acc.components != 3 {
+            return Err(FormatError::malformed(
+                self.f,
+                item("accessor", i),
+                "expected type VEC3",
+            ));
+        }
+        let size = component_size(acc.component_type).unwrap_or(4);
+        Ok((0..acc.count)
+            .map(|e| {
+                let base = acc.start + e * acc.stride;
+                core::array::from_fn(|c| {
+                    let b = &data[base + c * size..base + (c + 1) * size];
+                    component(b, acc.component_type, acc.normalized) as f32
+                })
+            })
+            .collect())
+    }
+
+    fn read_indices(&mut self, i: usize) -> Result<Vec<u32>, FormatError> {
+        let (acc, data) = self.accessor_bytes(i)?;
+        if acc.components != 1 || !matches!(acc.component_type, 5121 | 5123 | 5125) {
+            return Err(FormatError::malformed(
+                self.f,
+                item("accessor", i),
+                "indices must be SCALAR of unsigned byte, short or int",
+            ));
+        }
+        let size = component_size(acc.component_type).unwrap_or(4);
+        Ok((0..acc.count)
+            .map(|e| {
+                let base = acc.start + e * acc.stride;
+                component(&data[base..base + size], acc.component_type, false) as u32
+            })
+            .collect())
+    }
+
+    /// Buffer `i`, loaded on first use.
+    fn buffer(&mut self, i: usize) -> Result<&[u8], FormatError> {
+        if self.buffers.get(i).is_none() {
+            return Err(self.malformed(item("buffer", i), "does not exist"));
+        }
+        if self.buffers[i].is_none() {
+            let data = self.load_buffer(i)?;
+            self.buffers[i] = Some(data);
+        }
+        Ok(self.buffers[i].as_deref().unwrap_or(&[]))
+    }
+
+    fn load_buffer(&self, i: usize) -> Result<Cow<'a, [u8]>, FormatError> {
+        let buffer = self.object("buffers", "buffer", i)?;
+        let Some(uri) = buffer.get("uri") else {
+            return match (i, self.bin) {
+                (0, Some(bin)) => Ok(Cow::Borrowed(bin)),
+                _ => Err(self.malformed(
+                    item("buffer", i),
+                    "has no uri and there is no GLB BIN chunk for it",
+                )),
+            };
+        };
+        let uri = uri
+            .as_str()
+            .ok_or_else(|| self.malformed(item("buffer", i), "uri is not a string"))?;
+        if let Some(rest) = uri.strip_prefix("data:") {
+            let Some((_, payload)) = rest.split_once(";base64,") else {
+                return Err(FormatError::unsupported(
+                    self.f,
+                    format!("data URIs that are not base64 (buffer {i})"),
+                ));
+            };
+            return decode_base64(payload).map(Cow::Owned).ok_or_else(|| {
+                self.malformed(item("buffer", i), "invalid base64 in the data URI")
+            });
+        }
+        let Some(dir) = self.dir else {
+            return Err(FormatError::unsupported(
+                self.f,
+                format!("external buffer URI {uri:?} when reading from bytes (read the file from its path, or embed the buffer)"),
+            ));
+        };
+        if uri.split('/').next().is_some_and(|s| s.contains(':')) || uri.starts_with('/') {
+            return Err(FormatError::unsupported(
+                self.f,
+                format!("buffer URI {uri:?} (only relative paths and data: URIs)"),
+            ));
+        }
+        let path = dir.join(percent_decode(uri));
+        std::fs::read(&path)
+            .map(Cow::Owned)
+            .map_err(|e| FormatError::Io {
+                path,
+                message: e.to_string(),
+            })
+    }
+}
+
+/// The faces of a primitive; strips and fans drop triangles with a repeated index.
+fn triangulate(mode: u64, c: &[u32]) -> Result<Vec<[u32; 3]>, String> {
+    let n = c.len();
+    Ok(match mode {
+        MODE_TRIANGLES => {
+            if n % 3 != 0 {
+                return Err(format!("{n} triangle indices are not a multiple of 3"));
+            }
+            c.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect()
+        }
+        MODE_TRIANGLE_STRIP => (0..n.saturating_sub(2))
+            .map(|i| {
+                if i % 2 == 0 {
+                    [c[i], c[i + 1], c[i + 2]]
+                } else {
+                    [c[i], c[i + 2], c[i + 1]]
+                }
+            })
+            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            .collect(),
+        MODE_TRIANGLE_FAN => (0..n.saturating_sub(2))
+            .map(|i| [c[i + 1], c[i + 2], c[0]])
+            .filter(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+            .collect(),
+        _ => Vec::new(),
+    })
+}
+
+/// The inverse transpose of `m` up to a positive factor: `det * m^-T` with
+/// the sign of `det` divided out, so normals keep their side even for
+/// mirroring or singular matrices.
+fn cofactor(m: DMat3) -> DMat3 {
+    let (a, b, c) = (m.x_axis, m.y_axis, m.z_axis);
+    let cof = DMat3::from_cols(b.cross(c), c.cross(a), a.cross(b));
+    if m.determinant() < 0.0 {
+        -cof
+    } else {
+        cof
+    }
+}
+
+fn component_size(component_type: u64) -> Option<usize> {
+    match component_type {
+        5120 | 5121 => Some(1),
+        5122 | 5123 => Some(2),
+        5125 | 5126 => Some(4),
+        _ => None,
+    }
+}
+
+/// One component, dequantized per the glTF spec when `normalized`.
+fn component(b: &[u8], component_type: u64, normalized: bool) -> f64 {
+    let word = |n: usize| -> [u8; 4] {
+        let mut a = [0u8; 4];
+        a[..n].copy_from_slice(&b[..n]);
+        a
+    };
+    match (component_type, normalized) {
+        (5120, false) => f64::from(b[0] as i8),
+        (5120, true) => (f64::from(b[0] as i8) / 127.0).max(-1.0),
+        (5121, false) => f64::from(b[0]),
+        (5121, true) => f64::from(b[0]) / 255.0,
+        (5122, false) => f64::from(i16::from_le_bytes([b[0], b[1]])),
+        (5122, true) => (f64::from(i16::from_le_bytes([b[0], b[1]])) / 32767.0).max(-1.0),
+        (5123, false) => f64::from(u16::from_le_bytes([b[0], b[1]])),
+        (5123, true) => f64::from(u16::from_le_bytes([b[0], b[1]])) / 65535.0,
+        (5125, false) => f64::from(u32::from_le_bytes(word(4))),
+        (5125, true) => f64::from(u32::from_le_bytes(word(4))) / f64::from(u32::MAX),
+        _ => f64::from(f32::from_le_bytes(word(4))),
+    }
+}
+
+fn strings(v: Option<&Value>) -> impl Iterator<Item = &str> {
+    v.and_then(Value::as_array)
+        .into_iter()
+        .flatten()
+        .filter_map(Value::as_str)
+}
+
+/// Standard base64 with optional `=` padding; `None` on any other byte.
+fn decode_base64(text: &str) -> Option<Vec<u8>> {
+    let text = text.trim_end_matches('=').as_bytes();
+    let mut out = Vec::with_capacity(text.len() / 4 * 3 + 3);
+    let mut acc = 0u32;
+    let mut bits = 0;
+    for &c in text {
+        let v = match c {
+            b'A'..=b'Z' => c - b'A',
+            b'a'..=b'z' => c - b'a' + 26,
+            b'0'..=b'9' => c - b'0' + 52,
+            b'+' => 62,
+            b'/' => 63,
+            _ => return None,
+        };
+        acc = (acc << 6) | u32::from(v);
+        bits += 6;
+        if bits >= 8 {
+            bits -= 8;
+            out.push((acc >> bits) as u8);
+            acc &= (1 << bits) - 1;
+        }
+    }
+    Some(out)
+}
+
+/// Decodes `%XX` escapes in a relative URI (invalid escapes are kept as they are).
+fn percent_decode(uri: &str) -> String {
+    let b = uri.as_bytes();
+    let mut out = Vec::with_capacity(b.len());
+    let mut i = 0;
+    while i < b.len() {
+        let hex = |c: u8| (c as char).to_digit(16);
+        if b[i] == b'%' && i + 2 < b.len() {
+            if let (Some(h), Some(l)) = (hex(b[i + 1]), hex(b[i + 2])) {
+                out.push((h * 16 + l) as u8);
+                i += 3;
+                continue;
+            }
+        }
+        out.push(b[i]);
+        i += 1;
+    }
+    String::from_utf8_lossy(&out).into_owned()
+}

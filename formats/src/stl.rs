@@ -1,0 +1,204 @@
+//! STL, ascii and binary, welded into an indexed mesh.
+//!
+//! A file is read as ascii when it starts with `solid` and is all text
+//! (printable ASCII, tabs, CR and LF); otherwise as binary, whose length must
+//! be exactly `84 + 50 * count`. Binary files whose 80-byte header starts
+//! with `solid` are therefore read correctly.
+//!
+//! Untrusted input: the binary triangle count is checked against the length
+//! before anything is allocated; ascii triangles come from their own words.
+
+use nexus_core::mesh::weld_by_position;
+use nexus_core::Mesh;
+
+use crate::{check_count, Format, FormatError, Location, MeshData};
+
+const F: Format = Format::Stl;
+const HEADER: usize = 80;
+const TRIANGLE: usize = 50;
+
+/// `true` when the length is exactly what the binary header's count implies.
+pub(crate) fn binary_size_matches(bytes: &[u8]) -> bool {
+    binary_count(bytes).is_some_and(|n| bytes.len() as u64 == 84 + TRIANGLE as u64 * u64::from(n))
+}
+
+fn binary_count(bytes: &[u8]) -> Option<u32> {
+    let b = bytes.get(HEADER..HEADER + 4)?;
+    Some(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
+fn is_text(bytes: &[u8]) -> bool {
+    bytes
+        .iter()
+        .all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (0x20..0x7f).contains(&b))
+}
+
+pub(crate) fn read(bytes: &[u8]) -> Result<MeshData, FormatError> {
+    let soup = if bytes.trim_ascii_start().starts_with(b"solid") && is_text(bytes) {
+        read_ascii(bytes)?
+    } else {
+        read_binary(bytes)?
+    };
+    Ok(weld_by_position(&soup).into())
+}
+
+/// An unwelded triangle soup: 3 vertices per face.
+fn soup(triangles: Vec<[[f32; 3]; 3]>) -> Mesh {
+    let faces = (0..triangles.len() as u32)
+        .map(|t| [3 * t, 3 * t + 1, 3 * t + 2])
+        .collect();
+    Mesh {
+        positions: triangles.into_iter().flatten().collect(),
+        faces,
+    }
+}
+
+fn read_binary(bytes: &[u8]) -> Result<Mesh, FormatError> {
+    let Some(count) = binary_count(bytes) else {
+        return Err(FormatError::truncated(
+            F,
+            Some(Location::Byte(bytes.len())),
+            format!(
+                "a binary STL needs at least 84 bytes, the input has {}",
+                bytes.len()
+            ),
+        ));
+    };
+    let expected = 84 + TRIANGLE as u64 * u64::from(count);
+    if bytes.len() as u64 != expected {
+        let message = format!(
+            "the header announces {count} triangles ({expected} bytes), but the input has {} bytes",
+            bytes.len()
+        );
+        return Err(if (bytes.len() as u64) < expected {
+            FormatError::truncated(F, Some(Location::Byte(HEADER)), message)
+        } else {
+            FormatError::malformed(F, Some(Location::Byte(HEADER)), message)
+        });
+    }
+    check_count(F, "triangles", u64::from(count))?;
+    let triangles = bytes[84..]
+        .chunks_exact(TRIANGLE)
+        .map(|t| {
+            // Skip the 12-byte facet normal; 2 attribute bytes follow the corners.
+            let f = |o: usize| f32::from_le_bytes([t[o], t[o + 1], t[o + 2], t[o + 3]]);
+            core::array::from_fn(|c| core::array::from_fn(|a| f(12 + 12 * c + 4 * a)))
+        })
+        .collect();
+    Ok(soup(triangles))
+}
+
+/// Words of the text with their line numbers.
+struct Words<'a> {
+    words: Vec<(usize, &'a str)>,
+    next: usize,
+}
+
+impl<'a> Words<'a> {
+    fn new(text: &'a str) -> Self {
+        let words = text
+            .lines()
+            .enumerate()
+            .flat_map(|(i, line)| line.split_ascii_whitespace().map(move |w| (i + 1, w)))
+            .collect();
+        Words { words, next: 0 }
+    }
+
+    fn line(&self) -> Option<Location> {
+        self.words
+            .get(self.next.min(self.words.len().saturating_sub(1)))
+            .map(|w| Location::Line(w.0))
+    }
+
+    fn take(&mut self) -> Option<&'a str> {
+        let w = self.words.get(self.next)?.1;
+        self.next += 1;
+        Some(w)
+    }
+
+    fn expect(&mut self, keyword: &str) -> Result<(), FormatError> {
+        let at = self.line();
+        match self.take() {
+            Some(w) if w == keyword => Ok(()),
+            Some(w) => Err(FormatError::malformed(
+                F,
+                at,
+                format!("expected {keyword:?}, found {w:?}"),
+            )),
+            None => Err(FormatError::truncated(
+                F,
+                at,
+                format!("expected {keyword:?}, found the end"),
+            )),
+        }
+    }
+
+    fn number(&mut self) -> Result<f32, FormatError> {
+        let at = self.line();
+        let w = self.take().ok_or_else(|| {
+            FormatError::truncated(F, at.clone(), "expected a number, found the end")
+        })?;
+        w.parse::<f32>()
+            .map_err(|_| FormatError::malformed(F, at, format!("{w:?} is not a number")))
+    }
+
+    /// Skips the rest of the current word's line (a solid name).
+    fn skip_line(&mut self, line: usize) {
+        while self.words.get(self.next).is_some_and(|w| w.0 == line) {
+            self.next += 1;
+        }
+    }
+}
+
+fn read_ascii(bytes: &[u8]) -> Result<Mesh, FormatError> {
+    // `is_text` held, so this cannot fail; map the error anyway rather than unwrap.
+    let text =
+        core::str::from_utf8(bytes).map_err(|_| FormatError::malformed(F, None, "not text"))?;
+    let mut words = Words::new(text);
+    let mut triangles = Vec::new();
+    while let Some(Location::Line(line)) = words.line() {
+        if words.next >= words.words.len() {
+            break;
+        }
+        words.expect("solid")?;
+        words.skip_line(line);
+        loop {
+            let at = words.line();
+            match words.take() {
+                Some("facet") => {}
+                Some("endsolid") => {
+                    if let Some(Location::Line(end)) = at {
+                        words.skip_line(end);
+                    }
+                    break;
+                }
+                Some(w) => {
+                    return Err(FormatError::malformed(
+                        F,
+                        at,
+                        format!("expected \"facet\" or \"endsolid\", found {w:?}"),
+                    ))
+                }
+                None => return Err(FormatError::truncated(F, at, "no endsolid")),
+            }
+            words.expect("normal")?;
+            for _ in 0..3 {
+                words.number()?;
+            }
+            words.expect("outer")?;
+            words.expect("loop")?;
+            let mut t = [[0f32; 3]; 3];
+            for corner in &mut t {
+                words.expect("vertex")?;
+                for c in corner.iter_mut() {
+                    *c = words.number()?;
+                }
+            }
+            words.expect("endloop")?;
+            words.expect("endfacet")?;
+            check_count(F, "triangles", triangles.len() as u64 + 1)?;
+            triangles.push(t);
+        }
+    }
+    Ok(soup(triangles))
+}
