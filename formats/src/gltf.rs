@@ -896,3 +896,69 @@ fn percent_decode(uri: &str) -> String {
     }
     String::from_utf8_lossy(&out).into_owned()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn base64_decodes_with_and_without_padding() {
+        assert_eq!(decode_base64("TWFu").as_deref(), Some(&b"Man"[..]));
+        assert_eq!(decode_base64("TWE=").as_deref(), Some(&b"Ma"[..]));
+        assert_eq!(decode_base64("TQ==").as_deref(), Some(&b"M"[..]));
+        assert_eq!(decode_base64("TQ").as_deref(), Some(&b"M"[..]));
+        assert_eq!(
+            decode_base64("+/+/").as_deref(),
+            Some(&[0xfb, 0xff, 0xbf][..])
+        );
+        assert_eq!(decode_base64("TW-u"), None);
+    }
+
+    #[test]
+    fn percent_decoding_keeps_invalid_escapes() {
+        assert_eq!(percent_decode("a%20b.bin"), "a b.bin");
+        assert_eq!(percent_decode("100%"), "100%");
+        assert_eq!(percent_decode("%zz%4"), "%zz%4");
+    }
+
+    #[test]
+    fn strips_alternate_winding_and_fans_share_the_first_vertex() {
+        // Spec: strip p_i = (v_i, v_{i+1+i%2}, v_{i+2-i%2}); fan p_i = (v_{i+1}, v_{i+2}, v_0).
+        let c = [10, 11, 12, 13, 14];
+        assert_eq!(
+            triangulate(MODE_TRIANGLE_STRIP, &c),
+            Ok(vec![[10, 11, 12], [11, 13, 12], [12, 13, 14]])
+        );
+        assert_eq!(
+            triangulate(MODE_TRIANGLE_FAN, &c),
+            Ok(vec![[11, 12, 10], [12, 13, 10], [13, 14, 10]])
+        );
+        // A repeated index (a strip restart) gives no face.
+        assert_eq!(triangulate(MODE_TRIANGLE_STRIP, &[1, 2, 2, 3]), Ok(vec![]));
+        assert!(triangulate(MODE_TRIANGLES, &[1, 2]).is_err());
+    }
+
+    #[test]
+    fn cofactor_is_a_positive_multiple_of_the_inverse_transpose() {
+        let m = DMat3::from_cols_array(&[2.0, 0.5, 0.0, -1.0, 3.0, 0.0, 0.25, 0.0, -4.0]);
+        let expected = m.inverse().transpose();
+        let c = cofactor(m);
+        let ratio = c.x_axis.x / expected.x_axis.x;
+        assert!(ratio > 0.0);
+        for (a, b) in c.to_cols_array().iter().zip(expected.to_cols_array()) {
+            assert!((a - ratio * b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn normalized_components_follow_the_spec() {
+        assert_eq!(component(&[127], 5120, true), 1.0);
+        assert_eq!(component(&[0x80], 5120, true), -1.0);
+        assert_eq!(component(&[0x81], 5120, true), -1.0);
+        assert_eq!(component(&[255], 5121, true), 1.0);
+        assert_eq!(component(&[0xff, 0x7f], 5122, true), 1.0);
+        assert_eq!(component(&[0xff, 0xff], 5123, true), 1.0);
+        assert_eq!(component(&[0xff, 0xff], 5123, false), 65535.0);
+        assert_eq!(component(&1.5f32.to_le_bytes(), 5126, false), 1.5);
+    }
+}

@@ -258,3 +258,27 @@ pub(crate) fn write(mesh: &MeshData) -> Vec<u8> {
     }
     s.into_bytes()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn indices_resolve_absolute_and_relative() {
+        assert_eq!(resolve(b"1", 3, None, "vertex"), Ok(0));
+        assert_eq!(resolve(b"-1", 3, None, "vertex"), Ok(2));
+        assert_eq!(resolve(b"-3", 3, None, "vertex"), Ok(0));
+        assert!(resolve(b"-4", 3, None, "vertex").is_err());
+        assert!(resolve(b"0", 3, None, "vertex").is_err());
+        // Forward references are left to validation.
+        assert_eq!(resolve(b"9", 3, None, "vertex"), Ok(8));
+        assert!(resolve(b"4294967297", 3, None, "vertex").is_err());
+    }
+
+    #[test]
+    fn sniffing_needs_a_vertex_line() {
+        assert!(looks_like_obj(b"# x\n  v 1 2 3\n"));
+        assert!(looks_like_obj(b"v\t1 2 3"));
+        assert!(!looks_like_obj(b"vn 1 2 3\nvt 0 0\n"));
+    }
+}

@@ -698,3 +698,53 @@ pub(crate) fn write(mesh: &MeshData) -> Vec<u8> {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scalar_names_and_sizes() {
+        let sizes: Vec<usize> = [
+            "char", "uchar", "short", "ushort", "int", "uint", "float", "double",
+        ]
+        .iter()
+        .map(|n| Scalar::parse(n).map_or(0, Scalar::size))
+        .collect();
+        assert_eq!(sizes, [1, 1, 2, 2, 4, 4, 4, 8]);
+        assert_eq!(Scalar::parse("int8"), Some(Scalar::I8));
+        assert_eq!(Scalar::parse("float64"), Some(Scalar::F64));
+        assert_eq!(Scalar::parse("long"), None);
+    }
+
+    #[test]
+    fn ascii_floats_are_read_at_their_declared_precision() {
+        // A `float` property is parsed as f32 itself, with no f64 double rounding.
+        assert_eq!(parse_number(b"0.1", Scalar::F32), Some(f64::from(0.1f32)));
+        assert_eq!(parse_number(b"0.1", Scalar::F64), Some(0.1));
+        assert_eq!(parse_number(b"-7", Scalar::I16), Some(-7.0));
+        assert_eq!(parse_number(b"1.5", Scalar::I32), None);
+    }
+
+    #[test]
+    fn min_row_size_counts_list_lengths_only() {
+        let e = Element {
+            name: "face".into(),
+            count: 1,
+            properties: vec![
+                Property {
+                    name: "a".into(),
+                    kind: Kind::Scalar(Scalar::F64),
+                },
+                Property {
+                    name: "b".into(),
+                    kind: Kind::List {
+                        count: Scalar::U16,
+                        item: Scalar::F64,
+                    },
+                },
+            ],
+        };
+        assert_eq!(e.min_row_size(), 10);
+    }
+}

@@ -202,3 +202,26 @@ fn read_ascii(bytes: &[u8]) -> Result<Mesh, FormatError> {
     }
     Ok(soup(triangles))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn binary_size_check_uses_the_header_count() {
+        let mut b = vec![0u8; 84];
+        assert!(binary_size_matches(&b));
+        b[80] = 2;
+        assert!(!binary_size_matches(&b));
+        b.resize(84 + 100, 0);
+        assert!(binary_size_matches(&b));
+        assert!(!binary_size_matches(&b[..83]));
+    }
+
+    #[test]
+    fn text_detection_rejects_control_bytes() {
+        assert!(is_text(b"solid a\r\n\tfacet"));
+        assert!(!is_text(b"solid a\0"));
+        assert!(!is_text(&[b's', 0x80]));
+    }
+}
