@@ -1,9 +1,10 @@
 //! STL, ascii and binary, welded into an indexed mesh.
 //!
-//! A file is read as ascii when it starts with `solid` and is all text
-//! (printable ASCII, tabs, CR and LF); otherwise as binary, whose length must
-//! be exactly `84 + 50 * count`. Binary files whose 80-byte header starts
-//! with `solid` are therefore read correctly.
+//! A file is read as ascii when it starts with `solid` and has no control
+//! bytes other than tab, CR and LF (so names in UTF-8 or Latin-1 are fine);
+//! otherwise as binary, whose length must be exactly `84 + 50 * count`.
+//! Binary files whose 80-byte header starts with `solid` are therefore read
+//! correctly: their zero attribute bytes and float data contain control bytes.
 //!
 //! Untrusted input: the binary triangle count is checked against the length
 //! before anything is allocated; ascii triangles come from their own words.
@@ -30,7 +31,7 @@ fn binary_count(bytes: &[u8]) -> Option<u32> {
 fn is_text(bytes: &[u8]) -> bool {
     bytes
         .iter()
-        .all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (0x20..0x7f).contains(&b))
+        .all(|&b| b == b'\n' || b == b'\r' || b == b'\t' || (b >= 0x20 && b != 0x7f))
 }
 
 pub(crate) fn read(bytes: &[u8]) -> Result<MeshData, FormatError> {
@@ -151,10 +152,9 @@ impl<'a> Words<'a> {
 }
 
 fn read_ascii(bytes: &[u8]) -> Result<Mesh, FormatError> {
-    // `is_text` held, so this cannot fail; map the error anyway rather than unwrap.
-    let text =
-        core::str::from_utf8(bytes).map_err(|_| FormatError::malformed(F, None, "not text"))?;
-    let mut words = Words::new(text);
+    // Names may be in any 8-bit encoding; keywords and numbers are ASCII.
+    let text = String::from_utf8_lossy(bytes);
+    let mut words = Words::new(&text);
     let mut triangles = Vec::new();
     while let Some(Location::Line(line)) = words.line() {
         if words.next >= words.words.len() {
@@ -222,6 +222,8 @@ mod tests {
     fn text_detection_rejects_control_bytes() {
         assert!(is_text(b"solid a\r\n\tfacet"));
         assert!(!is_text(b"solid a\0"));
-        assert!(!is_text(&[b's', 0x80]));
+        assert!(!is_text(&[b's', 0x7f]));
+        assert!(is_text("solid Würfel".as_bytes()));
+        assert!(is_text(&[b's', 0xfc]));
     }
 }

@@ -562,6 +562,13 @@ fn stl_ascii_and_binary_are_welded() {
         let m = read_mesh(&binary_stl(header, &tris), Format::Stl).unwrap();
         assert_eq!(m, read_mesh(ASCII_STL, Format::Stl).unwrap());
     }
+    // A name in Latin-1 is still ascii STL.
+    let latin = String::from_utf8_lossy(ASCII_STL).replace("square", "W\u{fc}rfel");
+    let latin: Vec<u8> = latin.chars().map(|c| c as u32 as u8).collect();
+    assert_eq!(
+        read_mesh(&latin, Format::Stl).unwrap(),
+        read_mesh(ASCII_STL, Format::Stl).unwrap()
+    );
     // Two solids in one file are merged; a repeated triangle is welded away.
     let second = b"solid b\nfacet normal 0 0 1\nouter loop\nvertex 0 0 5\nvertex 1 0 5\nvertex 1 0 0\nendloop\nendfacet\n\
         facet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 1 1 0\nendloop\nendfacet\nendsolid b\n";
