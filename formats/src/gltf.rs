@@ -49,7 +49,8 @@ pub(crate) fn read(
     } else {
         (bytes, None)
     };
-    let format = if bin.is_some() || bytes.starts_with(GLB_MAGIC) {
+    // Name the container actually found in errors, whatever the caller said.
+    let format = if bytes.starts_with(GLB_MAGIC) {
         Format::Glb
     } else {
         Format::Gltf

@@ -645,6 +645,11 @@ fn glb_two_nodes_instance_one_mesh_with_transforms() {
         &triangle_buffer(),
     );
     let m = read_mesh(&bytes, Format::Glb).unwrap();
+    assert_eq!(
+        read_mesh(&bytes, Format::Gltf).unwrap(),
+        m,
+        "GLB bytes are recognised as such"
+    );
     // Node 0: p + (10,0,0). Node 1: R_z(90) maps (x,y,z) -> (-y,x,z); then *2, + (0,0,5).
     let expected = [
         [10., 0., 0.],
