@@ -142,7 +142,13 @@ pub fn topology_decode(input: &Path, output: Option<&Path>, json: bool) -> Resul
         faces.len()
     );
     if let Some(out) = output {
-        files::write(out, &files::mesh_data(Mesh { positions: e.positions, faces }))?;
+        files::write(
+            out,
+            &files::mesh_data(Mesh {
+                positions: e.positions,
+                faces,
+            }),
+        )?;
     }
     Ok(())
 }
@@ -151,7 +157,11 @@ pub fn sample(input: &Path, count: usize, seed: u64, output: &Path) -> Result<()
     let mesh = files::read_surface(input)?;
     let samples = sample_surface(&mesh, count, &mut Rng::new(seed))
         .with_context(|| format!("sampling {}", input.display()))?;
-    eprintln!("{} points with normals -> {}", samples.points.len(), output.display());
+    eprintln!(
+        "{} points with normals -> {}",
+        samples.points.len(),
+        output.display()
+    );
     files::write(
         output,
         &MeshData {

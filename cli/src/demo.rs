@@ -28,7 +28,10 @@ pub fn run(output: &Path, json_out: bool) -> Result<()> {
     let octree = encode_octree(&quantized.cells, DEFAULT_DEPTH)?;
     let container = octree.to_bytes();
     let decoded = Octree::from_bytes(&container)?.decode()?;
-    ensure!(decoded == quantized.cells, "octree round trip changed the vertices");
+    ensure!(
+        decoded == quantized.cells,
+        "octree round trip changed the vertices"
+    );
 
     // Topology: flip a random half of the faces, then orient them again.
     let mut mesh: Mesh = quantized.to_mesh();
@@ -100,7 +103,11 @@ pub fn run(output: &Path, json_out: bool) -> Result<()> {
             "metrics vs original: CD {:.5}  HD {:.5}  ECD {:.5}  NC {:.5}",
             eval.cd, eval.hd, eval.ecd, eval.nc
         );
-        eprintln!("wrote {} in {:.2} s", output.display(), start.elapsed().as_secs_f64());
+        eprintln!(
+            "wrote {} in {:.2} s",
+            output.display(),
+            start.elapsed().as_secs_f64()
+        );
     }
     Ok(())
 }

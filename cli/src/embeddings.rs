@@ -28,7 +28,11 @@ pub fn read(path: &Path) -> Result<Embeddings> {
     };
     let positions = rows_of(positions, "positions").with_context(context)?;
     let v = positions.0.len() / 3;
-    ensure!(positions.1 == 3, "{}: positions must be [V][3]", path.display());
+    ensure!(
+        positions.1 == 3,
+        "{}: positions must be [V][3]",
+        path.display()
+    );
     let edge = rows_of(edge, "edge").with_context(context)?;
     let face = rows_of(face, "face").with_context(context)?;
     for (name, (data, width)) in [("edge", &edge), ("face", &face)] {
@@ -40,7 +44,11 @@ pub fn read(path: &Path) -> Result<Embeddings> {
         );
     }
     Ok(Embeddings {
-        positions: positions.0.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        positions: positions
+            .0
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect(),
         edge: edge.0,
         edge_width: edge.1,
         face: face.0,
@@ -61,7 +69,10 @@ fn rows_of(m: Matrix, name: &str) -> Result<(Vec<f32>, usize)> {
             let width = rows.first().map_or(0, Vec::len);
             ensure!(width > 0, "`{name}` is empty");
             if let Some(i) = rows.iter().position(|r| r.len() != width) {
-                bail!("`{name}` row {i} has {} values, row 0 has {width}", rows[i].len());
+                bail!(
+                    "`{name}` row {i} has {} values, row 0 has {width}",
+                    rows[i].len()
+                );
             }
             Ok((rows.concat(), width))
         }
@@ -104,7 +115,11 @@ fn read_npz(path: &Path) -> Result<(Matrix, Matrix, Matrix)> {
         };
         let data: Vec<f32> = match dtype.trim_start_matches(['<', '>', '|', '=']) {
             "f4" => npy.into_vec::<f32>()?,
-            "f8" => npy.into_vec::<f64>()?.into_iter().map(|x| x as f32).collect(),
+            "f8" => npy
+                .into_vec::<f64>()?
+                .into_iter()
+                .map(|x| x as f32)
+                .collect(),
             other => bail!("`{name}` has dtype {other}; float32 or float64 is needed"),
         };
         Ok(Matrix::Flat(data, shape[1] as usize))

@@ -35,9 +35,11 @@ fn mesh_files(root: &Path) -> Result<BTreeMap<PathBuf, PathBuf>> {
             let path = entry?.path();
             if path.is_dir() {
                 stack.push(path);
-            } else if path.extension().and_then(|e| e.to_str()).is_some_and(|e| {
-                MESH_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str())
-            }) {
+            } else if path
+                .extension()
+                .and_then(|e| e.to_str())
+                .is_some_and(|e| MESH_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
+            {
                 let key = path.strip_prefix(root)?.with_extension("");
                 out.insert(key, path);
             }
@@ -96,12 +98,17 @@ fn run_set(pred: &Path, gt: &Path, options: &EvalOptions, json_out: bool) -> Res
         if ok.is_empty() {
             f64::NAN
         } else {
-            ok.iter().map(|r| r[k].as_f64().unwrap_or(f64::NAN)).sum::<f64>() / ok.len() as f64
+            ok.iter()
+                .map(|r| r[k].as_f64().unwrap_or(f64::NAN))
+                .sum::<f64>()
+                / ok.len() as f64
         }
     };
     let keys = ["cd", "hd", "ecd", "nc", "verts", "faces"];
-    let means: serde_json::Map<String, Value> =
-        keys.iter().map(|&k| (k.to_string(), json!(mean(k)))).collect();
+    let means: serde_json::Map<String, Value> = keys
+        .iter()
+        .map(|&k| (k.to_string(), json!(mean(k))))
+        .collect();
     let failures = rows.len() - ok.len();
     if json_out {
         println!(
@@ -113,7 +120,11 @@ fn run_set(pred: &Path, gt: &Path, options: &EvalOptions, json_out: bool) -> Res
         println!("|---|---|---|---|---|---|---|");
         for r in &rows {
             match r.get("error") {
-                Some(e) => println!("| {} | failed: {} |||||", r["path"].as_str().unwrap_or(""), e),
+                Some(e) => println!(
+                    "| {} | failed: {} |||||",
+                    r["path"].as_str().unwrap_or(""),
+                    e
+                ),
                 None => println!(
                     "| {} | {:.5} | {:.5} | {:.5} | {:.5} | {} | {} |",
                     r["path"].as_str().unwrap_or(""),

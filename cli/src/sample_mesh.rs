@@ -40,7 +40,11 @@ pub fn pawn() -> Mesh {
             faces.push([a, c, b]);
             faces.push([b, c, d]);
         }
-        faces.push([top, ring(PROFILE.len() - 1, s + 1), ring(PROFILE.len() - 1, s)]);
+        faces.push([
+            top,
+            ring(PROFILE.len() - 1, s + 1),
+            ring(PROFILE.len() - 1, s),
+        ]);
     }
     Mesh { positions, faces }
 }

@@ -69,19 +69,28 @@ fn octree_encode_json_and_container_decode_agree() {
     // the last level's set bits are the vertices.
     let mut expected = 1u64;
     for level in levels {
-        let bytes: Vec<u64> = level.as_array().unwrap().iter().map(|b| b.as_u64().unwrap()).collect();
+        let bytes: Vec<u64> = level
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b.as_u64().unwrap())
+            .collect();
         assert_eq!(bytes.len() as u64, expected);
         expected = bytes.iter().map(|b| b.count_ones() as u64).sum();
     }
     assert_eq!(j["vertices"].as_u64().unwrap(), expected);
-    assert!(expected <= 19 && expected >= 15);
+    assert!((15..=19).contains(&expected));
 
     let container = dir.path().join("rock.nxo");
     let out = nexus(&["octree", "encode", s(&rock), "-o", s(&container)]);
     assert!(out.status.success());
     let ply = dir.path().join("cells.ply");
     let out = nexus(&["octree", "decode", s(&container), "-o", s(&ply)]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let info = ok_json(&["info", s(&ply)]);
     assert_eq!(info["vertices"], j["vertices"]);
     assert_eq!(info["faces"], 0);
@@ -93,7 +102,9 @@ fn octree_encode_json_and_container_decode_agree() {
     // The JSON form decodes too.
     let json_path = dir.path().join("rock.json");
     std::fs::write(&json_path, j.to_string()).unwrap();
-    assert!(nexus(&["octree", "decode", s(&json_path), "-o", s(&ply)]).status.success());
+    assert!(nexus(&["octree", "decode", s(&json_path), "-o", s(&ply)])
+        .status
+        .success());
 }
 
 /// A tetrahedron whose embeddings make every pair space-like (t = 0) plus a
@@ -148,7 +159,14 @@ fn topology_decode_recovers_a_tetrahedron() {
     let input = dir.path().join("tetra.json");
     std::fs::write(&input, tetra_input().to_string()).unwrap();
     let out_mesh = dir.path().join("tetra.obj");
-    let j = ok_json(&["topology", "decode", s(&input), "--json", "-o", s(&out_mesh)]);
+    let j = ok_json(&[
+        "topology",
+        "decode",
+        s(&input),
+        "--json",
+        "-o",
+        s(&out_mesh),
+    ]);
     let mut edges: Vec<[u64; 2]> = j["edges"]
         .as_array()
         .unwrap()
@@ -207,21 +225,43 @@ fn sample_orient_and_eval() {
     let dir = tempfile::tempdir().unwrap();
     let rock = fixture("rock.ply");
     let pts = dir.path().join("pts.ply");
-    let out = nexus(&["sample", s(&rock), "-n", "500", "--seed", "3", "-o", s(&pts)]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = nexus(&[
+        "sample",
+        s(&rock),
+        "-n",
+        "500",
+        "--seed",
+        "3",
+        "-o",
+        s(&pts),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let info = ok_json(&["info", s(&pts)]);
     assert_eq!(info["vertices"], 500);
     assert_eq!(info["normals"], true);
 
     let oriented = dir.path().join("oriented.glb");
-    assert!(nexus(&["orient", s(&rock), "-o", s(&oriented)]).status.success());
+    assert!(nexus(&["orient", s(&rock), "-o", s(&oriented)])
+        .status
+        .success());
     let info = ok_json(&["info", s(&oriented)]);
     assert_eq!(info["consistently_oriented"], true);
     assert_eq!(info["faces"], 34);
 
     // A mesh against itself (after a GLB round trip): near zero, with NC a
     // property of the prediction alone.
-    let e = ok_json(&["eval", s(&oriented), s(&rock), "--samples", "20000", "--json"]);
+    let e = ok_json(&[
+        "eval",
+        s(&oriented),
+        s(&rock),
+        "--samples",
+        "20000",
+        "--json",
+    ]);
     for key in ["cd", "hd", "ecd", "nc", "verts", "faces"] {
         assert!(e.get(key).is_some(), "missing {key}");
     }
@@ -232,7 +272,10 @@ fn sample_orient_and_eval() {
     let pawn = dir.path().join("pawn.glb");
     assert!(nexus(&["demo", "-o", s(&pawn)]).status.success());
     let far = ok_json(&["eval", s(&pawn), s(&rock), "--samples", "20000", "--json"]);
-    assert!(far["cd"].as_f64().unwrap() > 3.0 * e["cd"].as_f64().unwrap(), "{far}");
+    assert!(
+        far["cd"].as_f64().unwrap() > 3.0 * e["cd"].as_f64().unwrap(),
+        "{far}"
+    );
 }
 
 #[test]
@@ -244,7 +287,14 @@ fn eval_set_mode_matches_by_relative_path() {
     }
     std::fs::copy(fixture("rock.ply"), gt.join("sub/rock.ply")).unwrap();
     std::fs::copy(fixture("rock.ply"), gt.join("other.ply")).unwrap();
-    assert!(nexus(&["orient", s(&fixture("rock.ply")), "-o", s(&pred.join("sub/rock.glb"))]).status.success());
+    assert!(nexus(&[
+        "orient",
+        s(&fixture("rock.ply")),
+        "-o",
+        s(&pred.join("sub/rock.glb"))
+    ])
+    .status
+    .success());
     std::fs::write(pred.join("broken.obj"), "v 0 0\nf 1 2 3\n").unwrap();
     let j = ok_json(&["eval", s(&pred), s(&gt), "--samples", "5000", "--json"]);
     assert_eq!(j["count"], 1);
@@ -285,11 +335,27 @@ fn bad_input_fails_with_one_clear_line() {
     fails_with(&["octree", "encode", s(&rock), "--depth", "17"], "depth 17");
     let bad_container = dir.path().join("bad.nxo");
     std::fs::write(&bad_container, b"NXOT\x01\x09\x00\x00").unwrap();
-    fails_with(&["octree", "decode", s(&bad_container), "-o", s(&dir.path().join("x.ply"))], "truncated");
+    fails_with(
+        &[
+            "octree",
+            "decode",
+            s(&bad_container),
+            "-o",
+            s(&dir.path().join("x.ply")),
+        ],
+        "truncated",
+    );
     let bad_json = dir.path().join("bad.json");
-    std::fs::write(&bad_json, r#"{"positions": [[0,0,0]], "edge": [[0,0,0]], "face": [[0,0]]}"#).unwrap();
+    std::fs::write(
+        &bad_json,
+        r#"{"positions": [[0,0,0]], "edge": [[0,0,0]], "face": [[0,0]]}"#,
+    )
+    .unwrap();
     fails_with(&["topology", "decode", s(&bad_json), "--json"], "bad.json");
-    fails_with(&["sample", s(&empty), "-o", s(&dir.path().join("p.ply"))], "empty.obj");
+    fails_with(
+        &["sample", s(&empty), "-o", s(&dir.path().join("p.ply"))],
+        "empty.obj",
+    );
     fails_with(&["eval", s(&rock), "/no/such/gt.ply"], "gt.ply");
     fails_with(&["eval", s(&rock), s(&rock), "--samples", "0"], "--samples");
 }

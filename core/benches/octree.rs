@@ -4,7 +4,7 @@
 //! shuffled (so encoding pays for the Morton sort), the shape of real vertex
 //! sets: a surface, not a filled volume.
 
-use std::hint::black_box;
+use core::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nexus_core::{mesh::quantize_point, octree::encode_octree, Rng};
@@ -22,7 +22,7 @@ fn sphere_cells(n: usize, depth: u8, rng: &mut Rng) -> Vec<[u32; 3]> {
 fn bench_octree(c: &mut Criterion) {
     let mut group = c.benchmark_group("octree");
     group.sample_size(10);
-    group.measurement_time(std::time::Duration::from_secs(2));
+    group.measurement_time(core::time::Duration::from_secs(2));
     let mut rng = Rng::new(0);
     for &n in &[1_000usize, 10_000, 100_000, 1_000_000] {
         // Depth 16 keeps a million surface points (nearly) distinct.

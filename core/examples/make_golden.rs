@@ -110,14 +110,26 @@ fn octree(rng: &mut Rng) -> Value {
 /// crate's f32 tiled code, which the tests compare against these).
 fn edge_interval64(zu: &[f32], zv: &[f32]) -> f64 {
     let h = zu.len() / 2;
-    let d: Vec<f64> = zu.iter().zip(zv).map(|(a, b)| *a as f64 - *b as f64).collect();
+    let d: Vec<f64> = zu
+        .iter()
+        .zip(zv)
+        .map(|(a, b)| *a as f64 - *b as f64)
+        .collect();
     d[..h].iter().map(|x| x * x).sum::<f64>() - d[h..].iter().map(|x| x * x).sum::<f64>()
 }
 
 fn face_interval64(zu: &[f32], zv: &[f32], zw: &[f32]) -> f64 {
     let h = zu.len() / 2;
-    let a: Vec<f64> = zu.iter().zip(zw).map(|(x, w)| *x as f64 - *w as f64).collect();
-    let b: Vec<f64> = zv.iter().zip(zw).map(|(x, w)| *x as f64 - *w as f64).collect();
+    let a: Vec<f64> = zu
+        .iter()
+        .zip(zw)
+        .map(|(x, w)| *x as f64 - *w as f64)
+        .collect();
+    let b: Vec<f64> = zv
+        .iter()
+        .zip(zw)
+        .map(|(x, w)| *x as f64 - *w as f64)
+        .collect();
     let gram = |r: core::ops::Range<usize>| {
         let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
         let (a, b) = (&a[r.clone()], &b[r]);

@@ -86,10 +86,8 @@ impl Bounds {
             max: first,
         };
         for p in points {
-            for a in 0..3 {
-                b.min[a] = b.min[a].min(p[a]);
-                b.max[a] = b.max[a].max(p[a]);
-            }
+            b.min = core::array::from_fn(|a| b.min[a].min(p[a]));
+            b.max = core::array::from_fn(|a| b.max[a].max(p[a]));
         }
         Some(b)
     }
@@ -507,7 +505,13 @@ mod tests {
     #[test]
     fn info_of_a_tetrahedron_and_a_flipped_open_pair() {
         let tet = Mesh {
-            positions: vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [5.0; 3]],
+            positions: vec![
+                [0.0; 3],
+                [1.0, 0.0, 0.0],
+                [0.0, 1.0, 0.0],
+                [0.0, 0.0, 1.0],
+                [5.0; 3],
+            ],
             faces: vec![[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
         };
         let i = mesh_info(&tet);

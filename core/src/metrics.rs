@@ -352,21 +352,6 @@ pub struct EvalReport {
 /// never share samples (a mesh against itself scores the sampling noise).
 pub const TRUTH_STREAM: u64 = 0x7275_7468_5f73_6565;
 
-/// The unique undirected edges `[min, max]` of `faces`, sorted; repeated
-/// indices within a face give no edge.
-// TODO(merge): use topology::mesh_topology
-fn unique_edges(faces: &[[u32; 3]]) -> Vec<[u32; 2]> {
-    let mut edges: Vec<[u32; 2]> = faces
-        .iter()
-        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]])
-        .filter(|e| e[0] != e[1])
-        .map(|e| [e[0].min(e[1]), e[0].max(e[1])])
-        .collect();
-    edges.sort_unstable();
-    edges.dedup();
-    edges
-}
-
 /// The points [`evaluate_meshes`] draws on one normalized mesh.
 struct EvalSamples {
     surface: Vec<[f32; 3]>,
@@ -383,7 +368,7 @@ fn sample_for_eval(
     let wrap = |error| MetricsError::Sample { which, error };
     let surface = sample_surface(mesh, samples, rng).map_err(wrap)?.points;
     let welded = weld_by_position(mesh);
-    let edges = unique_edges(&welded.faces);
+    let edges = crate::topology::mesh_topology(&welded.faces).edges;
     let on_edges = sample_edges(&welded.positions, &edges, samples, rng).map_err(wrap)?;
     Ok(EvalSamples {
         surface,
@@ -712,14 +697,6 @@ mod tests {
                 which: "input",
                 error: MeshError::Empty
             })
-        );
-    }
-
-    #[test]
-    fn unique_edges_of_two_triangles() {
-        assert_eq!(
-            unique_edges(&[[0, 1, 2], [2, 1, 3], [4, 4, 5]]),
-            vec![[0, 1], [0, 2], [1, 2], [1, 3], [2, 3], [4, 5]]
         );
     }
 

@@ -49,7 +49,11 @@ fn quantization_matches() {
         let cells: Vec<[u32; 3]> = u32_rows(&case["cells"]);
         let centres = points(&case["centres"]);
         for (i, p) in pts.iter().enumerate() {
-            assert_eq!(quantize_point(*p, depth), cells[i], "point {i} depth {depth}");
+            assert_eq!(
+                quantize_point(*p, depth),
+                cells[i],
+                "point {i} depth {depth}"
+            );
             assert_eq!(dequantize_point(cells[i], depth), centres[i]);
         }
     }
@@ -87,17 +91,38 @@ fn octree_matches() {
         .map(|x| x.as_u64().unwrap() as u32)
         .collect();
     assert_eq!(q.vertex_map, map);
-    let codes: Vec<u64> = g["morton"].as_array().unwrap().iter().map(|x| x.as_u64().unwrap()).collect();
-    assert_eq!(q.cells.iter().map(|&c| morton_encode(c)).collect::<Vec<_>>(), codes);
+    let codes: Vec<u64> = g["morton"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_u64().unwrap())
+        .collect();
+    assert_eq!(
+        q.cells
+            .iter()
+            .map(|&c| morton_encode(c))
+            .collect::<Vec<_>>(),
+        codes
+    );
     let levels: Vec<Vec<u8>> = g["levels"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|l| l.as_array().unwrap().iter().map(|b| b.as_u64().unwrap() as u8).collect())
+        .map(|l| {
+            l.as_array()
+                .unwrap()
+                .iter()
+                .map(|b| b.as_u64().unwrap() as u8)
+                .collect()
+        })
         .collect();
     let octree = encode_octree(&q.cells, depth).unwrap();
     assert_eq!(octree.levels, levels);
-    let hex: String = octree.to_bytes().iter().map(|b| format!("{b:02x}")).collect();
+    let hex: String = octree
+        .to_bytes()
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect();
     assert_eq!(hex, g["container_hex"].as_str().unwrap());
     let parsed = Octree::from_bytes(&octree.to_bytes()).unwrap();
     assert_eq!(parsed.decode().unwrap(), q.cells);
@@ -112,17 +137,32 @@ fn intervals_match() {
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap() as f32).collect())
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap() as f32)
+                .collect()
+        })
         .collect();
     let close = |a: f64, b: f64| (a - b).abs() <= abs + rel * b.abs();
     for e in g["edges"].as_array().unwrap() {
-        let (u, v) = (e[0].as_u64().unwrap() as usize, e[1].as_u64().unwrap() as usize);
+        let (u, v) = (
+            e[0].as_u64().unwrap() as usize,
+            e[1].as_u64().unwrap() as usize,
+        );
         let want = e[2].as_f64().unwrap();
-        assert!(close(edge_interval(&z[u], &z[v]) as f64, want), "edge {u} {v}");
+        assert!(
+            close(edge_interval(&z[u], &z[v]) as f64, want),
+            "edge {u} {v}"
+        );
     }
     for f in g["faces"].as_array().unwrap() {
         let [u, v, w] = [0, 1, 2].map(|k| f[k].as_u64().unwrap() as usize);
         let want = f[3].as_f64().unwrap();
-        assert!(close(face_interval(&z[u], &z[v], &z[w]) as f64, want), "face {u} {v} {w}");
+        assert!(
+            close(face_interval(&z[u], &z[v], &z[w]) as f64, want),
+            "face {u} {v} {w}"
+        );
     }
 }
