@@ -1,6 +1,93 @@
+//! Topology decoding and orientation on arbitrary bytes must never panic.
+//!
+//! Layout: byte 0 = edge half-width - 1 (mod 8), byte 1 = face half-width - 1
+//! (mod 8), byte 2 = vertex count (mod 64), byte 3 = flags (bit 0: values
+//! are raw little-endian f32, else one signed byte / 16 each; bit 1: pad the
+//! face data by one value to exercise length errors), then the values: edge
+//! embeddings first, face embeddings after, truncated wherever the data ends.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
+use nexus_core::orient::orient_faces;
+use nexus_core::topology::{
+    compare_topology, decode_faces, decode_topology, mesh_topology, DecodeOptions,
+};
 
 fuzz_target!(|data: &[u8]| {
-    let _ = data;
+    if data.len() < 4 {
+        return;
+    }
+    let (header, body) = data.split_at(4);
+    let we = 2 * (header[0] as usize % 8 + 1);
+    let wf = 2 * (header[1] as usize % 8 + 1);
+    let v = header[2] as usize % 64;
+    let raw = header[3] & 1 != 0;
+    let values: Vec<f32> = if raw {
+        body.chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect()
+    } else {
+        body.iter().map(|&b| b as i8 as f32 / 16.0).collect()
+    };
+    let ne = (v * we).min(values.len());
+    let nf = (v * wf).min(values.len() - ne);
+    let mut nf_end = ne + nf;
+    if header[3] & 2 != 0 && nf_end < values.len() {
+        nf_end += 1;
+    }
+    let (edge, face) = (&values[..ne], &values[ne..nf_end]);
+    let opts = DecodeOptions {
+        max_edges: 512,
+        max_faces: 512,
+        tile: header[3] as usize >> 2,
+    };
+    // Orientation of an arbitrary face soup over the same bytes (indices
+    // may be out of range, faces degenerate or non-manifold).
+    let soup_positions: Vec<[f32; 3]> =
+        values.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let mut soup: Vec<[u32; 3]> = body
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]].map(|b| (b as usize % (v + 2)) as u32))
+        .collect();
+    let _ = orient_faces(
+        &soup_positions[..soup_positions.len().min(v + 1)],
+        &mut soup,
+    );
+    let Ok(mut topo) = decode_topology(edge, we, face, wf, &opts) else {
+        return;
+    };
+    // Decoded lists are canonical and sorted; faces lie on decoded edges.
+    assert!(topo.edges.windows(2).all(|w| w[0] < w[1]));
+    assert!(topo
+        .edges
+        .iter()
+        .all(|e| e[0] < e[1] && (e[1] as usize) < v));
+    assert!(topo.faces.windows(2).all(|w| w[0] < w[1]));
+    let back = mesh_topology(&topo.faces);
+    assert_eq!(back.faces, topo.faces);
+    assert!(back
+        .edges
+        .iter()
+        .all(|e| topo.edges.binary_search(e).is_ok()));
+    let s = compare_topology(&back, &topo);
+    assert!((0.0..=1.0).contains(&s.edge.f1) && s.face.f1 == 1.0);
+    // Re-decoding faces from the edges in reverse order gives the same set.
+    let reversed: Vec<[u32; 2]> = topo.edges.iter().rev().map(|e| [e[1], e[0]]).collect();
+    assert_eq!(
+        decode_faces(face, wf, &reversed, &opts).ok(),
+        Some(topo.faces.clone())
+    );
+    // Orient with positions from the first face channels (any values).
+    let positions: Vec<[f32; 3]> = (0..v)
+        .map(|i| {
+            let z = |k: usize| face.get(i * wf + k % wf).copied().unwrap_or(0.0);
+            [z(0), z(1), z(2)]
+        })
+        .collect();
+    let before = mesh_topology(&topo.faces);
+    if let Ok(stats) = orient_faces(&positions, &mut topo.faces) {
+        assert!(stats.closed_components + stats.non_orientable_components <= stats.components);
+        assert!(stats.flipped_faces <= topo.faces.len());
+        // Orientation only changes winding.
+        assert_eq!(mesh_topology(&topo.faces), before);
+    }
 });
