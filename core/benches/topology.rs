@@ -4,8 +4,8 @@
 //!
 //! `cargo bench -p nexus-core --bench topology`
 
-use std::hint::black_box;
-use std::time::Duration;
+use core::hint::black_box;
+use core::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
 use nexus_core::rng::Rng;
