@@ -175,6 +175,14 @@ pub fn sample(input: &Path, count: usize, seed: u64, output: &Path) -> Result<()
 pub fn orient(input: &Path, output: &Path) -> Result<()> {
     let mut mesh = files::read_surface(input)?;
     let stats = orient_faces(&mesh.positions, &mut mesh.faces)?;
-    eprintln!("{stats:?}");
+    eprintln!(
+        "{} components ({} closed, {} non-orientable), {} faces flipped, {} non-manifold edges -> {}",
+        stats.components,
+        stats.closed_components,
+        stats.non_orientable_components,
+        stats.flipped_faces,
+        stats.non_manifold_edges,
+        output.display()
+    );
     files::write(output, &files::mesh_data(mesh))
 }

@@ -56,7 +56,10 @@ use nexus_core::Mesh;
 pub use error::{FormatError, Location};
 
 /// The most vertices, and the most faces, any reader accepts.
-pub const MAX_ELEMENTS: usize = 1 << 28;
+/// 2^26 (67M): ten times the largest inputs the pipeline is sized for, and
+/// small enough that the worst case (a glTF instancing one mesh many times)
+/// stays under 2 GiB of output, inside a 32-bit wasm heap.
+pub const MAX_ELEMENTS: usize = 1 << 26;
 
 /// A decoded mesh or point cloud (a point cloud has no faces).
 #[derive(Debug, Clone, Default, PartialEq)]

@@ -328,11 +328,11 @@ fn ply_rejects() {
     // an element count larger than the file, without allocating it
     let f = ply_header(
         "binary_little_endian",
-        "element vertex 100000000\nproperty float x\nproperty float y\nproperty float z\n",
+        "element vertex 10000000\nproperty float x\nproperty float y\nproperty float z\n",
     );
     let e = read_mesh(&f, Format::Ply).unwrap_err();
     assert!(
-        is_truncated(&e) && e.to_string().contains("100000000 rows"),
+        is_truncated(&e) && e.to_string().contains("10000000 rows"),
         "{e}"
     );
     // a list length larger than the file
