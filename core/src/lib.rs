@@ -53,6 +53,8 @@ pub mod octree;
 pub mod orient;
 pub mod rng;
 pub mod sample;
+#[cfg(test)]
+mod test_shapes;
 pub mod topology;
 
 pub use error::Error;

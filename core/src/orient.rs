@@ -265,49 +265,9 @@ pub fn orient_faces(
 mod tests {
     use super::*;
     use crate::rng::Rng;
+    use crate::test_shapes::icosahedron;
     use hashbrown::HashMap;
     use proptest::prelude::*;
-
-    fn icosahedron() -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
-        let t = (1.0 + crate::math::sqrt(5.0)) / 2.0;
-        let p = alloc::vec![
-            [-1.0, t, 0.0],
-            [1.0, t, 0.0],
-            [-1.0, -t, 0.0],
-            [1.0, -t, 0.0],
-            [0.0, -1.0, t],
-            [0.0, 1.0, t],
-            [0.0, -1.0, -t],
-            [0.0, 1.0, -t],
-            [t, 0.0, -1.0],
-            [t, 0.0, 1.0],
-            [-t, 0.0, -1.0],
-            [-t, 0.0, 1.0],
-        ];
-        let f = alloc::vec![
-            [0, 11, 5],
-            [0, 5, 1],
-            [0, 1, 7],
-            [0, 7, 10],
-            [0, 10, 11],
-            [1, 5, 9],
-            [5, 11, 4],
-            [11, 10, 2],
-            [10, 7, 6],
-            [7, 1, 8],
-            [3, 9, 4],
-            [3, 4, 2],
-            [3, 2, 6],
-            [3, 6, 8],
-            [3, 8, 9],
-            [4, 9, 5],
-            [2, 4, 11],
-            [6, 2, 10],
-            [8, 6, 7],
-            [9, 8, 1],
-        ];
-        (p, f)
-    }
 
     /// An icosphere subdivided `levels` times, radii jittered by up to 10%.
     fn icosphere(levels: u32, rng: &mut Rng) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
