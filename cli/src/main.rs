@@ -14,6 +14,7 @@ mod demo;
 mod embeddings;
 mod eval;
 mod files;
+mod prepare;
 mod sample_mesh;
 
 #[derive(Parser)]
@@ -82,6 +83,8 @@ enum Command {
         #[arg(short, long)]
         output: PathBuf,
     },
+    /// Normalize, quantize and sample a mesh collection into training shards.
+    Prepare(prepare::PrepareArgs),
 }
 
 #[derive(Subcommand)]
@@ -154,6 +157,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
         } => eval::run(&pred, &gt, samples, seed, json),
         Command::Orient { input, output } => commands::orient(&input, &output),
+        Command::Prepare(args) => prepare::run(&args),
     }
 }
 
