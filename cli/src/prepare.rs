@@ -294,26 +294,30 @@ impl View for &Tensor {
     }
 }
 
-fn i32_tensor(rows: &[[u32; 3]]) -> Tensor {
+/// A `[rows, 3]` tensor from the rows of several meshes, one after another.
+fn rows_tensor<T: Copy, const W: usize>(
+    dtype: Dtype,
+    parts: &[&[[T; 3]]],
+    to_le: impl Fn(T) -> [u8; W],
+) -> Tensor {
+    let rows: usize = parts.iter().map(|p| p.len()).sum();
+    let mut data = Vec::with_capacity(rows * 3 * W);
+    for row in parts.iter().flat_map(|p| p.iter()) {
+        for &x in row {
+            data.extend_from_slice(&to_le(x));
+        }
+    }
     Tensor {
-        dtype: Dtype::I32,
-        shape: vec![rows.len(), 3],
-        // Cells are below 2^16, and local face indices below the vertex
-        // count, which the readers cap at 2^26: both fit an i32.
-        data: rows
-            .iter()
-            .flatten()
-            .flat_map(|&x| (x as i32).to_le_bytes())
-            .collect(),
+        dtype,
+        shape: vec![rows, 3],
+        data,
     }
 }
 
-fn f32_tensor(shape: Vec<usize>, values: impl Iterator<Item = f32>) -> Tensor {
-    Tensor {
-        dtype: Dtype::F32,
-        shape,
-        data: values.flat_map(f32::to_le_bytes).collect(),
-    }
+/// Cells are below 2^16, and local face indices below the vertex count,
+/// which the readers cap at 2^26: both fit an i32.
+fn i32_le(x: u32) -> [u8; 4] {
+    (x as i32).to_le_bytes()
 }
 
 fn offsets_tensor(counts: impl Iterator<Item = usize>) -> Tensor {
@@ -364,16 +368,25 @@ fn canonical_header(mut bytes: Vec<u8>) -> Result<Vec<u8>> {
 
 /// The bytes of one shard file.
 fn shard_bytes(meshes: &[(&Item, &Prepared)], depth: u8, points: usize) -> Result<Vec<u8>> {
-    let cells: Vec<[u32; 3]> = meshes.iter().flat_map(|(_, p)| p.cells.clone()).collect();
-    let faces: Vec<[u32; 3]> = meshes.iter().flat_map(|(_, p)| p.faces.clone()).collect();
-    let positions = f32_tensor(
-        vec![cells.len(), 3],
-        cells.iter().flat_map(|&q| dequantize_point(q, depth)),
-    );
+    let cells: Vec<&[[u32; 3]]> = meshes.iter().map(|(_, p)| &p.cells[..]).collect();
+    let faces: Vec<&[[u32; 3]]> = meshes.iter().map(|(_, p)| &p.faces[..]).collect();
+    let centres: Vec<[f32; 3]> = cells
+        .iter()
+        .flat_map(|c| c.iter().map(|&q| dequantize_point(q, depth)))
+        .collect();
+    let samples = |f: fn(&Prepared) -> &[[f32; 3]]| {
+        let parts: Vec<&[[f32; 3]]> = meshes.iter().map(|(_, p)| f(p)).collect();
+        let mut t = rows_tensor(Dtype::F32, &parts, f32::to_le_bytes);
+        t.shape = vec![meshes.len(), points, 3];
+        t
+    };
     let tensors = [
-        ("cells", i32_tensor(&cells)),
-        ("positions", positions),
-        ("faces", i32_tensor(&faces)),
+        ("cells", rows_tensor(Dtype::I32, &cells, i32_le)),
+        (
+            "positions",
+            rows_tensor(Dtype::F32, &[&centres[..]], f32::to_le_bytes),
+        ),
+        ("faces", rows_tensor(Dtype::I32, &faces, i32_le)),
         (
             "vertex_offsets",
             offsets_tensor(meshes.iter().map(|(_, p)| p.cells.len())),
@@ -382,24 +395,8 @@ fn shard_bytes(meshes: &[(&Item, &Prepared)], depth: u8, points: usize) -> Resul
             "face_offsets",
             offsets_tensor(meshes.iter().map(|(_, p)| p.faces.len())),
         ),
-        (
-            "points",
-            f32_tensor(
-                vec![meshes.len(), points, 3],
-                meshes
-                    .iter()
-                    .flat_map(|(_, p)| p.points.iter().flatten().copied()),
-            ),
-        ),
-        (
-            "normals",
-            f32_tensor(
-                vec![meshes.len(), points, 3],
-                meshes
-                    .iter()
-                    .flat_map(|(_, p)| p.normals.iter().flatten().copied()),
-            ),
-        ),
+        ("points", samples(|p| &p.points)),
+        ("normals", samples(|p| &p.normals)),
     ];
     let ids: Vec<&str> = meshes.iter().map(|(item, _)| item.id.as_str()).collect();
     let metadata = HashMap::from([
