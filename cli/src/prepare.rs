@@ -571,32 +571,51 @@ pub fn run(args: &PrepareArgs) -> Result<()> {
         vertices: 0,
         faces: 0,
     };
-    let mut skipped = String::new();
-    let mut skip_kinds: BTreeMap<&str, usize> = BTreeMap::new();
-    // Blocks of items are processed in parallel and consumed in order, so
-    // memory stays bounded by a block plus the pending shards.
+    // Blocks of items are processed in parallel while a writer thread
+    // consumes the previous block in order, so shard writing overlaps the
+    // meshing and memory stays bounded by two blocks plus the pending shards.
     let block = (threads * 16).max(64);
-    for chunk in items.chunks(block) {
-        let results = process(chunk, &settings, threads, &bar);
-        for (item, result) in chunk.iter().zip(results) {
-            match result {
-                Ok(prepared) => writer.push(item, prepared)?,
-                Err(skip) => {
-                    bar.suspend(|| eprintln!("skipped {}: {}", item.source, skip.detail));
-                    *skip_kinds.entry(skip.kind).or_default() += 1;
-                    skipped.push_str(&serde_json::to_string(&SkippedRow {
-                        source: &item.source,
-                        reason: &skip.detail,
-                    })?);
-                    skipped.push('\n');
+    let (send, receive) = std::sync::mpsc::sync_channel::<Vec<Result<Prepared, Skip>>>(1);
+    let items = &items;
+    let (writer, skipped, skip_kinds) = std::thread::scope(|scope| {
+        let bar = &bar;
+        let consumer = scope.spawn(move || -> Result<_> {
+            let mut skipped = String::new();
+            let mut skip_kinds: BTreeMap<&str, usize> = BTreeMap::new();
+            for (chunk, results) in items.chunks(block).zip(receive) {
+                for (item, result) in chunk.iter().zip(results) {
+                    match result {
+                        Ok(prepared) => writer.push(item, prepared)?,
+                        Err(skip) => {
+                            bar.suspend(|| eprintln!("skipped {}: {}", item.source, skip.detail));
+                            *skip_kinds.entry(skip.kind).or_default() += 1;
+                            skipped.push_str(&serde_json::to_string(&SkippedRow {
+                                source: &item.source,
+                                reason: &skip.detail,
+                            })?);
+                            skipped.push('\n');
+                        }
+                    }
                 }
             }
+            let splits: Vec<String> = writer.pending.keys().cloned().collect();
+            for split in splits {
+                writer.flush(&split)?;
+            }
+            Ok((writer, skipped, skip_kinds))
+        });
+        for chunk in items.chunks(block) {
+            // A send fails only when the writer stopped on an error, which
+            // `join` reports.
+            if send.send(process(chunk, &settings, threads, bar)).is_err() {
+                break;
+            }
         }
-    }
-    let splits: Vec<String> = writer.pending.keys().cloned().collect();
-    for split in splits {
-        writer.flush(&split)?;
-    }
+        drop(send);
+        consumer
+            .join()
+            .unwrap_or_else(|_| Err(anyhow::anyhow!("the shard writer panicked")))
+    })?;
     bar.finish_and_clear();
 
     let tag = shard.map_or(String::new(), |s| format!("-k{}of{}", s.k, s.n));
