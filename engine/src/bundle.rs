@@ -1,0 +1,434 @@
+//! Model bundles: `manifest.json` plus the ONNX files it lists.
+//!
+//! A bundle loads from a directory or from an in-memory map of file name to
+//! bytes (for wasm, where there is no file system). Loading checks the format
+//! version, the dims, and that every listed file is present and hashes to
+//! its sha256; only then are models parsed (see [`Bundle::model`]).
+//!
+//! Untrusted input: the manifest and files may be anything. File names must
+//! be plain names (no directories, so a manifest cannot reach outside its
+//! bundle), files above [`MAX_FILE_BYTES`] are refused before they are read.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Deserialize;
+use sha2::{Digest, Sha256};
+
+use crate::error::EngineError;
+use crate::model::OnnxModel;
+
+/// The manifest `format` this engine reads.
+pub const BUNDLE_FORMAT: &str = "nexus-bundle-v1";
+
+/// The manifest's file name inside a bundle.
+pub const MANIFEST_FILE: &str = "manifest.json";
+
+/// The largest file a bundle may hold (bundles aim at 10 MB in all).
+pub const MAX_FILE_BYTES: u64 = 256 << 20;
+
+/// `manifest.json` (the fields the engine uses; the rest is kept as JSON).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Manifest {
+    pub format: String,
+    pub name: String,
+    pub dims: Dims,
+    pub models: BTreeMap<String, ModelEntry>,
+    #[serde(default)]
+    pub sampler: Option<SamplerEntry>,
+    #[serde(default)]
+    pub dataset: serde_json::Value,
+    #[serde(default)]
+    pub training: serde_json::Value,
+    #[serde(default)]
+    pub metrics: serde_json::Value,
+}
+
+/// Model dimensions shared by the topology models.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct Dims {
+    /// Quantization depth the models were trained at.
+    pub depth: u8,
+    /// Latent channels per vertex (L).
+    pub latent: usize,
+    /// Edge embedding width (ce), even: `[s, t]` halves.
+    pub edge_width: usize,
+    /// Face embedding width (cf), even.
+    pub face_width: usize,
+    /// Anything else (width, layers, heads, ...), informational.
+    #[serde(flatten)]
+    pub extra: BTreeMap<String, serde_json::Value>,
+}
+
+/// One model of the bundle.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct ModelEntry {
+    pub file: String,
+    pub sha256: String,
+    #[serde(default)]
+    pub inputs: Vec<TensorSpec>,
+    #[serde(default)]
+    pub outputs: Vec<TensorSpec>,
+}
+
+/// A named tensor; the shape, when given, is checked at run time.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(from = "TensorSpecRepr")]
+pub struct TensorSpec {
+    pub name: String,
+    pub shape: Option<Vec<Dim>>,
+}
+
+/// A manifest dimension: a fixed size or a symbol (`"V"`, `"F"`) that must
+/// take the same value in every tensor of one call.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(untagged)]
+pub enum Dim {
+    Fixed(usize),
+    Symbol(String),
+}
+
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum TensorSpecRepr {
+    Name(String),
+    Full {
+        name: String,
+        #[serde(default)]
+        shape: Option<Vec<Dim>>,
+    },
+}
+
+impl From<TensorSpecRepr> for TensorSpec {
+    fn from(r: TensorSpecRepr) -> Self {
+        match r {
+            TensorSpecRepr::Name(name) => TensorSpec { name, shape: None },
+            TensorSpecRepr::Full { name, shape } => TensorSpec { name, shape },
+        }
+    }
+}
+
+/// The default sampling settings of the bundle.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct SamplerEntry {
+    pub steps: usize,
+    pub sampler: String,
+}
+
+/// A checked bundle: its manifest and the bytes of every listed file.
+#[derive(Debug, Clone)]
+pub struct Bundle {
+    manifest: Manifest,
+    files: BTreeMap<String, Vec<u8>>,
+}
+
+fn check_file_name(name: &str) -> Result<(), EngineError> {
+    let bad = name.is_empty()
+        || name == "."
+        || name == ".."
+        || name.contains(['/', '\\'])
+        || name.contains(':');
+    if bad {
+        return Err(EngineError::InvalidManifest {
+            message: format!("file name {name:?} is not a plain file name"),
+        });
+    }
+    Ok(())
+}
+
+fn read_limited(dir: &Path, name: &str) -> Result<Vec<u8>, EngineError> {
+    let path = dir.join(name);
+    let io = |e: std::io::Error| {
+        if e.kind() == std::io::ErrorKind::NotFound {
+            EngineError::MissingFile {
+                file: path.display().to_string(),
+            }
+        } else {
+            EngineError::Io {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            }
+        }
+    };
+    let len = std::fs::metadata(&path).map_err(io)?.len();
+    if len > MAX_FILE_BYTES {
+        return Err(EngineError::FileTooLarge {
+            file: path.display().to_string(),
+            bytes: len,
+            limit: MAX_FILE_BYTES,
+        });
+    }
+    std::fs::read(&path).map_err(io)
+}
+
+/// Lower-case hex sha256 of `bytes`.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+impl Manifest {
+    /// Parses and checks a manifest (format, dims, file names).
+    pub fn parse(bytes: &[u8]) -> Result<Manifest, EngineError> {
+        // Read the format first so a future version reports as such, not as
+        // a missing field.
+        let value: serde_json::Value =
+            serde_json::from_slice(bytes).map_err(|e| EngineError::InvalidManifest {
+                message: e.to_string(),
+            })?;
+        match value.get("format").and_then(|f| f.as_str()) {
+            Some(BUNDLE_FORMAT) => {}
+            Some(other) => {
+                return Err(EngineError::FormatVersion {
+                    found: other.to_string(),
+                    expected: BUNDLE_FORMAT.to_string(),
+                })
+            }
+            None => {
+                return Err(EngineError::InvalidManifest {
+                    message: "no \"format\" string".to_string(),
+                })
+            }
+        }
+        let manifest: Manifest =
+            serde_json::from_value(value).map_err(|e| EngineError::InvalidManifest {
+                message: e.to_string(),
+            })?;
+        manifest.dims.check()?;
+        for entry in manifest.models.values() {
+            check_file_name(&entry.file)?;
+        }
+        Ok(manifest)
+    }
+}
+
+impl Dims {
+    fn check(&self) -> Result<(), EngineError> {
+        let bad = |message: String| Err(EngineError::InvalidDims { message });
+        if self.depth == 0 || self.depth > nexus_core::mesh::MAX_DEPTH {
+            return bad(format!(
+                "depth {} is outside 1..={}",
+                self.depth,
+                nexus_core::mesh::MAX_DEPTH
+            ));
+        }
+        if self.latent == 0 {
+            return bad("latent is 0".to_string());
+        }
+        for (name, w) in [
+            ("edge_width", self.edge_width),
+            ("face_width", self.face_width),
+        ] {
+            if w == 0 || w % 2 != 0 {
+                return bad(format!("{name} {w} is not a positive even number"));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Bundle {
+    /// Loads `dir/manifest.json` and the files it lists.
+    pub fn from_dir(dir: &Path) -> Result<Bundle, EngineError> {
+        let manifest = Manifest::parse(&read_limited(dir, MANIFEST_FILE)?)?;
+        let mut files = BTreeMap::new();
+        for entry in manifest.models.values() {
+            if !files.contains_key(&entry.file) {
+                files.insert(entry.file.clone(), read_limited(dir, &entry.file)?);
+            }
+        }
+        Bundle::check(manifest, files)
+    }
+
+    /// A bundle from file name -> bytes; `manifest.json` must be among them.
+    /// Files the manifest does not list are dropped.
+    pub fn from_files(mut files: BTreeMap<String, Vec<u8>>) -> Result<Bundle, EngineError> {
+        let manifest_bytes =
+            files
+                .remove(MANIFEST_FILE)
+                .ok_or_else(|| EngineError::MissingFile {
+                    file: MANIFEST_FILE.to_string(),
+                })?;
+        let manifest = Manifest::parse(&manifest_bytes)?;
+        let listed: Vec<&String> = manifest.models.values().map(|e| &e.file).collect();
+        files.retain(|name, _| listed.contains(&name));
+        Bundle::check(manifest, files)
+    }
+
+    fn check(manifest: Manifest, files: BTreeMap<String, Vec<u8>>) -> Result<Bundle, EngineError> {
+        for entry in manifest.models.values() {
+            let bytes = files
+                .get(&entry.file)
+                .ok_or_else(|| EngineError::MissingFile {
+                    file: entry.file.clone(),
+                })?;
+            if bytes.len() as u64 > MAX_FILE_BYTES {
+                return Err(EngineError::FileTooLarge {
+                    file: entry.file.clone(),
+                    bytes: bytes.len() as u64,
+                    limit: MAX_FILE_BYTES,
+                });
+            }
+            let actual = sha256_hex(bytes);
+            if !actual.eq_ignore_ascii_case(entry.sha256.trim()) {
+                return Err(EngineError::HashMismatch {
+                    file: entry.file.clone(),
+                    expected: entry.sha256.clone(),
+                    actual,
+                });
+            }
+        }
+        Ok(Bundle { manifest, files })
+    }
+
+    pub fn manifest(&self) -> &Manifest {
+        &self.manifest
+    }
+
+    /// Whether the manifest lists a model of this name.
+    pub fn has_model(&self, name: &str) -> bool {
+        self.manifest.models.contains_key(name)
+    }
+
+    /// The checked bytes of a model's file.
+    pub fn model_bytes(&self, name: &str) -> Result<&[u8], EngineError> {
+        let entry = self.entry(name)?;
+        self.files
+            .get(&entry.file)
+            .map(Vec::as_slice)
+            .ok_or_else(|| EngineError::MissingFile {
+                file: entry.file.clone(),
+            })
+    }
+
+    fn entry(&self, name: &str) -> Result<&ModelEntry, EngineError> {
+        self.manifest
+            .models
+            .get(name)
+            .ok_or_else(|| EngineError::MissingModel {
+                model: name.to_string(),
+            })
+    }
+
+    /// Parses and optimizes one model with tract (seconds for a large one).
+    pub fn model(&self, name: &str) -> Result<OnnxModel, EngineError> {
+        let entry = self.entry(name)?;
+        OnnxModel::load(name, self.model_bytes(name)?, &entry.inputs, &entry.outputs)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn manifest_json(format: &str, depth: u8, edge_width: usize) -> String {
+        format!(
+            r#"{{"format": "{format}", "name": "t",
+                "dims": {{"depth": {depth}, "latent": 4, "edge_width": {edge_width}, "face_width": 2, "width": 8}},
+                "models": {{"m": {{"file": "m.onnx", "sha256": "{}", "inputs": ["a", {{"name": "b", "shape": ["V", 3]}}]}}}}}}"#,
+            sha256_hex(b"model")
+        )
+    }
+
+    fn files(manifest: &str, model: &[u8]) -> BTreeMap<String, Vec<u8>> {
+        BTreeMap::from([
+            (MANIFEST_FILE.to_string(), manifest.as_bytes().to_vec()),
+            ("m.onnx".to_string(), model.to_vec()),
+        ])
+    }
+
+    #[test]
+    fn sha256_of_abc_is_the_fips_vector() {
+        assert_eq!(
+            sha256_hex(b"abc"),
+            "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"
+        );
+    }
+
+    #[test]
+    fn a_good_bundle_loads_and_keeps_the_specs() {
+        let b = Bundle::from_files(files(&manifest_json(BUNDLE_FORMAT, 9, 6), b"model")).unwrap();
+        let m = &b.manifest().models["m"];
+        assert_eq!(m.inputs[0].name, "a");
+        assert_eq!(m.inputs[0].shape, None);
+        assert_eq!(
+            m.inputs[1].shape,
+            Some(vec![Dim::Symbol("V".into()), Dim::Fixed(3)])
+        );
+        assert_eq!(b.manifest().dims.extra["width"], 8);
+        assert_eq!(b.model_bytes("m").unwrap(), b"model");
+        assert!(matches!(
+            b.model_bytes("x"),
+            Err(EngineError::MissingModel { .. })
+        ));
+    }
+
+    #[test]
+    fn a_changed_byte_is_a_hash_mismatch_naming_the_file() {
+        let e =
+            Bundle::from_files(files(&manifest_json(BUNDLE_FORMAT, 9, 6), b"modem")).unwrap_err();
+        assert!(matches!(&e, EngineError::HashMismatch { file, .. } if file == "m.onnx"));
+        assert!(e.to_string().contains("m.onnx"));
+    }
+
+    #[test]
+    fn missing_files_are_named() {
+        let mut f = files(&manifest_json(BUNDLE_FORMAT, 9, 6), b"model");
+        f.remove("m.onnx");
+        assert_eq!(
+            Bundle::from_files(f).unwrap_err(),
+            EngineError::MissingFile {
+                file: "m.onnx".into()
+            }
+        );
+        let mut f = files(&manifest_json(BUNDLE_FORMAT, 9, 6), b"model");
+        f.remove(MANIFEST_FILE);
+        assert!(matches!(
+            Bundle::from_files(f),
+            Err(EngineError::MissingFile { file }) if file == MANIFEST_FILE
+        ));
+    }
+
+    #[test]
+    fn other_versions_and_bad_dims_are_refused() {
+        let e = Bundle::from_files(files(&manifest_json("nexus-bundle-v2", 9, 6), b"model"))
+            .unwrap_err();
+        assert!(
+            matches!(e, EngineError::FormatVersion { found, .. } if found == "nexus-bundle-v2")
+        );
+        for (depth, width) in [(0, 6), (17, 6), (9, 5), (9, 0)] {
+            let e =
+                Bundle::from_files(files(&manifest_json(BUNDLE_FORMAT, depth, width), b"model"))
+                    .unwrap_err();
+            assert!(matches!(e, EngineError::InvalidDims { .. }), "{e}");
+        }
+    }
+
+    #[test]
+    fn garbage_manifests_and_escaping_names_are_refused() {
+        for m in [
+            "not json",
+            "{}",
+            r#"{"format": "nexus-bundle-v1"}"#,
+            r#"{"format": 3}"#,
+        ] {
+            assert!(matches!(
+                Bundle::from_files(files(m, b"model")),
+                Err(EngineError::InvalidManifest { .. })
+            ));
+        }
+        let m = manifest_json(BUNDLE_FORMAT, 9, 6).replace("m.onnx", "../m.onnx");
+        assert!(matches!(
+            Bundle::from_files(files(&m, b"model")),
+            Err(EngineError::InvalidManifest { .. })
+        ));
+    }
+
+    #[test]
+    fn a_missing_directory_is_a_missing_manifest() {
+        let e = Bundle::from_dir(Path::new("/nonexistent/nexus-bundle")).unwrap_err();
+        assert!(matches!(e, EngineError::MissingFile { file } if file.ends_with(MANIFEST_FILE)));
+    }
+}

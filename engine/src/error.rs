@@ -1,0 +1,186 @@
+//! The one error type of the engine.
+
+use std::fmt;
+
+use nexus_core::flow::FlowError;
+use nexus_core::mesh::MeshError;
+
+/// Everything that can go wrong loading a bundle or running its models.
+/// Every message is one line and names the file or model involved.
+#[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
+pub enum EngineError {
+    /// A file could not be read (other than not existing).
+    Io { path: String, message: String },
+    /// A file the bundle needs is absent.
+    MissingFile { file: String },
+    /// A file is larger than [`crate::bundle::MAX_FILE_BYTES`].
+    FileTooLarge {
+        file: String,
+        bytes: u64,
+        limit: u64,
+    },
+    /// A model file's bytes do not hash to the manifest's sha256.
+    HashMismatch {
+        file: String,
+        expected: String,
+        actual: String,
+    },
+    /// `manifest.json` is not valid JSON of the expected shape.
+    InvalidManifest { message: String },
+    /// The manifest's `format` is not the one this engine reads.
+    FormatVersion { found: String, expected: String },
+    /// The manifest's `dims` are inconsistent or out of range.
+    InvalidDims { message: String },
+    /// The manifest lists no model under this name.
+    MissingModel { model: String },
+    /// tract could not parse, analyse or optimize the ONNX file.
+    Onnx { model: String, message: String },
+    /// The ONNX graph's or the manifest's input/output names are not the
+    /// expected ones.
+    WrongNames {
+        model: String,
+        kind: &'static str,
+        expected: Vec<String>,
+        found: Vec<String>,
+    },
+    /// A manifest tensor shape does not fit the contract or the dims.
+    WrongSpec {
+        model: String,
+        tensor: String,
+        message: String,
+    },
+    /// A tensor passed to (or returned by) a model has the wrong shape.
+    ShapeMismatch {
+        model: String,
+        tensor: String,
+        expected: String,
+        found: Vec<usize>,
+    },
+    /// tract failed while running the model.
+    Run { model: String, message: String },
+    /// A model output is not f32.
+    OutputType { model: String, tensor: String },
+    /// An input is larger than the documented limit.
+    TooLarge {
+        what: &'static str,
+        size: usize,
+        limit: usize,
+    },
+    /// The mesh given to the encoder has no faces.
+    NoFaces,
+    /// The mesh data is invalid (non-finite positions, face index out of range).
+    Mesh(MeshError),
+    /// A flat buffer does not have the length its shape needs.
+    Length {
+        what: &'static str,
+        expected: usize,
+        found: usize,
+    },
+    /// The sampler name in the manifest is unknown.
+    UnknownSampler { name: String },
+    /// The flow sampler failed (zero steps, non-finite noise or velocity).
+    Flow(FlowError),
+}
+
+impl fmt::Display for EngineError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EngineError::Io { path, message } => write!(f, "reading {path}: {message}"),
+            EngineError::MissingFile { file } => write!(f, "missing bundle file {file}"),
+            EngineError::FileTooLarge { file, bytes, limit } => {
+                write!(f, "bundle file {file} has {bytes} bytes (limit {limit})")
+            }
+            EngineError::HashMismatch {
+                file,
+                expected,
+                actual,
+            } => write!(
+                f,
+                "sha256 mismatch for {file}: manifest says {expected}, file has {actual}"
+            ),
+            EngineError::InvalidManifest { message } => {
+                write!(f, "invalid manifest.json: {message}")
+            }
+            EngineError::FormatVersion { found, expected } => write!(
+                f,
+                "bundle format {found:?} is not supported (this engine reads {expected:?})"
+            ),
+            EngineError::InvalidDims { message } => write!(f, "invalid bundle dims: {message}"),
+            EngineError::MissingModel { model } => {
+                write!(f, "the bundle manifest lists no model {model}")
+            }
+            EngineError::Onnx { model, message } => {
+                write!(f, "model {model}: invalid ONNX: {}", one_line(message))
+            }
+            EngineError::WrongNames {
+                model,
+                kind,
+                expected,
+                found,
+            } => write!(
+                f,
+                "model {model}: {kind} are {found:?}, expected {expected:?}"
+            ),
+            EngineError::WrongSpec {
+                model,
+                tensor,
+                message,
+            } => write!(f, "model {model}: tensor {tensor}: {message}"),
+            EngineError::ShapeMismatch {
+                model,
+                tensor,
+                expected,
+                found,
+            } => write!(
+                f,
+                "model {model}: tensor {tensor} has shape {found:?}, expected {expected}"
+            ),
+            EngineError::Run { model, message } => {
+                write!(f, "model {model} failed: {}", one_line(message))
+            }
+            EngineError::OutputType { model, tensor } => {
+                write!(f, "model {model}: output {tensor} is not float32")
+            }
+            EngineError::TooLarge { what, size, limit } => {
+                write!(f, "{what} is {size}, above the limit of {limit}")
+            }
+            EngineError::NoFaces => f.write_str("the mesh has no faces to encode"),
+            EngineError::Mesh(e) => write!(f, "invalid mesh: {e}"),
+            EngineError::Length {
+                what,
+                expected,
+                found,
+            } => write!(f, "{what} has {found} values, expected {expected}"),
+            EngineError::UnknownSampler { name } => write!(
+                f,
+                "unknown sampler {name:?} (expected euler, heun or dpm-solver-2)"
+            ),
+            EngineError::Flow(e) => write!(f, "flow sampling: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for EngineError {}
+
+impl From<MeshError> for EngineError {
+    fn from(e: MeshError) -> Self {
+        EngineError::Mesh(e)
+    }
+}
+
+impl From<FlowError> for EngineError {
+    fn from(e: FlowError) -> Self {
+        EngineError::Flow(e)
+    }
+}
+
+/// tract's error chains span lines; the engine's messages are one line.
+fn one_line(message: &str) -> String {
+    message.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// The full `{:?}` chain of an anyhow-style tract error, on one line.
+pub(crate) fn tract_message(e: &tract_onnx::prelude::TractError) -> String {
+    one_line(&format!("{e:#}"))
+}

@@ -1,0 +1,242 @@
+//! One ONNX model run by tract, with its input and output names checked.
+//!
+//! The graph is loaded from bytes (`model_for_read`, so it works without a
+//! file system), keeps its symbolic shapes (the dynamic `V` and `F` axes),
+//! and is optimized once into one plan that serves every size.
+//!
+//! Untrusted input: the ONNX bytes (tract reports parse errors, named after
+//! the model) and the tensors passed to [`OnnxModel::run`], whose shapes are
+//! checked against the manifest before tract sees them, so a wrong shape is
+//! an `Err`, never a panic inside tract.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use tract_onnx::prelude::*;
+
+use crate::bundle::{Dim, TensorSpec};
+use crate::error::{tract_message, EngineError};
+
+pub use tract_onnx::prelude::Tensor;
+
+/// A loaded, optimized model.
+#[derive(Debug, Clone)]
+pub struct OnnxModel {
+    name: String,
+    plan: Arc<TypedRunnableModel>,
+    inputs: Vec<TensorSpec>,
+    outputs: Vec<TensorSpec>,
+}
+
+fn names(specs: &[TensorSpec]) -> Vec<String> {
+    specs.iter().map(|s| s.name.clone()).collect()
+}
+
+impl OnnxModel {
+    /// Parses `bytes` as ONNX and optimizes it. `inputs` and `outputs` are
+    /// the manifest's specs: when not empty, their names must be the graph's
+    /// (in order), and their shapes are checked on every run. When empty,
+    /// the graph's names are taken, without shape checks.
+    pub fn load(
+        name: &str,
+        bytes: &[u8],
+        inputs: &[TensorSpec],
+        outputs: &[TensorSpec],
+    ) -> Result<OnnxModel, EngineError> {
+        let onnx_err = |e: TractError| EngineError::Onnx {
+            model: name.to_string(),
+            message: tract_message(&e),
+        };
+        let mut reader = bytes;
+        let model = tract_onnx::onnx()
+            .model_for_read(&mut reader)
+            .map_err(onnx_err)?;
+        let graph_inputs: Vec<String> = model
+            .input_outlets()
+            .map_err(onnx_err)?
+            .iter()
+            .map(|o| model.node(o.node).name.clone())
+            .collect();
+        let graph_outputs: Vec<String> = model
+            .output_outlets()
+            .map_err(onnx_err)?
+            .iter()
+            .map(|&o| {
+                model
+                    .outlet_label(o)
+                    .map_or_else(|| model.node(o.node).name.clone(), str::to_string)
+            })
+            .collect();
+        let check = |kind, specs: &[TensorSpec], graph: Vec<String>| {
+            if specs.is_empty() {
+                return Ok(graph
+                    .into_iter()
+                    .map(|name| TensorSpec { name, shape: None })
+                    .collect());
+            }
+            if names(specs) != graph {
+                return Err(EngineError::WrongNames {
+                    model: name.to_string(),
+                    kind,
+                    expected: names(specs),
+                    found: graph,
+                });
+            }
+            Ok(specs.to_vec())
+        };
+        let inputs = check("ONNX inputs", inputs, graph_inputs)?;
+        let outputs = check("ONNX outputs", outputs, graph_outputs)?;
+        let plan = model
+            .into_optimized()
+            .and_then(|m| m.into_runnable())
+            .map_err(onnx_err)?;
+        Ok(OnnxModel {
+            name: name.to_string(),
+            plan,
+            inputs,
+            outputs,
+        })
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn inputs(&self) -> &[TensorSpec] {
+        &self.inputs
+    }
+
+    pub fn outputs(&self) -> &[TensorSpec] {
+        &self.outputs
+    }
+
+    /// Runs the model on named inputs (any order, each exactly once) and
+    /// returns the outputs in the graph's order. Shapes are checked against
+    /// the manifest specs, symbols (`V`, `F`) binding consistently across
+    /// inputs and outputs.
+    pub fn run(&self, inputs: Vec<(&str, Tensor)>) -> Result<Vec<Tensor>, EngineError> {
+        let mut given: BTreeMap<&str, Tensor> = BTreeMap::new();
+        for (name, t) in inputs {
+            if given.insert(name, t).is_some() || !self.inputs.iter().any(|s| s.name == name) {
+                return Err(self.wrong_input_names(&given));
+            }
+        }
+        if given.len() != self.inputs.len() {
+            return Err(self.wrong_input_names(&given));
+        }
+        let mut symbols = BTreeMap::new();
+        let mut ordered = TVec::new();
+        for spec in &self.inputs {
+            let t = given
+                .remove(spec.name.as_str())
+                .ok_or_else(|| self.wrong_input_names(&BTreeMap::new()))?;
+            self.check_shape(spec, t.shape(), &mut symbols)?;
+            ordered.push(t.into_tvalue());
+        }
+        let out = self.plan.run(ordered).map_err(|e| EngineError::Run {
+            model: self.name.clone(),
+            message: tract_message(&e),
+        })?;
+        let mut result = Vec::with_capacity(out.len());
+        for (spec, v) in self.outputs.iter().zip(out) {
+            let t = v.into_tensor();
+            if t.datum_type() != f32::datum_type() {
+                return Err(EngineError::OutputType {
+                    model: self.name.clone(),
+                    tensor: spec.name.clone(),
+                });
+            }
+            self.check_shape(spec, t.shape(), &mut symbols)?;
+            result.push(t);
+        }
+        Ok(result)
+    }
+
+    fn wrong_input_names(&self, given: &BTreeMap<&str, Tensor>) -> EngineError {
+        EngineError::WrongNames {
+            model: self.name.clone(),
+            kind: "inputs given",
+            expected: names(&self.inputs),
+            found: given.keys().map(|k| k.to_string()).collect(),
+        }
+    }
+
+    fn check_shape<'a>(
+        &self,
+        spec: &'a TensorSpec,
+        shape: &[usize],
+        symbols: &mut BTreeMap<&'a str, usize>,
+    ) -> Result<(), EngineError> {
+        let Some(dims) = &spec.shape else {
+            return Ok(());
+        };
+        let mismatch = |symbols: &BTreeMap<&str, usize>| EngineError::ShapeMismatch {
+            model: self.name.clone(),
+            tensor: spec.name.clone(),
+            expected: describe(dims, symbols),
+            found: shape.to_vec(),
+        };
+        if dims.len() != shape.len() {
+            return Err(mismatch(symbols));
+        }
+        for (d, &n) in dims.iter().zip(shape) {
+            match d {
+                Dim::Fixed(k) if *k != n => return Err(mismatch(symbols)),
+                Dim::Fixed(_) => {}
+                Dim::Symbol(s) => match symbols.get(s.as_str()) {
+                    Some(&k) if k != n => return Err(mismatch(symbols)),
+                    Some(_) => {}
+                    None => {
+                        symbols.insert(s, n);
+                    }
+                },
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `[V=37, 3]`: the expected shape with the symbols bound so far.
+fn describe(dims: &[Dim], symbols: &BTreeMap<&str, usize>) -> String {
+    let parts: Vec<String> = dims
+        .iter()
+        .map(|d| match d {
+            Dim::Fixed(k) => k.to_string(),
+            Dim::Symbol(s) => match symbols.get(s.as_str()) {
+                Some(k) => format!("{s}={k}"),
+                None => s.clone(),
+            },
+        })
+        .collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// A `[rows, cols]` f32 tensor from a row-major buffer.
+pub fn matrix(
+    what: &'static str,
+    rows: usize,
+    cols: usize,
+    data: &[f32],
+) -> Result<Tensor, EngineError> {
+    if rows.checked_mul(cols) != Some(data.len()) {
+        return Err(EngineError::Length {
+            what,
+            expected: rows.saturating_mul(cols),
+            found: data.len(),
+        });
+    }
+    Tensor::from_shape(&[rows, cols], data).map_err(|e| EngineError::Run {
+        model: what.to_string(),
+        message: tract_message(&e),
+    })
+}
+
+/// The values of an f32 output of `model` (checked f32 by [`OnnxModel::run`]).
+pub(crate) fn values(model: &OnnxModel, tensor: &str, t: &Tensor) -> Result<Vec<f32>, EngineError> {
+    t.to_plain_array_view::<f32>()
+        .map(|v| v.iter().copied().collect())
+        .map_err(|_| EngineError::OutputType {
+            model: model.name.clone(),
+            tensor: tensor.to_string(),
+        })
+}

@@ -1,0 +1,432 @@
+//! The topology models of a bundle: the autoencoder (encoder optional,
+//! decoder) and the flow-matching denoiser, with the I/O of the issue-3
+//! contract.
+//!
+//! Positions are the quantized cell centres in `[-1, 1]` (the models build
+//! their RoPE from them). The encoder's graph inputs are dense matrices:
+//! `vertex_from_face` `[V, F]` (1/deg(v) for each face incident to v) and
+//! `face_from_vertex` `[F, V]` (1/3 for each vertex of the face), which makes
+//! SAGE mean aggregation a matmul that tract runs.
+//!
+//! Untrusted input: positions must be finite and face indices in range
+//! (checked); the dense matrices are capped at [`MAX_INCIDENCE_ENTRIES`]
+//! entries and the vertex count at [`MAX_VERTICES`] (attention is quadratic
+//! in V), so a large mesh is an `Err`, not an allocation failure.
+
+use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler, VelocityField};
+use nexus_core::mesh::{check_faces, check_finite};
+use nexus_core::Rng;
+
+use crate::bundle::{Bundle, Dim, Dims, TensorSpec};
+use crate::error::EngineError;
+use crate::model::{matrix, values, OnnxModel, Tensor};
+
+/// Most entries of each dense incidence matrix (V * F): 2^24 f32 is 64 MiB.
+pub const MAX_INCIDENCE_ENTRIES: usize = 1 << 24;
+
+/// Most vertices the models are run on (attention memory grows as V^2).
+pub const MAX_VERTICES: usize = 16_384;
+
+pub const ENCODER: &str = "topology_encoder";
+pub const DECODER: &str = "topology_decoder";
+pub const DENOISER: &str = "topology_denoiser";
+
+/// The contract's tensors: (name, shape) with `L`, `C` (= ce + cf) standing
+/// for the dims.
+const ENCODER_IO: ([&str; 4], [&str; 2]) = (
+    [
+        "positions",
+        "face_centroids",
+        "vertex_from_face",
+        "face_from_vertex",
+    ],
+    ["mean", "logvar"],
+);
+const DECODER_IO: ([&str; 2], [&str; 1]) = (["latents", "positions"], ["embeddings"]);
+const DENOISER_IO: ([&str; 3], [&str; 1]) = (["latents", "t", "positions"], ["velocity"]);
+
+/// The topology models of one bundle.
+#[derive(Debug, Clone)]
+pub struct TopologyModels {
+    /// Absent in a generation-only bundle.
+    pub encoder: Option<OnnxModel>,
+    pub decoder: OnnxModel,
+    pub denoiser: OnnxModel,
+    pub dims: Dims,
+    /// The bundle's sampling defaults (Euler, 20 steps without a `sampler`).
+    pub flow: FlowOptions,
+}
+
+/// Parses a manifest sampler name.
+pub fn parse_sampler(name: &str) -> Result<Sampler, EngineError> {
+    match name.to_ascii_lowercase().replace('_', "-").as_str() {
+        "euler" => Ok(Sampler::Euler),
+        "heun" => Ok(Sampler::Heun),
+        "dpm-solver-2" | "dpmsolver2" | "dpm-solver2" | "dpm2" => Ok(Sampler::DpmSolver2),
+        _ => Err(EngineError::UnknownSampler {
+            name: name.to_string(),
+        }),
+    }
+}
+
+/// Checks a model's manifest names against the contract, and fixed last
+/// dims against `widths` (`None`: not checked).
+fn check_io(
+    model: &OnnxModel,
+    inputs: &[&str],
+    outputs: &[&str],
+    widths: &[(&str, usize)],
+) -> Result<(), EngineError> {
+    let check = |kind, specs: &[TensorSpec], want: &[&str]| {
+        let found: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
+        if found != want {
+            return Err(EngineError::WrongNames {
+                model: model.name().to_string(),
+                kind,
+                expected: want.iter().map(|s| s.to_string()).collect(),
+                found,
+            });
+        }
+        Ok(())
+    };
+    check("inputs", model.inputs(), inputs)?;
+    check("outputs", model.outputs(), outputs)?;
+    for spec in model.inputs().iter().chain(model.outputs()) {
+        let Some(shape) = &spec.shape else { continue };
+        for &(name, width) in widths {
+            if spec.name == name && shape.last() != Some(&Dim::Fixed(width)) {
+                return Err(EngineError::WrongSpec {
+                    model: model.name().to_string(),
+                    tensor: name.to_string(),
+                    message: format!("last dim should be {width} per the bundle dims"),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn check_positions(positions: &[[f32; 3]]) -> Result<(), EngineError> {
+    check_finite(positions)?;
+    if positions.len() > MAX_VERTICES {
+        return Err(EngineError::TooLarge {
+            what: "the vertex count",
+            size: positions.len(),
+            limit: MAX_VERTICES,
+        });
+    }
+    Ok(())
+}
+
+fn positions_tensor(positions: &[[f32; 3]]) -> Result<Tensor, EngineError> {
+    let flat: Vec<f32> = positions.iter().flatten().copied().collect();
+    matrix("positions", positions.len(), 3, &flat)
+}
+
+/// The encoder's graph inputs of a mesh, row-major: face centroids
+/// `[F, 3]`, `vertex_from_face` `[V, F]`, `face_from_vertex` `[F, V]`.
+/// A vertex repeated in a face counts once.
+pub fn incidence_inputs(
+    positions: &[[f32; 3]],
+    faces: &[[u32; 3]],
+) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>), EngineError> {
+    let (v, f) = (positions.len(), faces.len());
+    check_faces(faces, v)?;
+    let entries = v.saturating_mul(f);
+    if entries > MAX_INCIDENCE_ENTRIES {
+        return Err(EngineError::TooLarge {
+            what: "V * F (dense incidence entries)",
+            size: entries,
+            limit: MAX_INCIDENCE_ENTRIES,
+        });
+    }
+    let mut centroids = Vec::with_capacity(3 * f);
+    let mut vertex_from_face = vec![0.0f32; entries];
+    let mut face_from_vertex = vec![0.0f32; entries];
+    let mut degree = vec![0u32; v];
+    for (j, face) in faces.iter().enumerate() {
+        let p = face.map(|i| positions[i as usize]);
+        for a in 0..3 {
+            centroids.push((p[0][a] + p[1][a] + p[2][a]) / 3.0);
+        }
+        for &i in face {
+            let i = i as usize;
+            if face_from_vertex[j * v + i] == 0.0 {
+                face_from_vertex[j * v + i] = 1.0 / 3.0;
+                vertex_from_face[i * f + j] = 1.0;
+                degree[i] += 1;
+            }
+        }
+    }
+    for (row, &d) in vertex_from_face.chunks_mut(f.max(1)).zip(&degree) {
+        if d > 0 {
+            let w = 1.0 / d as f32;
+            row.iter_mut().filter(|x| **x != 0.0).for_each(|x| *x = w);
+        }
+    }
+    Ok((centroids, vertex_from_face, face_from_vertex))
+}
+
+impl TopologyModels {
+    /// Loads the decoder and denoiser (and the encoder, when the bundle has
+    /// one) and checks their names and widths against the contract.
+    pub fn from_bundle(bundle: &Bundle) -> Result<TopologyModels, EngineError> {
+        let dims = bundle.manifest().dims.clone();
+        let (l, c) = (dims.latent, dims.edge_width + dims.face_width);
+        let encoder = if bundle.has_model(ENCODER) {
+            let m = bundle.model(ENCODER)?;
+            check_io(
+                &m,
+                &ENCODER_IO.0,
+                &ENCODER_IO.1,
+                &[
+                    ("positions", 3),
+                    ("face_centroids", 3),
+                    ("mean", l),
+                    ("logvar", l),
+                ],
+            )?;
+            Some(m)
+        } else {
+            None
+        };
+        let decoder = bundle.model(DECODER)?;
+        check_io(
+            &decoder,
+            &DECODER_IO.0,
+            &DECODER_IO.1,
+            &[("latents", l), ("positions", 3), ("embeddings", c)],
+        )?;
+        let denoiser = bundle.model(DENOISER)?;
+        check_io(
+            &denoiser,
+            &DENOISER_IO.0,
+            &DENOISER_IO.1,
+            &[("latents", l), ("t", 1), ("positions", 3), ("velocity", l)],
+        )?;
+        let flow = match &bundle.manifest().sampler {
+            Some(s) => FlowOptions {
+                steps: s.steps,
+                sampler: parse_sampler(&s.sampler)?,
+            },
+            None => FlowOptions::default(),
+        };
+        Ok(TopologyModels {
+            encoder,
+            decoder,
+            denoiser,
+            dims,
+            flow,
+        })
+    }
+
+    /// The posterior means `[V, L]` of a mesh's topology (row-major).
+    pub fn encode(
+        &self,
+        positions: &[[f32; 3]],
+        faces: &[[u32; 3]],
+    ) -> Result<Vec<f32>, EngineError> {
+        let encoder = self
+            .encoder
+            .as_ref()
+            .ok_or_else(|| EngineError::MissingModel {
+                model: ENCODER.to_string(),
+            })?;
+        check_positions(positions)?;
+        if faces.is_empty() {
+            return Err(EngineError::NoFaces);
+        }
+        let (v, f) = (positions.len(), faces.len());
+        let (centroids, vf, fv) = incidence_inputs(positions, faces)?;
+        let out = encoder.run(vec![
+            ("positions", positions_tensor(positions)?),
+            (
+                "face_centroids",
+                matrix("face_centroids", f, 3, &centroids)?,
+            ),
+            ("vertex_from_face", matrix("vertex_from_face", v, f, &vf)?),
+            ("face_from_vertex", matrix("face_from_vertex", f, v, &fv)?),
+        ])?;
+        let mean = values(encoder, "mean", &out[0])?;
+        self.check_len("mean", v * self.dims.latent, mean.len())?;
+        Ok(mean)
+    }
+
+    /// Edge `[V, ce]` and face `[V, cf]` embeddings (row-major) of latents
+    /// `[V, L]`.
+    pub fn decode(
+        &self,
+        latents: &[f32],
+        positions: &[[f32; 3]],
+    ) -> Result<(Vec<f32>, Vec<f32>), EngineError> {
+        check_positions(positions)?;
+        let v = positions.len();
+        let (l, ce, cf) = (self.dims.latent, self.dims.edge_width, self.dims.face_width);
+        let out = self.decoder.run(vec![
+            ("latents", matrix("latents", v, l, latents)?),
+            ("positions", positions_tensor(positions)?),
+        ])?;
+        let emb = values(&self.decoder, "embeddings", &out[0])?;
+        self.check_len("embeddings", v * (ce + cf), emb.len())?;
+        let mut edge = Vec::with_capacity(v * ce);
+        let mut face = Vec::with_capacity(v * cf);
+        for row in emb.chunks_exact(ce + cf) {
+            edge.extend_from_slice(&row[..ce]);
+            face.extend_from_slice(&row[ce..]);
+        }
+        Ok((edge, face))
+    }
+
+    /// The denoiser as a velocity field over `[V, L]` latents at these
+    /// vertices.
+    pub fn velocity_field(&self, positions: &[[f32; 3]]) -> Result<DenoiserField<'_>, EngineError> {
+        check_positions(positions)?;
+        Ok(DenoiserField {
+            model: &self.denoiser,
+            positions: positions_tensor(positions)?,
+            vertices: positions.len(),
+            latent: self.dims.latent,
+        })
+    }
+
+    /// Latents `[V, L]` for these vertices: noise from `Rng::new(seed)`
+    /// integrated from t = 1 to 0 through the denoiser.
+    pub fn generate_latents(
+        &self,
+        positions: &[[f32; 3]],
+        steps: usize,
+        sampler: Sampler,
+        seed: u64,
+    ) -> Result<Vec<f32>, EngineError> {
+        let mut field = self.velocity_field(positions)?;
+        let mut x = vec![0.0f32; positions.len() * self.dims.latent];
+        Rng::new(seed).fill_normal(&mut x);
+        sample_flow(&mut field, &mut x, &FlowOptions { steps, sampler }).map_err(|e| match e {
+            FlowSampleError::Flow(e) => EngineError::Flow(e),
+            FlowSampleError::Field(e) => e,
+        })?;
+        Ok(x)
+    }
+
+    fn check_len(
+        &self,
+        what: &'static str,
+        expected: usize,
+        found: usize,
+    ) -> Result<(), EngineError> {
+        if expected != found {
+            return Err(EngineError::Length {
+                what,
+                expected,
+                found,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// [`TopologyModels::velocity_field`]: the denoiser at fixed vertices.
+#[derive(Debug)]
+pub struct DenoiserField<'a> {
+    model: &'a OnnxModel,
+    positions: Tensor,
+    vertices: usize,
+    latent: usize,
+}
+
+impl VelocityField for DenoiserField<'_> {
+    type Error = EngineError;
+
+    fn velocity(&mut self, x: &[f32], t: f32, out: &mut [f32]) -> Result<(), EngineError> {
+        let expected = self.vertices * self.latent;
+        for (what, len) in [
+            ("the flow state", x.len()),
+            ("the velocity buffer", out.len()),
+        ] {
+            if len != expected {
+                return Err(EngineError::Length {
+                    what,
+                    expected,
+                    found: len,
+                });
+            }
+        }
+        let result = self.model.run(vec![
+            ("latents", matrix("latents", self.vertices, self.latent, x)?),
+            (
+                "t",
+                matrix("t", 1, 1, &[t])?
+                    .into_shape(&[1])
+                    .map_err(|e| EngineError::Run {
+                        model: self.model.name().to_string(),
+                        message: crate::error::tract_message(&e),
+                    })?,
+            ),
+            ("positions", self.positions.clone()),
+        ])?;
+        let v = values(self.model, "velocity", &result[0])?;
+        if v.len() != expected {
+            return Err(EngineError::Length {
+                what: "the velocity output",
+                expected,
+                found: v.len(),
+            });
+        }
+        out.copy_from_slice(&v);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn incidence_of_two_triangles_by_hand() {
+        // Faces 0 = (0,1,2), 1 = (0,2,3): vertices 0 and 2 have degree 2.
+        let p = [
+            [0.0, 0.0, 0.0],
+            [3.0, 0.0, 0.0],
+            [0.0, 3.0, 0.0],
+            [0.0, 0.0, 3.0],
+        ];
+        let (c, vf, fv) = incidence_inputs(&p, &[[0, 1, 2], [0, 2, 3]]).unwrap();
+        assert_eq!(c, vec![1.0, 1.0, 0.0, 0.0, 1.0, 1.0]);
+        #[rustfmt::skip]
+        let want_vf = vec![
+            0.5, 0.5,
+            1.0, 0.0,
+            0.5, 0.5,
+            0.0, 1.0,
+        ];
+        assert_eq!(vf, want_vf);
+        let t = 1.0 / 3.0;
+        assert_eq!(fv, vec![t, t, t, 0.0, t, 0.0, t, t]);
+    }
+
+    #[test]
+    fn incidence_rejects_bad_indices_and_huge_meshes() {
+        let p = [[0.0; 3]; 3];
+        assert!(matches!(
+            incidence_inputs(&p, &[[0, 1, 3]]),
+            Err(EngineError::Mesh(_))
+        ));
+        let big = vec![[0.0; 3]; 1 << 13];
+        let faces = vec![[0, 1, 2]; (1 << 11) + 1];
+        assert!(matches!(
+            incidence_inputs(&big, &faces),
+            Err(EngineError::TooLarge { .. })
+        ));
+    }
+
+    #[test]
+    fn sampler_names_parse() {
+        assert_eq!(parse_sampler("Euler").unwrap(), Sampler::Euler);
+        assert_eq!(parse_sampler("heun").unwrap(), Sampler::Heun);
+        assert_eq!(parse_sampler("dpm_solver_2").unwrap(), Sampler::DpmSolver2);
+        assert!(matches!(
+            parse_sampler("ddim"),
+            Err(EngineError::UnknownSampler { .. })
+        ));
+    }
+}
