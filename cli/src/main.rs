@@ -15,6 +15,7 @@ mod embeddings;
 mod eval;
 mod files;
 mod sample_mesh;
+mod topology_models;
 
 #[derive(Parser)]
 #[command(
@@ -120,6 +121,37 @@ enum TopologyCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Encode and decode a mesh's own topology through the autoencoder;
+    /// edge and face precision, recall and F1 against the mesh.
+    Roundtrip {
+        mesh: PathBuf,
+        #[arg(long)]
+        json: bool,
+        /// Model bundle directory (default: models/topology-tiny).
+        #[arg(long)]
+        bundle: Option<PathBuf>,
+    },
+    /// Generate faces for a mesh's quantized vertices with the denoiser;
+    /// face F1 against its faces, CD and HD against the mesh.
+    Generate {
+        mesh: PathBuf,
+        /// Flow steps (default: the bundle's).
+        #[arg(long)]
+        steps: Option<usize>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Surface samples per mesh for CD and HD (as `nexus eval`).
+        #[arg(long, default_value_t = 50_000)]
+        samples: usize,
+        #[arg(long)]
+        json: bool,
+        /// Write the generated mesh (normalized frame; .glb, .obj or .ply).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        /// Model bundle directory (default: models/topology-tiny).
+        #[arg(long)]
+        bundle: Option<PathBuf>,
+    },
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -140,6 +172,26 @@ fn run(cli: Cli) -> Result<()> {
             output,
             json,
         }) => commands::topology_decode(&input, output.as_deref(), json),
+        Command::Topology(TopologyCommand::Roundtrip { mesh, json, bundle }) => {
+            topology_models::roundtrip(&mesh, json, bundle.as_deref())
+        }
+        Command::Topology(TopologyCommand::Generate {
+            mesh,
+            steps,
+            seed,
+            samples,
+            json,
+            output,
+            bundle,
+        }) => topology_models::generate(&topology_models::GenerateArgs {
+            input: &mesh,
+            steps,
+            seed,
+            samples,
+            json,
+            output: output.as_deref(),
+            bundle: bundle.as_deref(),
+        }),
         Command::Sample {
             input,
             count,

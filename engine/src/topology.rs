@@ -123,13 +123,23 @@ fn positions_tensor(positions: &[[f32; 3]]) -> Result<Tensor, EngineError> {
     matrix("positions", positions.len(), 3, &flat)
 }
 
-/// The encoder's graph inputs of a mesh, row-major: face centroids
-/// `[F, 3]`, `vertex_from_face` `[V, F]`, `face_from_vertex` `[F, V]`.
-/// A vertex repeated in a face counts once.
+/// The encoder's graph inputs besides the positions, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IncidenceInputs {
+    /// `[F, 3]`.
+    pub face_centroids: Vec<f32>,
+    /// `[V, F]`: 1/deg(v) for each face incident to v.
+    pub vertex_from_face: Vec<f32>,
+    /// `[F, V]`: 1/3 for each vertex of the face.
+    pub face_from_vertex: Vec<f32>,
+}
+
+/// The encoder's graph inputs of a mesh. A vertex repeated in a face counts
+/// once.
 pub fn incidence_inputs(
     positions: &[[f32; 3]],
     faces: &[[u32; 3]],
-) -> Result<(Vec<f32>, Vec<f32>, Vec<f32>), EngineError> {
+) -> Result<IncidenceInputs, EngineError> {
     let (v, f) = (positions.len(), faces.len());
     check_faces(faces, v)?;
     let entries = v.saturating_mul(f);
@@ -145,10 +155,12 @@ pub fn incidence_inputs(
     let mut face_from_vertex = vec![0.0f32; entries];
     let mut degree = vec![0u32; v];
     for (j, face) in faces.iter().enumerate() {
-        let p = face.map(|i| positions[i as usize]);
-        for a in 0..3 {
-            centroids.push((p[0][a] + p[1][a] + p[2][a]) / 3.0);
-        }
+        let [a, b, c] = face.map(|i| positions[i as usize]);
+        centroids.extend([
+            (a[0] + b[0] + c[0]) / 3.0,
+            (a[1] + b[1] + c[1]) / 3.0,
+            (a[2] + b[2] + c[2]) / 3.0,
+        ]);
         for &i in face {
             let i = i as usize;
             if face_from_vertex[j * v + i] == 0.0 {
@@ -164,7 +176,11 @@ pub fn incidence_inputs(
             row.iter_mut().filter(|x| **x != 0.0).for_each(|x| *x = w);
         }
     }
-    Ok((centroids, vertex_from_face, face_from_vertex))
+    Ok(IncidenceInputs {
+        face_centroids: centroids,
+        vertex_from_face,
+        face_from_vertex,
+    })
 }
 
 impl TopologyModels {
@@ -237,15 +253,21 @@ impl TopologyModels {
             return Err(EngineError::NoFaces);
         }
         let (v, f) = (positions.len(), faces.len());
-        let (centroids, vf, fv) = incidence_inputs(positions, faces)?;
+        let g = incidence_inputs(positions, faces)?;
         let out = encoder.run(vec![
             ("positions", positions_tensor(positions)?),
             (
                 "face_centroids",
-                matrix("face_centroids", f, 3, &centroids)?,
+                matrix("face_centroids", f, 3, &g.face_centroids)?,
             ),
-            ("vertex_from_face", matrix("vertex_from_face", v, f, &vf)?),
-            ("face_from_vertex", matrix("face_from_vertex", f, v, &fv)?),
+            (
+                "vertex_from_face",
+                matrix("vertex_from_face", v, f, &g.vertex_from_face)?,
+            ),
+            (
+                "face_from_vertex",
+                matrix("face_from_vertex", f, v, &g.face_from_vertex)?,
+            ),
         ])?;
         let mean = values(encoder, "mean", &out[0])?;
         self.check_len("mean", v * self.dims.latent, mean.len())?;
@@ -390,8 +412,8 @@ mod tests {
             [0.0, 3.0, 0.0],
             [0.0, 0.0, 3.0],
         ];
-        let (c, vf, fv) = incidence_inputs(&p, &[[0, 1, 2], [0, 2, 3]]).unwrap();
-        assert_eq!(c, vec![1.0, 1.0, 0.0, 0.0, 1.0, 1.0]);
+        let g = incidence_inputs(&p, &[[0, 1, 2], [0, 2, 3]]).unwrap();
+        assert_eq!(g.face_centroids, vec![1.0, 1.0, 0.0, 0.0, 1.0, 1.0]);
         #[rustfmt::skip]
         let want_vf = vec![
             0.5, 0.5,
@@ -399,9 +421,9 @@ mod tests {
             0.5, 0.5,
             0.0, 1.0,
         ];
-        assert_eq!(vf, want_vf);
+        assert_eq!(g.vertex_from_face, want_vf);
         let t = 1.0 / 3.0;
-        assert_eq!(fv, vec![t, t, t, 0.0, t, 0.0, t, t]);
+        assert_eq!(g.face_from_vertex, vec![t, t, t, 0.0, t, 0.0, t, t]);
     }
 
     #[test]

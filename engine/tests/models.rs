@@ -141,10 +141,10 @@ fn encode_builds_the_same_graph_inputs_as_python() {
             .chunks_exact(3)
             .map(|c| [c[0] as u32, c[1] as u32, c[2] as u32])
             .collect();
-        let (c, vf, fv) = incidence_inputs(&positions, &faces).unwrap();
-        assert!(max_diff(&c, &io["face_centroids"].1) <= 1e-6);
-        assert!(max_diff(&vf, &io["vertex_from_face"].1) <= 1e-6);
-        assert!(max_diff(&fv, &io["face_from_vertex"].1) <= 1e-6);
+        let g = incidence_inputs(&positions, &faces).unwrap();
+        assert!(max_diff(&g.face_centroids, &io["face_centroids"].1) <= 1e-6);
+        assert!(max_diff(&g.vertex_from_face, &io["vertex_from_face"].1) <= 1e-6);
+        assert!(max_diff(&g.face_from_vertex, &io["face_from_vertex"].1) <= 1e-6);
         let mean = models().encode(&positions, &faces).unwrap();
         assert!(max_diff(&mean, &io["mean"].1) <= TOLERANCE);
     }

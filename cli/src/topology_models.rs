@@ -1,0 +1,174 @@
+//! `nexus topology roundtrip` and `nexus topology generate`: the shipped
+//! topology models run with tract (nexus-engine).
+//!
+//! Both normalize the mesh and quantize it at the bundle's depth (vertices
+//! in Morton order), so the models see the cell centres they were trained
+//! on, and score the decoded faces against the quantized mesh's own.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use nexus_core::{
+    mesh::quantize_mesh,
+    metrics::{evaluate_meshes, EvalOptions},
+    orient::orient_faces,
+    topology::{
+        compare_topology, decode_topology, mesh_topology, DecodeOptions, Topology, TopologyScores,
+    },
+    Mesh,
+};
+use nexus_engine::{Bundle, TopologyModels};
+use serde_json::{json, Map, Value};
+
+use crate::files;
+
+/// The default bundle, relative to the current directory or to the workspace.
+const DEFAULT_BUNDLE: &str = "models/topology-tiny";
+
+/// `--bundle DIR`, or the default bundle in `./` or in the workspace this
+/// binary was built from.
+fn bundle_dir(bundle: Option<&Path>) -> Result<PathBuf> {
+    if let Some(dir) = bundle {
+        return Ok(dir.to_path_buf());
+    }
+    let here = PathBuf::from(DEFAULT_BUNDLE);
+    let workspace = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .join(DEFAULT_BUNDLE);
+    [here, workspace]
+        .into_iter()
+        .find(|d| d.join(nexus_engine::bundle::MANIFEST_FILE).is_file())
+        .with_context(|| {
+            format!("no model bundle found at {DEFAULT_BUNDLE} (in the current directory or the workspace); pass --bundle DIR")
+        })
+}
+
+fn load_models(bundle: Option<&Path>) -> Result<TopologyModels> {
+    let dir = bundle_dir(bundle)?;
+    let context = || format!("loading the model bundle {}", dir.display());
+    let bundle = Bundle::from_dir(&dir).with_context(context)?;
+    TopologyModels::from_bundle(&bundle).with_context(context)
+}
+
+/// The input mesh and its normalized, quantized copy (cell centres).
+fn quantized_input(path: &Path, depth: u8) -> Result<(Mesh, Mesh)> {
+    let mesh = files::read_surface(path)?;
+    let (normalized, _) = mesh
+        .normalized()
+        .with_context(|| format!("normalizing {}", path.display()))?;
+    let quantized = quantize_mesh(&normalized, depth)
+        .with_context(|| format!("quantizing {}", path.display()))?
+        .to_mesh();
+    anyhow::ensure!(
+        !quantized.faces.is_empty(),
+        "{} has no faces left after quantization at depth {depth}",
+        path.display()
+    );
+    Ok((mesh, quantized))
+}
+
+fn decode(models: &TopologyModels, latents: &[f32], positions: &[[f32; 3]]) -> Result<Topology> {
+    let (edge, face) = models.decode(latents, positions)?;
+    decode_topology(
+        &edge,
+        models.dims.edge_width,
+        &face,
+        models.dims.face_width,
+        &DecodeOptions::default(),
+    )
+    .context("decoding the topology")
+}
+
+fn scores_json(s: &TopologyScores) -> Map<String, Value> {
+    let mut m = Map::new();
+    for (kind, x) in [("edge", s.edge), ("face", s.face)] {
+        m.insert(format!("{kind}_precision"), json!(x.precision));
+        m.insert(format!("{kind}_recall"), json!(x.recall));
+        m.insert(format!("{kind}_f1"), json!(x.f1));
+    }
+    m
+}
+
+fn print_report(report: Map<String, Value>, json: bool) -> Result<()> {
+    if json {
+        println!("{}", Value::Object(report));
+    } else {
+        for (k, v) in &report {
+            println!("{k:>16}  {v}");
+        }
+    }
+    Ok(())
+}
+
+pub fn roundtrip(input: &Path, json: bool, bundle: Option<&Path>) -> Result<()> {
+    let models = load_models(bundle)?;
+    let (_, q) = quantized_input(input, models.dims.depth)?;
+    let latents = models.encode(&q.positions, &q.faces)?;
+    let decoded = decode(&models, &latents, &q.positions)?;
+    let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
+    eprintln!(
+        "{} vertices: {} edges, {} faces decoded ({} faces in the mesh)",
+        q.positions.len(),
+        decoded.edges.len(),
+        decoded.faces.len(),
+        q.faces.len()
+    );
+    print_report(scores_json(&scores), json)
+}
+
+pub struct GenerateArgs<'a> {
+    pub input: &'a Path,
+    pub steps: Option<usize>,
+    pub seed: u64,
+    /// Surface samples for CD and HD.
+    pub samples: usize,
+    pub json: bool,
+    pub output: Option<&'a Path>,
+    pub bundle: Option<&'a Path>,
+}
+
+pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
+    let models = load_models(args.bundle)?;
+    let (mesh, q) = quantized_input(args.input, models.dims.depth)?;
+    let steps = args.steps.unwrap_or(models.flow.steps);
+    let latents = models.generate_latents(&q.positions, steps, models.flow.sampler, args.seed)?;
+    let decoded = decode(&models, &latents, &q.positions)?;
+    let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
+    let mut faces = decoded.faces;
+    orient_faces(&q.positions, &mut faces).context("orienting the generated faces")?;
+    let generated = Mesh {
+        positions: q.positions,
+        faces,
+    };
+    let mut report = scores_json(&scores);
+    // CD and HD need a surface: none when no face was generated.
+    let (cd, hd) = if generated.faces.is_empty() {
+        (Value::Null, Value::Null)
+    } else {
+        let r = evaluate_meshes(
+            &generated,
+            &mesh,
+            &EvalOptions {
+                samples: args.samples,
+                seed: args.seed,
+            },
+        )
+        .context("evaluating the generated mesh")?;
+        (json!(r.cd), json!(r.hd))
+    };
+    report.insert("cd".into(), cd);
+    report.insert("hd".into(), hd);
+    report.insert("faces".into(), json!(generated.faces.len()));
+    eprintln!(
+        "{} vertices, {} steps ({:?}): {} faces generated",
+        generated.positions.len(),
+        steps,
+        models.flow.sampler,
+        generated.faces.len()
+    );
+    if let Some(out) = args.output {
+        files::write(out, &files::mesh_data(generated))?;
+        eprintln!("-> {}", out.display());
+    }
+    print_report(report, args.json)
+}

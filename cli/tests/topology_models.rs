@@ -1,0 +1,223 @@
+//! `nexus topology roundtrip` and `generate` end to end, with tract running
+//! the engine's test bundle (`engine/tests/data/bundle`, random weights from
+//! `engine/tests/make_test_model.py`). The weights are random, so these
+//! tests check the JSON contract, value ranges, the written mesh and the
+//! error lines, not the quality of the topology.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn rock() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/rock.ply")
+}
+
+fn test_bundle() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../engine/tests/data/bundle")
+}
+
+fn nexus(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_nexus"))
+        .args(args)
+        .output()
+        .expect("the binary runs")
+}
+
+fn ok_json(args: &[&str]) -> Value {
+    let out = nexus(args);
+    assert!(
+        out.status.success(),
+        "nexus {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("JSON on stdout")
+}
+
+fn fails_with(args: &[&str], needle: &str) {
+    let out = nexus(args);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "nexus {args:?}: {stderr}");
+    assert!(stderr.starts_with("error: "), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains(needle), "{stderr:?} lacks {needle:?}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+const SCORE_KEYS: [&str; 6] = [
+    "edge_precision",
+    "edge_recall",
+    "edge_f1",
+    "face_precision",
+    "face_recall",
+    "face_f1",
+];
+
+fn keys(v: &Value) -> Vec<String> {
+    let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+    k.sort();
+    k
+}
+
+fn sorted(names: &[&str]) -> Vec<String> {
+    let mut k: Vec<String> = names.iter().map(|s| s.to_string()).collect();
+    k.sort();
+    k
+}
+
+fn check_scores(v: &Value) {
+    for k in SCORE_KEYS {
+        let x = v[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{k} is not a number: {v}"));
+        assert!((0.0..=1.0).contains(&x), "{k} = {x}");
+    }
+    for kind in ["edge", "face"] {
+        let (p, r, f1) = (
+            v[format!("{kind}_precision")].as_f64().unwrap(),
+            v[format!("{kind}_recall")].as_f64().unwrap(),
+            v[format!("{kind}_f1")].as_f64().unwrap(),
+        );
+        let want = if p + r > 0.0 {
+            2.0 * p * r / (p + r)
+        } else {
+            0.0
+        };
+        assert!((f1 - want).abs() < 1e-9, "{kind} F1 {f1} vs {want}");
+    }
+}
+
+#[test]
+fn roundtrip_prints_the_six_scores() {
+    let bundle = test_bundle();
+    let v = ok_json(&[
+        "topology",
+        "roundtrip",
+        rock().to_str().unwrap(),
+        "--json",
+        "--bundle",
+        bundle.to_str().unwrap(),
+    ]);
+    assert_eq!(keys(&v), sorted(&SCORE_KEYS));
+    check_scores(&v);
+}
+
+#[test]
+fn generate_writes_the_mesh_it_reports() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("generated.ply");
+    let bundle = test_bundle();
+    let rock = rock();
+    let args = [
+        "topology",
+        "generate",
+        rock.to_str().unwrap(),
+        "--steps",
+        "3",
+        "--seed",
+        "5",
+        "--samples",
+        "2000",
+        "--json",
+        "--bundle",
+        bundle.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    let v = ok_json(&args);
+    let mut want = SCORE_KEYS.to_vec();
+    want.extend(["cd", "hd", "faces"]);
+    assert_eq!(keys(&v), sorted(&want));
+    check_scores(&v);
+    let faces = v["faces"].as_u64().unwrap();
+    if faces > 0 {
+        let (cd, hd) = (v["cd"].as_f64().unwrap(), v["hd"].as_f64().unwrap());
+        // Both meshes are normalized into [-1, 1]^3 first.
+        assert!(
+            cd >= 0.0 && hd >= cd / 2.0 && hd <= 2.0 * 3f64.sqrt(),
+            "{v}"
+        );
+    } else {
+        assert!(v["cd"].is_null() && v["hd"].is_null());
+    }
+    let info = ok_json(&["info", out.to_str().unwrap()]);
+    assert_eq!(info["faces"].as_u64(), Some(faces));
+    assert_eq!(
+        info["vertices"].as_u64(),
+        Some(19),
+        "rock.ply keeps its 19 cells"
+    );
+    assert_eq!(ok_json(&args), v, "same seed, same report");
+}
+
+fn copy_bundle(to: &Path) {
+    for name in [
+        "manifest.json",
+        "topology_encoder.onnx",
+        "topology_decoder.onnx",
+        "topology_denoiser.onnx",
+    ] {
+        std::fs::copy(test_bundle().join(name), to.join(name)).unwrap();
+    }
+}
+
+#[test]
+fn bad_bundles_fail_with_one_clear_line() {
+    let rock = rock();
+    let rock = rock.to_str().unwrap();
+    fails_with(
+        &[
+            "topology",
+            "roundtrip",
+            rock,
+            "--bundle",
+            "/nonexistent/bundle",
+        ],
+        "missing bundle file /nonexistent/bundle/manifest.json",
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let b = dir.path().to_str().unwrap();
+    copy_bundle(dir.path());
+    let decoder = dir.path().join("topology_decoder.onnx");
+    let bytes = std::fs::read(&decoder).unwrap();
+    std::fs::write(&decoder, &bytes[..bytes.len() / 2]).unwrap();
+    fails_with(
+        &["topology", "generate", rock, "--bundle", b],
+        "sha256 mismatch for topology_decoder.onnx",
+    );
+    std::fs::remove_file(&decoder).unwrap();
+    fails_with(
+        &["topology", "roundtrip", rock, "--bundle", b],
+        "topology_decoder.onnx",
+    );
+    // Truncated, with the manifest hash updated: tract refuses it.
+    let truncated = &bytes[..bytes.len() / 2];
+    std::fs::write(&decoder, truncated).unwrap();
+    let manifest = dir.path().join("manifest.json");
+    let mut m: Value = serde_json::from_slice(&std::fs::read(&manifest).unwrap()).unwrap();
+    let old = m["models"]["topology_decoder"]["sha256"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    m["models"]["topology_decoder"]["sha256"] = sha256_of(truncated).into();
+    std::fs::write(&manifest, serde_json::to_vec(&m).unwrap()).unwrap();
+    fails_with(
+        &["topology", "roundtrip", rock, "--bundle", b],
+        "model topology_decoder: invalid ONNX",
+    );
+    // A graph whose inputs are not the manifest's.
+    std::fs::write(&decoder, &bytes).unwrap();
+    m["models"]["topology_decoder"]["sha256"] = old.into();
+    m["models"]["topology_decoder"]["inputs"][1]["name"] = "points".into();
+    std::fs::write(&manifest, serde_json::to_vec(&m).unwrap()).unwrap();
+    fails_with(
+        &["topology", "roundtrip", rock, "--bundle", b],
+        "model topology_decoder: ONNX inputs are",
+    );
+}
+
+/// sha256 through the engine's public helper (itself checked against the
+/// FIPS vector in the engine's unit tests).
+fn sha256_of(bytes: &[u8]) -> String {
+    nexus_engine::bundle::sha256_hex(bytes)
+}
