@@ -86,10 +86,22 @@ impl OnnxModel {
         };
         let inputs = check("ONNX inputs", inputs, graph_inputs)?;
         let outputs = check("ONNX outputs", outputs, graph_outputs)?;
-        let plan = model
-            .into_optimized()
-            .and_then(|m| m.into_runnable())
-            .map_err(onnx_err)?;
+        let typed = model.into_optimized().map_err(onnx_err)?;
+        for (i, spec) in inputs.iter().enumerate() {
+            check_declared(
+                name,
+                spec,
+                typed.input_fact(i).map_err(onnx_err)?.shape.dims(),
+            )?;
+        }
+        for (i, spec) in outputs.iter().enumerate() {
+            check_declared(
+                name,
+                spec,
+                typed.output_fact(i).map_err(onnx_err)?.shape.dims(),
+            )?;
+        }
+        let plan = typed.into_runnable().map_err(onnx_err)?;
         Ok(OnnxModel {
             name: name.to_string(),
             plan,
@@ -194,6 +206,34 @@ impl OnnxModel {
         }
         Ok(())
     }
+}
+
+/// The graph's declared shape must have the manifest's rank, and its
+/// concrete dims must be the manifest's fixed ones (symbolic dims are
+/// checked at run time).
+fn check_declared(model: &str, spec: &TensorSpec, declared: &[TDim]) -> Result<(), EngineError> {
+    let Some(dims) = &spec.shape else {
+        return Ok(());
+    };
+    let fits = dims.len() == declared.len()
+        && dims
+            .iter()
+            .zip(declared)
+            .all(|(d, g)| match (d, g.as_i64()) {
+                (Dim::Fixed(k), Some(n)) => i64::try_from(*k) == Ok(n),
+                _ => true,
+            });
+    if !fits {
+        return Err(EngineError::WrongSpec {
+            model: model.to_string(),
+            tensor: spec.name.clone(),
+            message: format!(
+                "the ONNX graph declares shape {declared:?}, the manifest {}",
+                describe(dims, &BTreeMap::new())
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// `[V=37, 3]`: the expected shape with the symbols bound so far.

@@ -402,3 +402,31 @@ fn a_bundle_without_encoder_still_generates() {
         .unwrap();
     assert_eq!(latents.len(), 3 * m.dims.latent);
 }
+
+#[test]
+fn manifest_shapes_must_be_the_graph_shapes() {
+    let mut files = bundle_files();
+    edit_manifest(&mut files, |m| {
+        m["models"][DECODER]["outputs"][0]["shape"][1] = 17.into();
+    });
+    let e = Bundle::from_files(files)
+        .unwrap()
+        .model(DECODER)
+        .unwrap_err();
+    assert!(
+        matches!(&e, EngineError::WrongSpec { model, tensor, .. } if model == DECODER && tensor == "embeddings"),
+        "{e}"
+    );
+    let mut files = bundle_files();
+    edit_manifest(&mut files, |m| {
+        m["models"][DENOISER]["inputs"][2]["shape"] = serde_json::json!(["V", 3, 1]);
+    });
+    let e = Bundle::from_files(files)
+        .unwrap()
+        .model(DENOISER)
+        .unwrap_err();
+    assert!(
+        matches!(&e, EngineError::WrongSpec { tensor, .. } if tensor == "positions"),
+        "{e}"
+    );
+}
