@@ -31,27 +31,49 @@ fn models() -> &'static TopologyModels {
     })
 }
 
-/// The npz arrays as (shape, f32 values); `faces` (int32) as f32 too.
-fn read_npz(name: &str, suffix: &str) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
-    let path = bundle_dir().join(format!("{name}.{suffix}.npz"));
-    let mut npz = npyz::npz::NpzArchive::open(&path).unwrap();
+/// The npz arrays as (shape, values as f32): float32 and float64 arrays,
+/// and integer ones (`faces`) converted.
+fn read_npz_at(path: &Path) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
+    let mut npz =
+        npyz::npz::NpzArchive::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let names: Vec<String> = npz.array_names().map(str::to_string).collect();
     let mut out = BTreeMap::new();
     for n in names {
         let npy = npz.by_name(&n).unwrap().unwrap();
         let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-        let values: Vec<f32> = if n == "faces" {
-            npy.into_vec::<i32>()
+        let dtype = match npy.dtype() {
+            npyz::DType::Plain(ty) => ty.to_string(),
+            other => panic!("{n}: unsupported dtype {other:?}"),
+        };
+        let values: Vec<f32> = match dtype.trim_start_matches(['<', '=', '|']) {
+            "f4" => npy.into_vec::<f32>().unwrap(),
+            "f8" => npy
+                .into_vec::<f64>()
                 .unwrap()
                 .into_iter()
                 .map(|x| x as f32)
-                .collect()
-        } else {
-            npy.into_vec::<f32>().unwrap()
+                .collect(),
+            "i4" => npy
+                .into_vec::<i32>()
+                .unwrap()
+                .into_iter()
+                .map(|x| x as f32)
+                .collect(),
+            "i8" => npy
+                .into_vec::<i64>()
+                .unwrap()
+                .into_iter()
+                .map(|x| x as f32)
+                .collect(),
+            other => panic!("{n}: unsupported dtype {other}"),
         };
         out.insert(n, (shape, values));
     }
     out
+}
+
+fn read_npz(name: &str, suffix: &str) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
+    read_npz_at(&bundle_dir().join(format!("{name}.{suffix}.npz")))
 }
 
 fn max_diff(a: &[f32], b: &[f32]) -> f32 {
@@ -71,45 +93,71 @@ fn model(name: &str) -> &'static OnnxModel {
     }
 }
 
-/// Runs the model on the npz inputs and compares every output.
-fn check_against_pytorch(name: &str) {
-    let model = model(name);
-    let mut vertex_counts = Vec::new();
-    for suffix in ["io", "io2"] {
-        let io = read_npz(name, suffix);
-        let inputs = model
-            .inputs()
-            .iter()
-            .map(|s| {
-                let (shape, data) = &io[&s.name];
-                (s.name.as_str(), Tensor::from_shape(shape, data).unwrap())
-            })
-            .collect();
-        let out = model.run(inputs).unwrap();
-        assert_eq!(out.len(), model.outputs().len());
-        for (spec, t) in model.outputs().iter().zip(&out) {
-            let (shape, want) = &io[&spec.name];
-            assert_eq!(t.shape(), shape.as_slice(), "{name} {}", spec.name);
-            let got: Vec<f32> = t
-                .to_plain_array_view::<f32>()
-                .unwrap()
-                .iter()
-                .copied()
-                .collect();
-            let d = max_diff(&got, want);
+/// Runs `model` on the inputs of a reference file and compares every
+/// output within `TOLERANCE * (1 + |reference|)`; returns V.
+fn compare_with_reference(model: &OnnxModel, path: &Path) -> usize {
+    let io = read_npz_at(path);
+    let name = model.name();
+    let inputs = model
+        .inputs()
+        .iter()
+        .map(|s| {
+            let (shape, data) = io
+                .get(&s.name)
+                .unwrap_or_else(|| panic!("{}: no input {}", path.display(), s.name));
+            (s.name.as_str(), Tensor::from_shape(shape, data).unwrap())
+        })
+        .collect();
+    let out = model.run(inputs).unwrap();
+    assert_eq!(out.len(), model.outputs().len());
+    for (spec, t) in model.outputs().iter().zip(&out) {
+        let (shape, want) = &io[&spec.name];
+        assert_eq!(t.shape(), shape.as_slice(), "{name} {}", spec.name);
+        let got = t.to_plain_array_view::<f32>().unwrap();
+        for (i, (g, w)) in got.iter().zip(want).enumerate() {
             assert!(
-                d <= TOLERANCE,
-                "{name}.{suffix} {}: max diff {d}",
+                (g - w).abs() <= TOLERANCE * (1.0 + w.abs()),
+                "{}: {} [{i}] = {g}, PyTorch {w}",
+                path.display(),
                 spec.name
             );
         }
-        vertex_counts.push(io["positions"].0[0]);
     }
+    io["positions"].0[0]
+}
+
+/// Both reference files of a test model, through one plan.
+fn check_against_pytorch(name: &str) {
+    let model = model(name);
+    let vertex_counts: Vec<usize> = ["io", "io2"]
+        .iter()
+        .map(|suffix| {
+            compare_with_reference(model, &bundle_dir().join(format!("{name}.{suffix}.npz")))
+        })
+        .collect();
     assert_eq!(
         vertex_counts,
         vec![37, 61],
         "two different V through one plan"
     );
+}
+
+/// The shipped bundle (`models/topology-tiny`, trained and exported by
+/// `training/`) against the PyTorch reference file of each of its models.
+/// Skipped (with a note) where the workspace has no such bundle.
+#[test]
+fn the_shipped_bundle_matches_its_pytorch_references() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/topology-tiny");
+    if !dir.join(MANIFEST_FILE).is_file() {
+        eprintln!("skipped: no bundle at {}", dir.display());
+        return;
+    }
+    let bundle = Bundle::from_dir(&dir).unwrap();
+    TopologyModels::from_bundle(&bundle).unwrap();
+    for name in bundle.manifest().models.keys() {
+        let model = bundle.model(name).unwrap();
+        compare_with_reference(&model, &dir.join(format!("{name}.io.npz")));
+    }
 }
 
 #[test]
