@@ -110,6 +110,37 @@ impl OnnxModel {
         })
     }
 
+    /// Replaces the shapes of the specs (same order as [`OnnxModel::inputs`]
+    /// and [`OnnxModel::outputs`]) and checks them against the graph.
+    pub(crate) fn set_shapes(
+        &mut self,
+        inputs: Vec<Vec<Dim>>,
+        outputs: Vec<Vec<Dim>>,
+    ) -> Result<(), EngineError> {
+        let graph = self.plan.model();
+        let onnx_err = |e: TractError| EngineError::Onnx {
+            model: self.name.clone(),
+            message: tract_message(&e),
+        };
+        for (i, (spec, shape)) in self.inputs.iter_mut().zip(inputs).enumerate() {
+            spec.shape = Some(shape);
+            check_declared(
+                &self.name,
+                spec,
+                graph.input_fact(i).map_err(onnx_err)?.shape.dims(),
+            )?;
+        }
+        for (i, (spec, shape)) in self.outputs.iter_mut().zip(outputs).enumerate() {
+            spec.shape = Some(shape);
+            check_declared(
+                &self.name,
+                spec,
+                graph.output_fact(i).map_err(onnx_err)?.shape.dims(),
+            )?;
+        }
+        Ok(())
+    }
+
     pub fn name(&self) -> &str {
         &self.name
     }

@@ -31,19 +31,42 @@ pub const ENCODER: &str = "topology_encoder";
 pub const DECODER: &str = "topology_decoder";
 pub const DENOISER: &str = "topology_denoiser";
 
-/// The contract's tensors: (name, shape) with `L`, `C` (= ce + cf) standing
-/// for the dims.
-const ENCODER_IO: ([&str; 4], [&str; 2]) = (
-    [
-        "positions",
-        "face_centroids",
-        "vertex_from_face",
-        "face_from_vertex",
-    ],
-    ["mean", "logvar"],
-);
-const DECODER_IO: ([&str; 2], [&str; 1]) = (["latents", "positions"], ["embeddings"]);
-const DENOISER_IO: ([&str; 3], [&str; 1]) = (["latents", "t", "positions"], ["velocity"]);
+/// A tensor of the contract: name and shape.
+type Io = (&'static str, Vec<Dim>);
+
+fn sym(s: &str) -> Dim {
+    Dim::Symbol(s.to_string())
+}
+
+/// The contract's inputs and outputs of `model` at these dims (issue 3).
+fn contract(model: &str, dims: &Dims) -> (Vec<Io>, Vec<Io>) {
+    let (v, f, x) = (sym("V"), sym("F"), Dim::Fixed);
+    let latents = vec![v.clone(), x(dims.latent)];
+    let positions = vec![v.clone(), x(3)];
+    match model {
+        ENCODER => (
+            vec![
+                ("positions", positions),
+                ("face_centroids", vec![f.clone(), x(3)]),
+                ("vertex_from_face", vec![v.clone(), f.clone()]),
+                ("face_from_vertex", vec![f, v]),
+            ],
+            vec![("mean", latents.clone()), ("logvar", latents)],
+        ),
+        DECODER => (
+            vec![("latents", latents), ("positions", positions)],
+            vec![("embeddings", vec![v, x(dims.edge_width + dims.face_width)])],
+        ),
+        _ => (
+            vec![
+                ("latents", latents.clone()),
+                ("t", vec![x(1)]),
+                ("positions", positions),
+            ],
+            vec![("velocity", latents)],
+        ),
+    }
+}
 
 /// The topology models of one bundle.
 #[derive(Debug, Clone)]
@@ -69,41 +92,54 @@ pub fn parse_sampler(name: &str) -> Result<Sampler, EngineError> {
     }
 }
 
-/// Checks a model's manifest names against the contract, and fixed last
-/// dims against `widths` (`None`: not checked).
-fn check_io(
-    model: &OnnxModel,
-    inputs: &[&str],
-    outputs: &[&str],
-    widths: &[(&str, usize)],
-) -> Result<(), EngineError> {
-    let check = |kind, specs: &[TensorSpec], want: &[&str]| {
+/// Loads a model and checks it against the contract: the names must be
+/// the contract's, a manifest shape must fit the contract's (fixed dims
+/// equal, symbols where the contract has symbols), and the contract's
+/// shapes become the ones checked on every run.
+fn load_checked(bundle: &Bundle, name: &str, dims: &Dims) -> Result<OnnxModel, EngineError> {
+    let mut model = bundle.model(name)?;
+    let (inputs, outputs) = contract(name, dims);
+    let check = |kind, specs: &[TensorSpec], want: &[Io]| {
         let found: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
-        if found != want {
+        if found
+            .iter()
+            .map(String::as_str)
+            .ne(want.iter().map(|w| w.0))
+        {
             return Err(EngineError::WrongNames {
-                model: model.name().to_string(),
+                model: name.to_string(),
                 kind,
-                expected: want.iter().map(|s| s.to_string()).collect(),
+                expected: want.iter().map(|w| w.0.to_string()).collect(),
                 found,
             });
         }
-        Ok(())
-    };
-    check("inputs", model.inputs(), inputs)?;
-    check("outputs", model.outputs(), outputs)?;
-    for spec in model.inputs().iter().chain(model.outputs()) {
-        let Some(shape) = &spec.shape else { continue };
-        for &(name, width) in widths {
-            if spec.name == name && shape.last() != Some(&Dim::Fixed(width)) {
+        for (spec, (tensor, shape)) in specs.iter().zip(want) {
+            let Some(given) = &spec.shape else { continue };
+            let fits = given.len() == shape.len()
+                && given.iter().zip(shape).all(|(g, c)| match (g, c) {
+                    (Dim::Fixed(a), Dim::Fixed(b)) => a == b,
+                    (Dim::Symbol(_), Dim::Symbol(_)) => true,
+                    _ => false,
+                });
+            if !fits {
                 return Err(EngineError::WrongSpec {
-                    model: model.name().to_string(),
-                    tensor: name.to_string(),
-                    message: format!("last dim should be {width} per the bundle dims"),
+                    model: name.to_string(),
+                    tensor: tensor.to_string(),
+                    message: format!(
+                        "manifest shape {given:?} does not fit the contract's {shape:?} at the bundle dims"
+                    ),
                 });
             }
         }
-    }
-    Ok(())
+        Ok(())
+    };
+    check("inputs", model.inputs(), &inputs)?;
+    check("outputs", model.outputs(), &outputs)?;
+    model.set_shapes(
+        inputs.into_iter().map(|i| i.1).collect(),
+        outputs.into_iter().map(|o| o.1).collect(),
+    )?;
+    Ok(model)
 }
 
 fn check_positions(positions: &[[f32; 3]]) -> Result<(), EngineError> {
@@ -185,41 +221,16 @@ pub fn incidence_inputs(
 
 impl TopologyModels {
     /// Loads the decoder and denoiser (and the encoder, when the bundle has
-    /// one) and checks their names and widths against the contract.
+    /// one) and checks their names and shapes against the contract.
     pub fn from_bundle(bundle: &Bundle) -> Result<TopologyModels, EngineError> {
         let dims = bundle.manifest().dims.clone();
-        let (l, c) = (dims.latent, dims.edge_width + dims.face_width);
         let encoder = if bundle.has_model(ENCODER) {
-            let m = bundle.model(ENCODER)?;
-            check_io(
-                &m,
-                &ENCODER_IO.0,
-                &ENCODER_IO.1,
-                &[
-                    ("positions", 3),
-                    ("face_centroids", 3),
-                    ("mean", l),
-                    ("logvar", l),
-                ],
-            )?;
-            Some(m)
+            Some(load_checked(bundle, ENCODER, &dims)?)
         } else {
             None
         };
-        let decoder = bundle.model(DECODER)?;
-        check_io(
-            &decoder,
-            &DECODER_IO.0,
-            &DECODER_IO.1,
-            &[("latents", l), ("positions", 3), ("embeddings", c)],
-        )?;
-        let denoiser = bundle.model(DENOISER)?;
-        check_io(
-            &denoiser,
-            &DENOISER_IO.0,
-            &DENOISER_IO.1,
-            &[("latents", l), ("t", 1), ("positions", 3), ("velocity", l)],
-        )?;
+        let decoder = load_checked(bundle, DECODER, &dims)?;
+        let denoiser = load_checked(bundle, DENOISER, &dims)?;
         let flow = match &bundle.manifest().sampler {
             Some(s) => FlowOptions {
                 steps: s.steps,

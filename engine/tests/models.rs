@@ -478,3 +478,51 @@ fn manifest_shapes_must_be_the_graph_shapes() {
         "{e}"
     );
 }
+
+#[test]
+fn a_manifest_with_bare_names_gets_the_contract_shapes() {
+    let mut files = bundle_files();
+    edit_manifest(&mut files, |m| {
+        for model in m["models"].as_object_mut().unwrap().values_mut() {
+            for key in ["inputs", "outputs"] {
+                let names: Vec<serde_json::Value> = model[key]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|s| s["name"].clone())
+                    .collect();
+                model[key] = names.into();
+            }
+        }
+    });
+    let bundle = Bundle::from_files(files).unwrap();
+    assert!(bundle.manifest().models[DECODER].inputs[0].shape.is_none());
+    let m = TopologyModels::from_bundle(&bundle).unwrap();
+    let io = read_npz(DECODER, "io");
+    let l = m.dims.latent;
+    let bad = m.decoder.run(vec![
+        (
+            "latents",
+            Tensor::from_shape(&[36, l], &io["latents"].1[l..]).unwrap(),
+        ),
+        (
+            "positions",
+            Tensor::from_shape(&[37, 3], &io["positions"].1).unwrap(),
+        ),
+    ]);
+    assert!(
+        matches!(&bad, Err(EngineError::ShapeMismatch { tensor, .. }) if tensor == "positions"),
+        "{bad:?}"
+    );
+    // And the graph's declared widths are checked against the dims.
+    let mut files = bundle_files();
+    edit_manifest(&mut files, |m| {
+        m["dims"]["edge_width"] = 10.into();
+        m["models"][DECODER]["outputs"] = serde_json::json!(["embeddings"]);
+    });
+    let e = TopologyModels::from_bundle(&Bundle::from_files(files).unwrap()).unwrap_err();
+    assert!(
+        matches!(&e, EngineError::WrongSpec { tensor, .. } if tensor == "embeddings"),
+        "{e}"
+    );
+}
