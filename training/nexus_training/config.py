@@ -1,0 +1,111 @@
+"""Dataclass configs and the registry of named sizes ("tiny" for CPU, "small"/"base" for GPU)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+
+@dataclass
+class AutoencoderConfig:
+    depth: int = 9  # octree depth D of the quantized positions (RoPE coordinates 0..2^D)
+    latent: int = 8  # L, per-vertex latent size of the KL bottleneck
+    width: int = 96  # transformer / graph hidden width
+    heads: int = 4  # attention heads (width / heads must be divisible by 6 for 3D RoPE)
+    encoder_blocks: int = 2  # each block = vertex<->face SAGE convs + one vertex attention block
+    decoder_layers: int = 3  # transformer blocks of the decoder
+    edge_width: int = 32  # ce, edge embedding size ([s, t] halves of ce/2)
+    face_width: int = 32  # cf, face embedding size ([s, t] halves of cf/2)
+    interval: str = "spacetime"  # "spacetime" (Minkowski) or "euclidean" (ablation, learned thresholds)
+    shared: bool = False  # ablation: faces use the edge embedding instead of their own
+    fourier: int = 8  # sinusoidal frequencies per axis for the encoder's position features
+    mlp_ratio: float = 4.0  # MLP hidden size / width in every block
+
+
+@dataclass
+class DenoiserConfig:
+    depth: int = 9  # octree depth D (RoPE coordinates)
+    latent: int = 8  # L, must equal the autoencoder's latent size
+    width: int = 96  # transformer width
+    heads: int = 4  # attention heads (width / heads divisible by 6)
+    layers: int = 4  # adaLN transformer blocks
+    condition: int = 0  # width of the optional condition tokens (0 = no cross-attention)
+    mlp_ratio: float = 4.0  # MLP hidden size / width
+
+
+@dataclass
+class TrainConfig:
+    steps: int = 3000  # optimizer steps
+    batch_size: int = 4  # meshes per step (per process under DDP)
+    lr: float = 1e-3  # peak AdamW learning rate
+    warmup: int = 100  # linear warm-up steps, then cosine decay to lr / 10
+    weight_decay: float = 0.01  # AdamW weight decay
+    grad_clip: float = 1.0  # global gradient-norm clip
+    max_vertices: int = 400  # meshes with more vertices are skipped (memory is O(V^2) for edges)
+    kl_weight: float = 1e-4  # weight of the KL term of the autoencoder
+    face_weight: float = 1.0  # weight of the face loss relative to the edge loss
+    random_negatives: int = 2  # random negative triplets per vertex
+    knn_negatives: int = 2  # nearby-vertex negative triplets per vertex
+    knn: int = 8  # neighbourhood size for the nearby-vertex negatives
+    val_every: int = 250  # steps between validation passes
+    val_meshes: int = 96  # at most this many validation meshes per pass
+    val_max_vertices: int = 1000  # validation skips meshes above this size (the CPU decodes all pairs)
+    sample_steps: int = 8  # Euler steps when the denoiser's validation generates latents
+    ckpt_every: int = 250  # steps between checkpoints
+    log_every: int = 10  # steps between JSONL log rows
+    seed: int = 0  # seed of torch, numpy and the data order
+    workers: int = 0  # DataLoader worker processes
+    threads: int = 1  # torch intra-op threads on CPU
+
+
+@dataclass
+class RunConfig:
+    autoencoder: AutoencoderConfig = field(default_factory=AutoencoderConfig)
+    denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+
+def _tiny() -> RunConfig:
+    return RunConfig()
+
+
+def _small() -> RunConfig:
+    return RunConfig(
+        AutoencoderConfig(width=192, heads=8, encoder_blocks=3, decoder_layers=6,
+                          edge_width=64, face_width=64, latent=16),
+        DenoiserConfig(width=192, heads=4, layers=8, latent=16),
+        TrainConfig(steps=20000, batch_size=16, lr=5e-4, max_vertices=2000, val_every=1000, ckpt_every=1000,
+                    workers=4, threads=4),
+    )
+
+
+def _base() -> RunConfig:
+    return RunConfig(
+        AutoencoderConfig(width=384, heads=8, encoder_blocks=4, decoder_layers=12, edge_width=64, face_width=64,
+                          latent=16),
+        DenoiserConfig(width=384, heads=8, layers=12, latent=16),
+        TrainConfig(steps=100000, batch_size=16, lr=3e-4, warmup=2000, max_vertices=4000, val_every=2000,
+                    ckpt_every=2000, workers=8, threads=8),
+    )
+
+
+SIZES = {"tiny": _tiny, "small": _small, "base": _base}
+
+
+def get_config(name: str) -> RunConfig:
+    """Returns a fresh copy of a named size; raises KeyError with the known names."""
+    if name not in SIZES:
+        raise KeyError(f"unknown config {name!r}; known: {sorted(SIZES)}")
+    return SIZES[name]()
+
+
+def to_dict(cfg: RunConfig) -> dict:
+    return dataclasses.asdict(cfg)
+
+
+def from_dict(d: dict) -> RunConfig:
+    return RunConfig(
+        AutoencoderConfig(**d["autoencoder"]),
+        DenoiserConfig(**d["denoiser"]),
+        TrainConfig(**d["train"]),
+    )

@@ -1,0 +1,86 @@
+"""Quantization, Morton codes and octree levels in numpy, bit-exact with `nexus-core`.
+
+Used by the golden-vector parity tests; the shards already carry quantized
+cells, so training itself never re-quantizes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def quantize_points(points: np.ndarray, depth: int) -> np.ndarray:
+    """float32 [N,3] in [-1,1] -> int64 cells [N,3]: clamp(floor((x+1)/2*2^D), 0, 2^D-1) in float64."""
+    x = np.asarray(points, dtype=np.float32).astype(np.float64)
+    q = np.floor((x + 1.0) * 0.5 * float(2**depth))
+    return np.clip(q, 0, 2**depth - 1).astype(np.int64)
+
+
+def cell_centres(cells: np.ndarray, depth: int) -> np.ndarray:
+    """int cells [N,3] -> float32 centres ((q+0.5)/2^D)*2-1, computed in float64."""
+    q = np.asarray(cells, dtype=np.float64)
+    return (((q + 0.5) / float(2**depth)) * 2.0 - 1.0).astype(np.float32)
+
+
+def _spread3(v: np.ndarray) -> np.ndarray:
+    """Inserts two zero bits between the bits of each (up to 21-bit) value."""
+    x = v.astype(np.uint64) & np.uint64(0x1FFFFF)
+    x = (x | (x << np.uint64(32))) & np.uint64(0x1F00000000FFFF)
+    x = (x | (x << np.uint64(16))) & np.uint64(0x1F0000FF0000FF)
+    x = (x | (x << np.uint64(8))) & np.uint64(0x100F00F00F00F00F)
+    x = (x | (x << np.uint64(4))) & np.uint64(0x10C30C30C30C30C3)
+    x = (x | (x << np.uint64(2))) & np.uint64(0x1249249249249249)
+    return x
+
+
+def morton_encode(cells: np.ndarray) -> np.ndarray:
+    """int cells [N,3] -> uint64 Morton codes, x the most significant bit of each triple."""
+    c = np.asarray(cells, dtype=np.int64)
+    return (_spread3(c[:, 0]) << np.uint64(2)) | (_spread3(c[:, 1]) << np.uint64(1)) | _spread3(c[:, 2])
+
+
+def dedup_faces(faces: np.ndarray) -> np.ndarray:
+    """Keeps faces with three distinct indices whose vertex set was not seen before, in order."""
+    seen: set[tuple[int, int, int]] = set()
+    kept = []
+    for f in np.asarray(faces, dtype=np.int64).reshape(-1, 3):
+        a, b, c = (int(i) for i in f)
+        if a == b or b == c or a == c:
+            continue
+        key = tuple(sorted((a, b, c)))
+        if key in seen:
+            continue
+        seen.add(key)
+        kept.append((a, b, c))
+    return np.asarray(kept, dtype=np.int64).reshape(-1, 3)
+
+
+def quantize_mesh(points: np.ndarray, faces: np.ndarray, depth: int):
+    """Mirrors core `quantize_mesh`: unique cells in Morton order, vertex map, remapped deduplicated faces.
+
+    Returns (cells [U,3] int64, morton [U] uint64, vertex_map [N] int64, faces [F',3] int64).
+    """
+    q = quantize_points(points, depth)
+    codes = morton_encode(q)
+    unique, first, inverse = np.unique(codes, return_index=True, return_inverse=True)
+    cells = q[first]
+    vertex_map = inverse.reshape(-1).astype(np.int64)
+    qfaces = dedup_faces(vertex_map[np.asarray(faces, dtype=np.int64).reshape(-1, 3)])
+    return cells, unique, vertex_map, qfaces
+
+
+def octree_levels(cells: np.ndarray, depth: int) -> list[list[int]]:
+    """Occupancy bytes per level d = 0..D-1 (nodes in Morton order, bit k = 4*bx + 2*by + bz of the child)."""
+    c = np.asarray(cells, dtype=np.int64)
+    levels = []
+    for d in range(depth):
+        child = c >> (depth - d - 1)  # coordinates at level d+1
+        parent = child >> 1
+        k = 4 * (child[:, 0] & 1) + 2 * (child[:, 1] & 1) + (child[:, 2] & 1)
+        pcode = morton_encode(parent)
+        order = np.unique(pcode)
+        byte = {int(p): 0 for p in order}
+        for p, bit in zip(pcode.tolist(), k.tolist()):
+            byte[p] |= 1 << bit
+        levels.append([byte[int(p)] for p in order])
+    return levels

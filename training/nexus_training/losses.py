@@ -1,0 +1,235 @@
+"""Intervals, balanced BCE, face-triplet sampling and the autoencoder loss (DESIGN.md section 3).
+
+Edge and face exist iff their logit is > 0. For the spacetime variant the
+logit is the interval itself (no bias); the Euclidean ablation uses
+`threshold - distance` with learned thresholds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+TRIANGLE_CHUNK = 4096  # edges per chunk when enumerating triangles of a graph
+EDGE_CAP_PER_VERTEX = 64  # metrics skip face enumeration when a prediction has more edges than this per vertex
+
+# triplet kinds returned by `sample_face_triplets`
+POSITIVE, HARD_GRAPH, HARD_KNN, RANDOM = 0, 1, 2, 3
+
+
+def _halves(z):
+    h = z.shape[-1] // 2
+    return z[..., :h], z[..., h:]
+
+
+def edge_interval(zu: torch.Tensor, zv: torch.Tensor) -> torch.Tensor:
+    """1st order interval |s_u-s_v|^2 - |t_u-t_v|^2 over the last axis ([s, t] halves)."""
+    s, t = _halves(zu - zv)
+    return (s * s).sum(-1) - (t * t).sum(-1)
+
+
+def pairwise_edge_interval(z: torch.Tensor) -> torch.Tensor:
+    """(B,V,c) -> (B,V,V) as n_u + n_v - 2 z_u^T J z_v, J = diag(I, -I)."""
+    s, t = _halves(z)
+    n = (s * s).sum(-1) - (t * t).sum(-1)  # (B,V)
+    jz = torch.cat([s, -t], dim=-1)
+    return n.unsqueeze(-1) + n.unsqueeze(-2) - 2.0 * torch.matmul(z, jz.transpose(-1, -2))
+
+
+def _area2(a, b):
+    """|a|^2 |b|^2 - (a.b)^2 over the last axis."""
+    return (a * a).sum(-1) * (b * b).sum(-1) - (a * b).sum(-1) ** 2
+
+
+def face_interval(zu, zv, zw) -> torch.Tensor:
+    """2nd order interval As^2 - At^2 with a = z_u - z_w, b = z_v - z_w."""
+    a_s, a_t = _halves(zu - zw)
+    b_s, b_t = _halves(zv - zw)
+    return _area2(a_s, b_s) - _area2(a_t, b_t)
+
+
+def euclidean_edge_distance(zu, zv):
+    return ((zu - zv) ** 2).sum(-1)
+
+
+def pairwise_euclidean_distance(z):
+    n = (z * z).sum(-1)
+    return (n.unsqueeze(-1) + n.unsqueeze(-2) - 2.0 * torch.matmul(z, z.transpose(-1, -2))).clamp_min(0.0)
+
+
+def euclidean_face_area2(zu, zv, zw):
+    return _area2(zu - zw, zv - zw)
+
+
+def edge_logits(ze, interval: str, threshold=None):
+    """(B,V,ce) -> (B,V,V) logits."""
+    if interval == "spacetime":
+        return pairwise_edge_interval(ze)
+    return threshold - pairwise_euclidean_distance(ze)
+
+
+def face_logits(zu, zv, zw, interval: str, threshold=None):
+    if interval == "spacetime":
+        return face_interval(zu, zv, zw)
+    return threshold - euclidean_face_area2(zu, zv, zw)
+
+
+def balanced_bce(logits, labels, mask=None):
+    """Mean BCE within each non-empty group of TP, TN, FP, FN (by label and logit sign), averaged over groups."""
+    labels = labels.float()
+    if mask is None:
+        mask = torch.ones_like(labels, dtype=torch.bool)
+    bce = F.binary_cross_entropy_with_logits(logits, labels, reduction="none")
+    pos, pred = labels > 0.5, logits > 0
+    losses = []
+    for group in (pos & pred, ~pos & ~pred, ~pos & pred, pos & ~pred):  # TP, TN, FP, FN
+        g = group & mask
+        if bool(g.any()):
+            losses.append(bce[g].mean())
+    if not losses:
+        return logits.sum() * 0.0
+    return torch.stack(losses).mean()
+
+
+def kl_divergence(mean, logvar, mask):
+    """Mean over real vertices and latent channels of KL(N(mean, exp logvar) || N(0, I))."""
+    kl = 0.5 * (mean * mean + logvar.exp() - 1.0 - logvar)  # (B,V,L)
+    m = mask.unsqueeze(-1).float()
+    return (kl * m).sum() / (m.sum() * mean.shape[-1]).clamp_min(1.0)
+
+
+# ---- triplets -----------------------------------------------------------------------------------------------
+
+
+def unique_edges(faces: np.ndarray) -> np.ndarray:
+    """faces (F,3) -> sorted unique edges (E,2) with u < v."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [0, 2]]])
+    e = np.sort(e, axis=1)
+    return np.unique(e, axis=0) if len(e) else e.reshape(0, 2)
+
+
+def triangles_of(upper: torch.Tensor) -> torch.Tensor:
+    """Strictly upper-triangular bool adjacency (V,V) -> triangles (T,3) with u < v < w."""
+    edges = upper.nonzero()  # (E,2), u < v
+    out = []
+    for start in range(0, edges.shape[0], TRIANGLE_CHUNK):
+        e = edges[start:start + TRIANGLE_CHUNK]
+        common = upper[e[:, 0]] & upper[e[:, 1]]  # (E,V): w adjacent to both and w > v (upper rows of v)
+        idx, w = common.nonzero(as_tuple=True)
+        out.append(torch.stack([e[idx, 0], e[idx, 1], w], dim=1))
+    return torch.cat(out) if out else edges.new_zeros((0, 3))
+
+
+def graph_triangles(faces: np.ndarray, num_vertices: int) -> np.ndarray:
+    """Triangles (u<v<w) of the edge graph of `faces`."""
+    upper = torch.zeros((num_vertices, num_vertices), dtype=torch.bool)
+    e = torch.from_numpy(unique_edges(faces))
+    if len(e):
+        upper[e[:, 0], e[:, 1]] = True
+    return triangles_of(upper).numpy()
+
+
+def _keys(tri: np.ndarray, v: int) -> np.ndarray:
+    s = np.sort(tri, axis=1).astype(np.int64)
+    return (s[:, 0] * v + s[:, 1]) * v + s[:, 2]
+
+
+def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 8, knn_per_vertex: int = 2,
+                         random_per_vertex: int = 2):
+    """All faces plus negatives: graph triangles that are not faces, nearby-vertex triplets and random ones.
+
+    Returns (triplets (T,3) int64, labels (T,) float32, kinds (T,) int8). A sampled triplet that is a
+    face is labelled positive (and dropped as a duplicate of the face).
+    """
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    pos = np.asarray(positions, dtype=np.float32)
+    v = len(pos)
+    parts = [(np.sort(faces, axis=1), POSITIVE)]
+    parts.append((graph_triangles(faces, v), HARD_GRAPH))
+    if v >= 3:
+        k = min(knn, v - 1)
+        d = ((pos[:, None, :] - pos[None, :, :]) ** 2).sum(-1)
+        np.fill_diagonal(d, np.inf)
+        near = np.argsort(d, axis=1)[:, :k]  # (V,k)
+        centre = np.repeat(np.arange(v), knn_per_vertex)
+        a = rng.integers(0, k, size=len(centre))
+        b = rng.integers(0, k, size=len(centre))
+        tri = np.stack([centre, near[centre, a], near[centre, b]], axis=1)
+        parts.append((tri, HARD_KNN))
+        rnd = rng.integers(0, v, size=(v * random_per_vertex, 3))
+        parts.append((rnd, RANDOM))
+    tri = np.concatenate([p for p, _ in parts])
+    kinds = np.concatenate([np.full(len(p), k, dtype=np.int8) for p, k in parts])
+    distinct = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
+    tri, kinds = tri[distinct], kinds[distinct]
+    keys = _keys(tri, v)
+    _, first = np.unique(keys, return_index=True)  # first occurrence wins: faces come first
+    first.sort()
+    tri, kinds, keys = tri[first], kinds[first], keys[first]
+    labels = np.isin(keys, _keys(faces, v)).astype(np.float32) if len(faces) else np.zeros(len(tri), np.float32)
+    return np.sort(tri, axis=1), labels, kinds
+
+
+# ---- loss and metrics ---------------------------------------------------------------------------------------
+
+
+def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True):
+    """Returns (total, parts dict of floats) for a padded batch (see data.collate_meshes)."""
+    cfg = model.cfg if hasattr(model, "cfg") else model.module.cfg
+    core = model if hasattr(model, "cfg") else model.module
+    mean, logvar, z = model(batch, sample=sample)
+    ze, zf = core.decoder.split(z)
+    vm = batch["vertex_mask"]
+    V = vm.shape[1]
+    upper = torch.triu(torch.ones(V, V, dtype=torch.bool, device=vm.device), diagonal=1)
+    pair_mask = vm.unsqueeze(-1) & vm.unsqueeze(-2) & upper
+    e_logits = edge_logits(ze, cfg.interval, core.edge_threshold)
+    edge = balanced_bce(e_logits, batch["adjacency"], pair_mask)
+    tri = batch["triplets"]  # (B,T,3)
+    gather = [torch.gather(zf, 1, tri[..., i:i + 1].expand(-1, -1, zf.shape[-1])) for i in range(3)]
+    f_logits = face_logits(*gather, cfg.interval, core.face_threshold)
+    face = balanced_bce(f_logits, batch["triplet_labels"], batch["triplet_mask"])
+    kl = kl_divergence(mean, logvar, vm)
+    total = edge + face_weight * face + kl_weight * kl
+    return total, {"loss": total.item(), "edge": edge.item(), "face": face.item(), "kl": kl.item()}
+
+
+def _counts(pred_keys: np.ndarray, true_keys: np.ndarray):
+    tp = int(np.isin(pred_keys, true_keys).sum())
+    return tp, len(pred_keys) - tp, len(true_keys) - tp
+
+
+@torch.no_grad()
+def topology_counts(ze, zf, faces, interval: str = "spacetime", edge_threshold=None, face_threshold=None):
+    """One mesh: ze (V,ce), zf (V,cf), true faces (F,3) -> tp/fp/fn of edges and faces at threshold 0.
+
+    Faces are the triangles of the predicted edge graph with a positive face logit (the core decoder).
+    """
+    V = ze.shape[0]
+    logits = edge_logits(ze.unsqueeze(0), interval, edge_threshold)[0]
+    upper = (logits > 0) & torch.triu(torch.ones(V, V, dtype=torch.bool, device=ze.device), diagonal=1)
+    pe = upper.nonzero().cpu().numpy()
+    true_e = unique_edges(faces)
+    etp, efp, efn = _counts(pe[:, 0] * V + pe[:, 1], true_e[:, 0] * V + true_e[:, 1])
+    if len(pe) > EDGE_CAP_PER_VERTEX * V:
+        tri = upper.new_zeros((0, 3), dtype=torch.long)  # degenerate prediction: count every face as missed
+    else:
+        tri = triangles_of(upper)
+    if len(tri):
+        fl = face_logits(zf[tri[:, 0]], zf[tri[:, 1]], zf[tri[:, 2]], interval, face_threshold)
+        tri = tri[fl > 0]
+    ftp, ffp, ffn = _counts(_keys(tri.cpu().numpy(), V), _keys(np.asarray(faces).reshape(-1, 3), V))
+    return {"edge_tp": etp, "edge_fp": efp, "edge_fn": efn, "face_tp": ftp, "face_fp": ffp, "face_fn": ffn}
+
+
+def f1_from_counts(c: dict) -> dict:
+    out = {}
+    for k in ("edge", "face"):
+        tp, fp, fn = c[f"{k}_tp"], c[f"{k}_fp"], c[f"{k}_fn"]
+        p = tp / (tp + fp) if tp + fp else (1.0 if fn == 0 else 0.0)
+        r = tp / (tp + fn) if tp + fn else 1.0
+        out[f"{k}_precision"], out[f"{k}_recall"] = p, r
+        out[f"{k}_f1"] = 2 * p * r / (p + r) if p + r else 0.0
+    return out

@@ -1,0 +1,1 @@
+"""Networks: shared layers, the topology autoencoder and the topology denoiser."""

@@ -1,0 +1,320 @@
+"""Training of the topology autoencoder and the topology denoiser, on CPU, one GPU, or many with torchrun.
+
+    python -m nexus_training.train --stage autoencoder --config tiny --data SHARDS --out runs/ae
+    python -m nexus_training.train --stage denoiser --config tiny --data SHARDS --out runs/dn \
+        --autoencoder runs/ae/ckpt.pt
+    torchrun --nproc_per_node 8 -m nexus_training.train ...   # DDP (gloo on CPU, nccl on CUDA)
+
+Checkpoints (`OUT/ckpt.pt`) store the run config beside the weights; `--resume`
+continues from the step and optimizer state (the data order restarts with a
+fresh epoch seed). Logs are JSONL rows in `OUT/log.jsonl`; only rank 0 writes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+
+from . import config as C
+from .data import MeshCollate, MeshDataset, dataset_info, to_device
+from .losses import autoencoder_loss, f1_from_counts, topology_counts
+from .models.autoencoder import TopologyAutoencoder
+from .models.denoiser import TopologyDenoiser
+from .sample import euler_sample
+
+FACE_BUCKETS = (0, 100, 500, 1000, 2000, 10**9)  # face-count bucket edges of the validation table
+
+
+def hardware() -> str:
+    if torch.cuda.is_available():
+        return f"{torch.cuda.device_count()}x {torch.cuda.get_device_name(0)}"
+    return f"CPU {platform.processor() or platform.machine()}, {torch.get_num_threads()} thread(s)"
+
+
+def apply_overrides(cfg: C.RunConfig, pairs: list[str]) -> None:
+    """`section.field=value` overrides, e.g. autoencoder.interval=euclidean or train.steps=100."""
+    for pair in pairs:
+        key, value = pair.split("=", 1)
+        section, name = key.split(".", 1)
+        obj = getattr(cfg, section)
+        old = getattr(obj, name)
+        setattr(obj, name, type(old)(value) if not isinstance(old, bool) else value.lower() in ("1", "true"))
+
+
+def lr_at(step: int, t: C.TrainConfig) -> float:
+    if step < t.warmup:
+        return t.lr * (step + 1) / t.warmup
+    p = min(1.0, (step - t.warmup) / max(1, t.steps - t.warmup))
+    return t.lr * (0.1 + 0.9 * 0.5 * (1.0 + math.cos(math.pi * p)))
+
+
+class Run:
+    """Process-group, logging and checkpoint plumbing shared by both stages."""
+
+    def __init__(self, out: Path):
+        self.distributed = "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1
+        if self.distributed:
+            backend = "nccl" if torch.cuda.is_available() else "gloo"
+            dist.init_process_group(backend)
+            self.rank, self.world = dist.get_rank(), dist.get_world_size()
+            local = int(os.environ.get("LOCAL_RANK", 0))
+            if torch.cuda.is_available():
+                torch.cuda.set_device(local)
+            self.device = torch.device(f"cuda:{local}" if torch.cuda.is_available() else "cpu")
+        else:
+            self.rank, self.world = 0, 1
+            self.device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        self.out = out
+        self.main = self.rank == 0
+        if self.main:
+            out.mkdir(parents=True, exist_ok=True)
+
+    def log(self, row: dict) -> None:
+        if self.main:
+            with open(self.out / "log.jsonl", "a") as f:
+                f.write(json.dumps(row) + "\n")
+            print(json.dumps(row), flush=True)
+
+    def save(self, state: dict) -> None:
+        if self.main:
+            tmp = self.out / "ckpt.pt.tmp"
+            torch.save(state, tmp)
+            os.replace(tmp, self.out / "ckpt.pt")
+
+    def close(self) -> None:
+        if self.distributed:
+            dist.destroy_process_group()
+
+
+def make_loader(ds, t: C.TrainConfig, run: Run, collate, epoch: int):
+    if run.distributed:
+        sampler = DistributedSampler(ds, num_replicas=run.world, rank=run.rank, shuffle=True, seed=t.seed)
+        sampler.set_epoch(epoch)
+    else:
+        g = torch.Generator().manual_seed(t.seed * 1000003 + epoch)
+        sampler = RandomSampler(ds, generator=g)
+    return DataLoader(ds, batch_size=t.batch_size, sampler=sampler, collate_fn=collate, num_workers=t.workers,
+                      drop_last=len(ds) >= t.batch_size * run.world)
+
+
+def bucket_of(faces: int) -> str:
+    for lo, hi in zip(FACE_BUCKETS, FACE_BUCKETS[1:]):
+        if lo <= faces < hi:
+            return f"{lo}-{hi - 1}" if hi < 10**9 else f">={lo}"
+    return "?"
+
+
+def summarize(counts: list[tuple[int, dict]]) -> dict:
+    """Micro-averaged precision/recall/F1 over meshes, in total and per face-count bucket."""
+    keys = ("edge_tp", "edge_fp", "edge_fn", "face_tp", "face_fp", "face_fn")
+    total = {k: sum(c[k] for _, c in counts) for k in keys}
+    out = f1_from_counts(total) | {"meshes": len(counts)}
+    buckets = {}
+    for nf, c in counts:
+        b = buckets.setdefault(bucket_of(nf), {k: 0 for k in keys} | {"meshes": 0})
+        for k in keys:
+            b[k] += c[k]
+        b["meshes"] += 1
+    out["buckets"] = {name: f1_from_counts(b) | {"meshes": b["meshes"]} for name, b in sorted(buckets.items())}
+    return out
+
+
+@torch.no_grad()
+def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, latents_fn=None) -> dict:
+    """Edge/face metrics of decoding the encoder mean (or `latents_fn(batch)`) on each val mesh."""
+    model.eval()
+    collate = MeshCollate(triplets=False)
+    counts = []
+    for m in val.meshes:
+        batch = to_device(collate([m]), device)
+        h = latents_fn(batch) if latents_fn else model.encode(batch)[0]
+        z = model.decoder(h, batch["positions"], batch["vertex_mask"])[0]
+        ze, zf = model.decoder.split(z)
+        counts.append((len(m["faces"]), topology_counts(ze, zf, m["faces"], model.cfg.interval, model.edge_threshold,
+                                                        model.face_threshold)))
+    model.train()
+    return summarize(counts)
+
+
+def load_autoencoder(path, device) -> tuple[TopologyAutoencoder, dict]:
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    cfg = C.from_dict(ck["config"])
+    model = TopologyAutoencoder(cfg.autoencoder)
+    model.load_state_dict(ck["model"])
+    return model.to(device).eval(), ck
+
+
+def train(args) -> dict:
+    out = Path(args.out)
+    run = Run(out)
+    ckpt_path = out / "ckpt.pt"
+    resume = None
+    if args.resume and ckpt_path.exists():
+        resume = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        cfg = C.from_dict(resume["config"])
+    else:
+        cfg = C.get_config(args.config)
+        apply_overrides(cfg, args.set or [])
+    if args.steps is not None:
+        cfg.train.steps = args.steps
+    t = cfg.train
+    torch.manual_seed(t.seed + run.rank)
+    np.random.seed(t.seed + run.rank)
+    if run.device.type == "cpu":
+        torch.set_num_threads(t.threads)
+
+    train_ds = MeshDataset(args.data, "train", t.max_vertices, limit=args.limit)
+    val_ds = MeshDataset(args.data, args.val_split, t.val_max_vertices, limit=t.val_meshes)
+    run.log({"event": "start", "stage": args.stage, "config": C.to_dict(cfg), "train_meshes": len(train_ds),
+             "train_skipped": train_ds.skipped, "val_meshes": len(val_ds), "world": run.world,
+             "hardware": hardware(), "resume": resume is not None})
+
+    ae_ck = None
+    if args.stage == "autoencoder":
+        model = TopologyAutoencoder(cfg.autoencoder).to(run.device)
+    else:
+        if not args.autoencoder:
+            raise SystemExit("--stage denoiser needs --autoencoder CKPT")
+        autoencoder, ae_ck = load_autoencoder(args.autoencoder, run.device)
+        for p in autoencoder.parameters():
+            p.requires_grad_(False)
+        cfg.autoencoder = autoencoder.cfg
+        cfg.denoiser.latent = autoencoder.cfg.latent
+        cfg.denoiser.depth = autoencoder.cfg.depth
+        model = TopologyDenoiser(cfg.denoiser).to(run.device)
+        # x0 = encoder mean of every train mesh, computed once (the autoencoder is frozen)
+        collate0 = MeshCollate(triplets=False)
+        with torch.no_grad():
+            for m in train_ds.meshes:
+                b = to_device(collate0([m]), run.device)
+                m["x0"] = autoencoder.encode(b)[0][0].cpu()
+        if resume is not None:
+            latent_scale = resume["latent_scale"]
+        else:
+            allx = torch.cat([m["x0"] for m in train_ds.meshes])
+            latent_scale = float(allx.std())
+
+    opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
+    step, seconds = 0, 0.0
+    if resume is not None:
+        model.load_state_dict(resume["model"])
+        opt.load_state_dict(resume["optimizer"])
+        step, seconds = resume["step"], resume["seconds"]
+    net = model
+    if run.distributed:
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[run.device.index] if run.device.type == "cuda" else None)
+
+    collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
+                          random_negatives=t.random_negatives, triplets=args.stage == "autoencoder")
+    info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
+    last_val = resume.get("val") if resume else None
+
+    def checkpoint():
+        state = {"stage": args.stage, "config": C.to_dict(cfg), "model": model.state_dict(),
+                 "optimizer": opt.state_dict(), "step": step, "seconds": seconds, "val": last_val} | info
+        if args.stage == "denoiser":
+            state |= {"latent_scale": latent_scale, "autoencoder_path": str(args.autoencoder)}
+        run.save(state)
+
+    def validate():
+        if args.stage == "autoencoder":
+            return validate_autoencoder(model, val_ds, run.device)
+        g = torch.Generator(device=run.device).manual_seed(t.seed)
+        model.eval()
+        fn = lambda b: euler_sample(model, b["positions"], b["vertex_mask"], t.sample_steps, g) * latent_scale  # noqa: E731
+        res = validate_autoencoder(autoencoder, val_ds, run.device, fn)
+        model.train()
+        return res
+
+    epoch = step // max(1, len(train_ds) // (t.batch_size * run.world))
+    t0 = time.time()
+    model.train()
+    while step < t.steps:
+        for batch in make_loader(train_ds, t, run, collate if args.stage == "autoencoder" else _stack_x0, epoch):
+            if step >= t.steps:
+                break
+            for group in opt.param_groups:
+                group["lr"] = lr_at(step, t)
+            batch = to_device(batch, run.device)
+            if args.stage == "autoencoder":
+                loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight)
+            else:
+                loss, parts = flow_loss(net, batch, latent_scale)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            gn = torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
+            opt.step()
+            step += 1
+            now = time.time()
+            seconds += now - t0
+            t0 = now
+            if step % t.log_every == 0 or step == 1:
+                run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": float(gn)}
+                        | parts)
+            if run.main and (step % t.val_every == 0 or step == t.steps):
+                last_val = validate()
+                run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
+                t0 = time.time()  # validation time is not training time
+            if step % t.ckpt_every == 0 or step == t.steps:
+                checkpoint()
+        epoch += 1
+    checkpoint()
+    run.log({"event": "done", "step": step, "seconds": round(seconds, 1), "val": last_val})
+    run.close()
+    return {"step": step, "seconds": seconds, "val": last_val}
+
+
+def _stack_x0(meshes: list[dict]) -> dict:
+    """Denoiser batches: padded x0 (B,V,L), positions (B,V,3), vertex_mask (B,V)."""
+    B, V = len(meshes), max(len(m["positions"]) for m in meshes)
+    L = meshes[0]["x0"].shape[-1]
+    x0 = torch.zeros(B, V, L)
+    pos = torch.zeros(B, V, 3)
+    mask = torch.zeros(B, V, dtype=torch.bool)
+    for b, m in enumerate(meshes):
+        n = len(m["positions"])
+        x0[b, :n], pos[b, :n], mask[b, :n] = m["x0"], torch.from_numpy(m["positions"]), True
+    return {"x0": x0, "positions": pos, "vertex_mask": mask}
+
+
+def flow_loss(net, batch, latent_scale: float):
+    """Rectified flow: x_t = (1-t) x0 + t e, target v = e - x0, MSE over real vertices."""
+    x0 = batch["x0"] / latent_scale
+    B = x0.shape[0]
+    tt = torch.sigmoid(torch.randn(B, device=x0.device))  # logit-normal t, as in SD3
+    e = torch.randn_like(x0)
+    xt = (1 - tt[:, None, None]) * x0 + tt[:, None, None] * e
+    v = net(xt, tt, batch["positions"], batch["vertex_mask"])
+    m = batch["vertex_mask"].unsqueeze(-1).float()
+    loss = (((v - (e - x0)) ** 2) * m).sum() / (m.sum() * x0.shape[-1])
+    return loss, {"loss": loss.item()}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--stage", choices=["autoencoder", "denoiser"], required=True)
+    ap.add_argument("--config", default="tiny", choices=sorted(C.SIZES))
+    ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
+    ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
+    ap.add_argument("--steps", type=int, help="override train.steps")
+    ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
+    ap.add_argument("--autoencoder", help="frozen autoencoder checkpoint (denoiser stage)")
+    ap.add_argument("--set", action="append", help="override, e.g. --set autoencoder.interval=euclidean")
+    ap.add_argument("--limit", type=int, help="use only the first N train meshes (debugging, overfitting)")
+    ap.add_argument("--val-split", default="val", help="split used for validation")
+    train(ap.parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()

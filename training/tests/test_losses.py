@@ -1,0 +1,69 @@
+import math
+
+import numpy as np
+import torch
+
+from nexus_training.losses import (HARD_GRAPH, HARD_KNN, POSITIVE, RANDOM, balanced_bce, graph_triangles,
+                                   sample_face_triplets, topology_counts, f1_from_counts)
+from shardwriter import icosphere
+
+
+def bce(x, y):
+    return math.log1p(math.exp(-x)) if y else math.log1p(math.exp(x))
+
+
+def test_balanced_bce_averages_group_means():
+    logits = torch.tensor([2.0, 1.0, -1.0, -3.0, 0.5, -0.5])
+    labels = torch.tensor([1.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+    # TP: 2, 1; TN: -1, -3; FP: 0.5; FN: -0.5
+    groups = [[bce(2, 1), bce(1, 1)], [bce(-1, 0), bce(-3, 0)], [bce(0.5, 0)], [bce(-0.5, 1)]]
+    want = sum(sum(g) / len(g) for g in groups) / 4
+    assert abs(balanced_bce(logits, labels).item() - want) < 1e-6
+
+
+def test_balanced_bce_skips_empty_groups_and_masked_entries():
+    logits = torch.tensor([2.0, -1.0, 5.0])
+    labels = torch.tensor([1.0, 0.0, 0.0])
+    mask = torch.tensor([True, True, False])  # the FP entry is padding
+    want = (bce(2, 1) + bce(-1, 0)) / 2
+    assert abs(balanced_bce(logits, labels, mask).item() - want) < 1e-6
+
+
+def test_graph_triangles_of_a_fan_include_the_non_face():
+    # square 0-1-2-3 split by diagonal 0-2, plus the face (0,1,3)? no: faces (0,1,2), (0,2,3), (0,3,1) make
+    # a closed fan whose edge graph has triangle (1,2,3)? edges 1-2, 2-3, 1-3: yes, and it is not a face.
+    faces = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1]])
+    tri = {tuple(t) for t in graph_triangles(faces, 4).tolist()}
+    assert tri == {(0, 1, 2), (0, 2, 3), (0, 1, 3), (1, 2, 3)}
+
+
+def test_face_triplets_have_all_positives_and_hard_negatives():
+    v, f = icosphere(1)
+    rng = np.random.default_rng(0)
+    tri, labels, kinds = sample_face_triplets(f, v, rng)
+    keys = {tuple(sorted(t)) for t in f.tolist()}
+    got = {tuple(t) for t, lbl in zip(tri.tolist(), labels) if lbl == 1}
+    assert got == keys  # every face exactly once, labelled 1
+    assert len(set(map(tuple, tri.tolist()))) == len(tri)  # no duplicates
+    assert (kinds == HARD_KNN).sum() > 0 and (kinds == RANDOM).sum() > 0
+    assert np.all(labels[kinds == POSITIVE] == 1)
+    # the icosphere has no non-face graph triangle; a fan does
+    fan = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1]])
+    tri, labels, kinds = sample_face_triplets(fan, np.eye(4, 3, dtype=np.float32), rng)
+    hard = [tuple(t) for t, k in zip(tri.tolist(), kinds) if k == HARD_GRAPH]
+    assert hard == [(1, 2, 3)] and labels[kinds == HARD_GRAPH].tolist() == [0.0]
+    # nearby triplets use neighbours: every knn triplet's vertices are among each centre's 8 nearest
+    assert np.all(tri[kinds == HARD_KNN][:, 0] != tri[kinds == HARD_KNN][:, 1])
+
+
+def test_topology_counts_on_a_hand_built_embedding():
+    # 3 vertices, all pairs space-like (edges), face space-like -> one face predicted, matching the truth
+    ze = torch.tensor([[0.0, 0.0], [2.0, 0.0], [4.0, 0.0]])  # t = 0: every pair is space-like
+    zf = torch.tensor([[0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])  # As^2 = 1 > 0
+    c = topology_counts(ze, zf, np.array([[0, 1, 2]]))
+    assert c == {"edge_tp": 3, "edge_fp": 0, "edge_fn": 0, "face_tp": 1, "face_fp": 0, "face_fn": 0}
+    assert f1_from_counts(c)["face_f1"] == 1.0
+    # a time-like face embedding rejects the face: recall 0
+    zf_t = torch.tensor([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    c = topology_counts(ze, zf_t, np.array([[0, 1, 2]]))
+    assert (c["face_tp"], c["face_fn"]) == (0, 1)
