@@ -212,8 +212,10 @@ def train(args) -> dict:
         step, seconds = resume["step"], resume["seconds"]
     net = model
     if run.distributed:
+        # the Euclidean thresholds get no gradient under the spacetime interval
         net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[run.device.index] if run.device.type == "cuda" else None)
+            model, device_ids=[run.device.index] if run.device.type == "cuda" else None,
+            find_unused_parameters=args.stage == "autoencoder")
 
     collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
                           random_negatives=t.random_negatives, triplets=args.stage == "autoencoder")
@@ -240,37 +242,42 @@ def train(args) -> dict:
     epoch = step // max(1, len(train_ds) // (t.batch_size * run.world))
     t0 = time.time()
     model.train()
-    while step < t.steps:
-        for batch in make_loader(train_ds, t, run, collate if args.stage == "autoencoder" else _stack_x0, epoch):
-            if step >= t.steps:
-                break
-            for group in opt.param_groups:
-                group["lr"] = lr_at(step, t)
-            batch = to_device(batch, run.device)
-            if args.stage == "autoencoder":
-                loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight)
-            else:
-                loss, parts = flow_loss(net, batch, latent_scale)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            gn = torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
-            opt.step()
-            step += 1
-            now = time.time()
-            seconds += now - t0
-            t0 = now
-            if step % t.log_every == 0 or step == 1:
-                run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": float(gn)}
-                        | parts)
-            if run.main and (step % t.val_every == 0 or step == t.steps):
-                last_val = validate()
-                run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
-                t0 = time.time()  # validation time is not training time
-            if step % t.ckpt_every == 0 or step == t.steps:
-                checkpoint()
-        epoch += 1
+    interrupted = False
+    try:  # SIGINT (e.g. `timeout --signal=INT`) stops cleanly with a checkpoint
+        while step < t.steps:
+            for batch in make_loader(train_ds, t, run, collate if args.stage == "autoencoder" else _stack_x0, epoch):
+                if step >= t.steps:
+                    break
+                for group in opt.param_groups:
+                    group["lr"] = lr_at(step, t)
+                batch = to_device(batch, run.device)
+                if args.stage == "autoencoder":
+                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight)
+                else:
+                    loss, parts = flow_loss(net, batch, latent_scale)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                gn = torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
+                opt.step()
+                step += 1
+                now = time.time()
+                seconds += now - t0
+                t0 = now
+                if step % t.log_every == 0 or step == 1:
+                    run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": float(gn)}
+                            | parts)
+                if run.main and (step % t.val_every == 0 or step == t.steps):
+                    last_val = validate()
+                    run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
+                    t0 = time.time()  # validation time is not training time
+                if step % t.ckpt_every == 0 or step == t.steps:
+                    checkpoint()
+            epoch += 1
+    except KeyboardInterrupt:
+        interrupted = True
     checkpoint()
-    run.log({"event": "done", "step": step, "seconds": round(seconds, 1), "val": last_val})
+    run.log({"event": "interrupted" if interrupted else "done", "step": step, "seconds": round(seconds, 1),
+             "val": last_val})
     run.close()
     return {"step": step, "seconds": seconds, "val": last_val}
 
