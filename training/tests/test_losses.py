@@ -52,8 +52,19 @@ def test_face_triplets_have_all_positives_and_hard_negatives():
     tri, labels, kinds = sample_face_triplets(fan, np.eye(4, 3, dtype=np.float32), rng)
     hard = [tuple(t) for t, k in zip(tri.tolist(), kinds) if k == HARD_GRAPH]
     assert hard == [(1, 2, 3)] and labels[kinds == HARD_GRAPH].tolist() == [0.0]
-    # nearby triplets use neighbours: every knn triplet's vertices are among each centre's 8 nearest
-    assert np.all(tri[kinds == HARD_KNN][:, 0] != tri[kinds == HARD_KNN][:, 1])
+
+
+def test_nearby_triplets_are_made_of_nearest_neighbours():
+    v, f = icosphere(2)
+    tri, _, kinds = sample_face_triplets(f, v, np.random.default_rng(1), knn=8)
+    d = ((v[:, None] - v[None]) ** 2).sum(-1)
+    np.fill_diagonal(d, np.inf)
+    near = [set(np.argsort(row)[:8].tolist()) for row in d]  # brute force, independent of the sampler
+    knn = tri[kinds == HARD_KNN]
+    assert len(knn) > 0
+    for a, b, c in knn.tolist():
+        # some vertex of the triplet (the centre) has the other two among its 8 nearest
+        assert any({y, z} <= near[x] for x, y, z in ((a, b, c), (b, a, c), (c, a, b)))
 
 
 def test_topology_counts_on_a_hand_built_embedding():
