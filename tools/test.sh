@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The whole test suite: formatting, lints (warnings are errors), all tests,
-# the no_std proof for nexus-core, golden vectors up to date, and the fuzz
-# targets still compiling. CI (.ci/run) runs exactly this; so can you.
+# The whole test suite: formatting, lints (warnings are errors), all Rust
+# tests, the Python training tests, the no_std proof for nexus-core, golden
+# vectors up to date, and the fuzz targets still compiling. CI (.ci/run) runs exactly this; so can you.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -26,6 +26,12 @@ cargo clippy --workspace --all-targets -- -D warnings
 
 step "cargo test"
 cargo test --workspace
+
+step "training: pytest (installs torch and the package into a cached venv)"
+venv="${NEXUS_VENV:-$HOME/.cache/nexus/venv}"
+[ -x "$venv/bin/python" ] || python3 -m venv "$venv"
+"$venv/bin/pip" install --quiet --disable-pip-version-check -e "training[test]"
+(cd training && "$venv/bin/python" -m pytest -q)
 
 step "no_std proof: nexus-core without default features"
 for target in thumbv7em-none-eabihf wasm32v1-none; do
