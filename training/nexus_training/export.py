@@ -157,7 +157,8 @@ def load_denoiser(path):
 
 
 def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=None, seed: int = 0,
-                  val_split: str = "val", sample_steps: int | None = None, evaluate: bool = True) -> dict:
+                  val_split: str = "val", sample_steps: int | None = None, evaluate: bool = True,
+                  note: str | None = None) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ae, ae_ck = load_autoencoder(autoencoder_ckpt, "cpu")
@@ -229,6 +230,7 @@ def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=Non
            "seconds": round(ae_ck["seconds"] + (dn_ck["seconds"] if dn_ck else 0), 1),
            "hardware": ae_ck.get("hardware"), "seed": ae_ck.get("seed")},
         "metrics": metrics,
+        "note": note,
         "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
@@ -244,8 +246,10 @@ def main(argv=None):
     ap.add_argument("--name")
     ap.add_argument("--steps", type=int, help="sampler steps (default: the config's sample_steps)")
     ap.add_argument("--no-eval", action="store_true", help="skip the val metrics")
+    ap.add_argument("--note", help="free text stored in the manifest (e.g. how far training got)")
     a = ap.parse_args(argv)
-    m = export_bundle(a.autoencoder, a.out, a.denoiser, a.data, a.name, sample_steps=a.steps, evaluate=not a.no_eval)
+    m = export_bundle(a.autoencoder, a.out, a.denoiser, a.data, a.name, sample_steps=a.steps, evaluate=not a.no_eval,
+                      note=a.note)
     size = sum(p.stat().st_size for p in Path(a.out).iterdir() if p.is_file())
     print(json.dumps({"out": a.out, "bytes": size, "checks": m["checks"],
                       "val": {k: {kk: v[kk] for kk in ("edge_f1", "face_f1")} for k, v in m["metrics"]["val"].items()

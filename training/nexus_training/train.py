@@ -125,7 +125,8 @@ def summarize(counts: list[tuple[int, dict]]) -> dict:
         for k in keys:
             b[k] += c[k]
         b["meshes"] += 1
-    out["buckets"] = {name: f1_from_counts(b) | {"meshes": b["meshes"]} for name, b in sorted(buckets.items())}
+    order = sorted(buckets, key=lambda name: int(name.lstrip(">=").split("-")[0]))
+    out["buckets"] = {name: f1_from_counts(buckets[name]) | {"meshes": buckets[name]["meshes"]} for name in order}
     return out
 
 
