@@ -144,14 +144,14 @@ fn check_against_pytorch(name: &str) {
 
 /// The shipped bundle (`models/topology-tiny`, trained and exported by
 /// `training/`) against the PyTorch reference file of each of its models.
-/// Skipped (with a note) where the workspace has no such bundle.
 #[test]
 fn the_shipped_bundle_matches_its_pytorch_references() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/topology-tiny");
-    if !dir.join(MANIFEST_FILE).is_file() {
-        eprintln!("skipped: no bundle at {}", dir.display());
-        return;
-    }
+    assert!(
+        dir.join(MANIFEST_FILE).is_file(),
+        "the shipped bundle is missing: {}",
+        dir.display()
+    );
     let bundle = Bundle::from_dir(&dir).unwrap();
     TopologyModels::from_bundle(&bundle).unwrap();
     for name in bundle.manifest().models.keys() {
