@@ -1,7 +1,6 @@
 //! Forward time of the topology decoder and denoiser in tract at
-//! V = 256, 1024, 4096, on the random-weight test models of
-//! `tests/data/bundle` (2 layers, width 36, 3 heads; see
-//! `tests/make_test_model.py`). Run: `cargo bench -p nexus-engine`.
+//! V = 256, 1024, 4096, on the shipped bundle `models/topology-tiny`.
+//! Run: `cargo bench -p nexus-engine`.
 
 use std::hint::black_box;
 use std::path::Path;
@@ -23,7 +22,7 @@ fn inputs(v: usize, latent: usize) -> (Vec<[f32; 3]>, Vec<f32>) {
 }
 
 fn bench(c: &mut Criterion) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/bundle");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/topology-tiny");
     let models = TopologyModels::from_bundle(&Bundle::from_dir(&dir).unwrap()).unwrap();
     let mut group = c.benchmark_group("topology");
     group.sample_size(10);
