@@ -1,31 +1,14 @@
 //! `nexus prepare` end to end: shards read back with the safetensors crate.
 
+use crate::common::{fails_with, fixture, nexus, s};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
 use nexus_core::octree::morton_encode;
 use safetensors::tensor::Dtype;
 use safetensors::SafeTensors;
 use serde_json::Value;
 use sha2::{Digest, Sha256};
-
-fn fixture(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../tests/fixtures")
-        .join(name)
-}
-
-fn nexus(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_nexus"))
-        .args(args)
-        .output()
-        .expect("the binary runs")
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
 
 fn prepare(args: &[&str]) -> String {
     let mut all = vec!["prepare"];
@@ -34,16 +17,6 @@ fn prepare(args: &[&str]) -> String {
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(out.status.success(), "nexus {all:?} failed: {stderr}");
     stderr
-}
-
-/// Fails with exit code 1 and one `error:` line mentioning `needle`.
-fn fails_with(args: &[&str], needle: &str) {
-    let out = nexus(args);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "nexus {args:?}: {stderr}");
-    assert!(stderr.starts_with("error: "), "{stderr}");
-    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
-    assert!(stderr.contains(needle), "{stderr:?} lacks {needle:?}");
 }
 
 const CUBE: &str = "v -1 -1 -1\nv 1 -1 -1\nv 1 1 -1\nv -1 1 -1\n\
