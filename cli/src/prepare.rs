@@ -13,7 +13,6 @@
 //! or empty DATA_DIR and a malformed `manifest.jsonl` are errors.
 
 use std::collections::{BTreeMap, HashMap};
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -24,6 +23,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use nexus_core::mesh::{check_depth, dequantize_point, quantize_mesh};
 use nexus_core::rng::Rng;
 use nexus_core::sample::sample_surface;
+use nexus_engine::bundle::sha256_hex;
 use safetensors::tensor::{Dtype, View};
 use serde::Serialize;
 use sha2::{Digest, Sha256};
@@ -187,13 +187,6 @@ fn mesh_seed(seed: u64, id: &str) -> u64 {
     u64::from_le_bytes(first)
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().fold(String::new(), |mut s, b| {
-        let _ = write!(s, "{b:02x}");
-        s
-    })
-}
-
 /// A processed mesh.
 struct Prepared {
     sha256: String,
@@ -229,7 +222,7 @@ struct Settings {
 
 fn prepare_mesh(item: &Item, s: &Settings) -> Result<Prepared, Skip> {
     let bytes = std::fs::read(&item.path).map_err(|e| Skip::new("unreadable", e))?;
-    let sha256 = hex(&Sha256::digest(&bytes));
+    let sha256 = sha256_hex(&bytes);
     drop(bytes);
     let mesh = nexus_formats::read_mesh_file(&item.path)
         .map_err(|e| Skip::new("unreadable", e))?
@@ -471,8 +464,7 @@ impl<'a> Writer<'a> {
         let bytes = shard_bytes(&refs, self.depth, self.points)?;
         let path = self.out.join(&name);
         std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
-        self.shards
-            .insert(name.clone(), hex(&Sha256::digest(&bytes)));
+        self.shards.insert(name.clone(), sha256_hex(&bytes));
         for (index, (item, p)) in meshes.iter().enumerate() {
             let row = ManifestRow {
                 id: &item.id,
@@ -622,7 +614,7 @@ pub fn run(args: &PrepareArgs) -> Result<()> {
     let write = |name: String, text: &str| -> Result<String> {
         let path = out.join(&name);
         std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
-        Ok(hex(&Sha256::digest(text.as_bytes())))
+        Ok(sha256_hex(text.as_bytes()))
     };
     let manifest_sha256 = write(format!("manifest{tag}.jsonl"), &writer.manifest)?;
     write(format!("skipped{tag}.jsonl"), &skipped)?;
@@ -723,10 +715,5 @@ mod tests {
         // Python: int.from_bytes(hashlib.sha256(b"0/a").digest()[:8], "little")
         assert_eq!(mesh_seed(0, "a"), 9_900_254_242_217_337_299);
         assert_ne!(mesh_seed(0, "a"), mesh_seed(1, "a"));
-    }
-
-    #[test]
-    fn hex_is_lowercase_two_digits() {
-        assert_eq!(hex(&[0, 15, 255]), "000fff");
     }
 }
