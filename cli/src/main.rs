@@ -14,6 +14,7 @@ mod demo;
 mod embeddings;
 mod eval;
 mod files;
+mod generate;
 mod prepare;
 mod sample_mesh;
 mod topology_models;
@@ -40,6 +41,66 @@ enum Command {
         /// Print the report as JSON on stdout.
         #[arg(long)]
         json: bool,
+    },
+    /// Generate a mesh from a point cloud with normals, or from a mesh (a
+    /// point cloud is sampled from its surface); without INPUT, from the
+    /// built-in sample.
+    Generate {
+        /// A mesh (.ply, .obj, .stl, .gltf, .glb) or a point-cloud PLY with normals.
+        input: Option<PathBuf>,
+        /// Where to write the mesh (.glb, .obj or .ply).
+        #[arg(short, long, default_value = "out.glb")]
+        output: PathBuf,
+        /// Face budget: the face count to aim at.
+        #[arg(long)]
+        faces: Option<u32>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Flow steps per octree level (default: the bundle's).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Flow steps of the topology latents (default: the bundle's).
+        #[arg(long)]
+        topology_steps: Option<usize>,
+        /// euler, heun or dpm-solver-2 (default: the bundle's).
+        #[arg(long)]
+        sampler: Option<String>,
+        /// Stop the octree at this level (default: the bundle's depth).
+        #[arg(long)]
+        depth: Option<u8>,
+        /// Points sampled from a mesh input (default: the bundle's).
+        #[arg(long)]
+        points: Option<usize>,
+        /// Print counts and seconds per stage as JSON on stdout.
+        #[arg(long)]
+        json: bool,
+        /// Model bundle directory (default: models/nexus-tiny).
+        #[arg(long)]
+        bundle: Option<PathBuf>,
+    },
+    /// Generate only the vertices (the octree stage) for a mesh or a point
+    /// cloud with normals; against a mesh, the Chamfer distance to its
+    /// quantized vertices.
+    Vertices {
+        input: PathBuf,
+        /// Write the vertices as a point PLY (normalized frame of a mesh input).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+        #[arg(long)]
+        faces: Option<u32>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Flow steps per level (default: the bundle's).
+        #[arg(long)]
+        steps: Option<usize>,
+        /// Points sampled from a mesh input (default: the bundle's).
+        #[arg(long)]
+        points: Option<usize>,
+        #[arg(long)]
+        json: bool,
+        /// Model bundle directory (default: models/nexus-tiny).
+        #[arg(long)]
+        bundle: Option<PathBuf>,
     },
     /// Counts, bounding box, components, manifold and watertight flags (JSON).
     Info {
@@ -160,6 +221,50 @@ enum TopologyCommand {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { output, json } => demo::run(&output, json),
+        Command::Generate {
+            input,
+            output,
+            faces,
+            seed,
+            steps,
+            topology_steps,
+            sampler,
+            depth,
+            points,
+            json,
+            bundle,
+        } => generate::generate(&generate::GenerateArgs {
+            input: input.as_deref(),
+            output: &output,
+            faces,
+            seed,
+            steps,
+            topology_steps,
+            sampler: sampler.as_deref(),
+            depth,
+            points,
+            json,
+            bundle: bundle.as_deref(),
+        }),
+        Command::Vertices {
+            input,
+            output,
+            faces,
+            seed,
+            steps,
+            points,
+            json,
+            bundle,
+        } => generate::vertices(&generate::VerticesArgs {
+            input: &input,
+            output: output.as_deref(),
+            faces,
+            seed,
+            steps,
+            points,
+            json,
+            bundle: bundle.as_deref(),
+        }),
         Command::Info { file } => commands::info(&file),
         Command::Octree(OctreeCommand::Encode {
             input,

@@ -27,7 +27,7 @@ const DEFAULT_BUNDLE: &str = "models/topology-tiny";
 
 /// `--bundle DIR`, or the default bundle in `./` or in the workspace this
 /// binary was built from.
-fn bundle_dir(bundle: Option<&Path>) -> Result<PathBuf> {
+pub fn bundle_dir(bundle: Option<&Path>) -> Result<PathBuf> {
     if let Some(dir) = bundle {
         return Ok(dir.to_path_buf());
     }

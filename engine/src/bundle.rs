@@ -55,6 +55,15 @@ pub struct Dims {
     pub edge_width: usize,
     /// Face embedding width (cf), even.
     pub face_width: usize,
+    /// Points given to the condition encoder (vertex stage only).
+    #[serde(default)]
+    pub points: Option<usize>,
+    /// Condition tokens M, the farthest-point-sampled queries.
+    #[serde(default)]
+    pub condition_tokens: Option<usize>,
+    /// Width C of a condition token.
+    #[serde(default)]
+    pub condition_width: Option<usize>,
     /// Anything else (width, layers, heads, ...), informational.
     #[serde(flatten)]
     pub extra: BTreeMap<String, serde_json::Value>,
@@ -108,9 +117,27 @@ impl From<TensorSpecRepr> for TensorSpec {
     }
 }
 
+/// A tensor of a model contract: name and shape.
+pub(crate) type Io = (&'static str, Vec<Dim>);
+
+/// A symbolic contract dimension (`V`, `N`, ...).
+pub(crate) fn sym(s: &str) -> Dim {
+    Dim::Symbol(s.to_string())
+}
+
 /// The default sampling settings of the bundle.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct SamplerEntry {
+    pub steps: usize,
+    pub sampler: String,
+    /// The vertex stage's defaults (steps per level), when they differ.
+    #[serde(default)]
+    pub vertex: Option<StageSampler>,
+}
+
+/// Sampling settings of one stage.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct StageSampler {
     pub steps: usize,
     pub sampler: String,
 }
@@ -225,6 +252,15 @@ impl Dims {
                 return bad(format!("{name} {w} is not a positive even number"));
             }
         }
+        for (name, n) in [
+            ("points", self.points),
+            ("condition_tokens", self.condition_tokens),
+            ("condition_width", self.condition_width),
+        ] {
+            if n == Some(0) {
+                return bad(format!("{name} is 0"));
+            }
+        }
         Ok(())
     }
 }
@@ -316,6 +352,60 @@ impl Bundle {
     pub fn model(&self, name: &str) -> Result<OnnxModel, EngineError> {
         let entry = self.entry(name)?;
         OnnxModel::load(name, self.model_bytes(name)?, &entry.inputs, &entry.outputs)
+    }
+
+    /// Loads a model and checks it against a contract: the names must be
+    /// the contract's, a manifest shape must fit the contract's (fixed dims
+    /// equal, symbols where the contract has symbols), and the contract's
+    /// shapes become the ones checked on every run.
+    pub(crate) fn checked_model(
+        &self,
+        name: &str,
+        inputs: Vec<Io>,
+        outputs: Vec<Io>,
+    ) -> Result<OnnxModel, EngineError> {
+        let mut model = self.model(name)?;
+        let check = |kind, specs: &[TensorSpec], want: &[Io]| {
+            let found: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
+            if found
+                .iter()
+                .map(String::as_str)
+                .ne(want.iter().map(|w| w.0))
+            {
+                return Err(EngineError::WrongNames {
+                    model: name.to_string(),
+                    kind,
+                    expected: want.iter().map(|w| w.0.to_string()).collect(),
+                    found,
+                });
+            }
+            for (spec, (tensor, shape)) in specs.iter().zip(want) {
+                let Some(given) = &spec.shape else { continue };
+                let fits = given.len() == shape.len()
+                    && given.iter().zip(shape).all(|(g, c)| match (g, c) {
+                        (Dim::Fixed(a), Dim::Fixed(b)) => a == b,
+                        (Dim::Symbol(_), Dim::Symbol(_)) => true,
+                        _ => false,
+                    });
+                if !fits {
+                    return Err(EngineError::WrongSpec {
+                        model: name.to_string(),
+                        tensor: tensor.to_string(),
+                        message: format!(
+                            "manifest shape {given:?} does not fit the contract's {shape:?} at the bundle dims"
+                        ),
+                    });
+                }
+            }
+            Ok(())
+        };
+        check("inputs", model.inputs(), &inputs)?;
+        check("outputs", model.outputs(), &outputs)?;
+        model.set_shapes(
+            inputs.into_iter().map(|i| i.1).collect(),
+            outputs.into_iter().map(|o| o.1).collect(),
+        )?;
+        Ok(model)
     }
 }
 

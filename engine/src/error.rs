@@ -81,6 +81,20 @@ pub enum EngineError {
     UnknownSampler { name: String },
     /// The flow sampler failed (zero steps, non-finite noise or velocity).
     Flow(FlowError),
+    /// The progress callback asked to stop.
+    Cancelled,
+    /// Fewer input points than the pipeline needs.
+    TooFewPoints { found: usize, min: usize },
+    /// The input points cannot be used (all at one position, ...).
+    Points(String),
+    /// An octree depth outside `1..=max`.
+    Depth { depth: u8, max: u8 },
+    /// A face budget outside `1..=max`.
+    FaceBudget { faces: u64, max: u32 },
+    /// The models generated too few vertices or no face.
+    NothingGenerated { vertices: usize },
+    /// Decoding or orienting the generated topology failed (a cap was hit).
+    Decode(String),
 }
 
 impl fmt::Display for EngineError {
@@ -157,6 +171,22 @@ impl fmt::Display for EngineError {
                 "unknown sampler {name:?} (expected euler, heun or dpm-solver-2)"
             ),
             EngineError::Flow(e) => write!(f, "flow sampling: {e}"),
+            EngineError::Cancelled => f.write_str("cancelled"),
+            EngineError::TooFewPoints { found, min } => {
+                write!(f, "{found} input points, at least {min} are needed")
+            }
+            EngineError::Points(message) => write!(f, "invalid input points: {message}"),
+            EngineError::Depth { depth, max } => {
+                write!(f, "depth {depth} is outside 1..={max}")
+            }
+            EngineError::FaceBudget { faces, max } => {
+                write!(f, "face budget {faces} is outside 1..={max}")
+            }
+            EngineError::NothingGenerated { vertices } => write!(
+                f,
+                "the models generated no faces ({vertices} vertices); try another seed or a larger face budget"
+            ),
+            EngineError::Decode(message) => write!(f, "decoding the topology: {message}"),
         }
     }
 }

@@ -23,9 +23,15 @@
 pub mod bundle;
 pub mod error;
 pub mod model;
+pub mod pipeline;
+pub mod progress;
 pub mod topology;
+pub mod vertex;
 
 pub use bundle::{Bundle, Dims, Manifest};
 pub use error::EngineError;
 pub use model::OnnxModel;
+pub use pipeline::{GenerateOptions, Generated, Pipeline};
+pub use progress::{Progress, Stage};
 pub use topology::TopologyModels;
+pub use vertex::VertexModels;

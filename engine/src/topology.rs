@@ -17,7 +17,7 @@ use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler, Veloc
 use nexus_core::mesh::{check_faces, check_finite};
 use nexus_core::Rng;
 
-use crate::bundle::{Bundle, Dim, Dims, TensorSpec};
+use crate::bundle::{sym, Bundle, Dim, Dims, Io};
 use crate::error::EngineError;
 use crate::model::{matrix, values, OnnxModel, Tensor};
 
@@ -30,13 +30,6 @@ pub const MAX_VERTICES: usize = 16_384;
 pub const ENCODER: &str = "topology_encoder";
 pub const DECODER: &str = "topology_decoder";
 pub const DENOISER: &str = "topology_denoiser";
-
-/// A tensor of the contract: name and shape.
-type Io = (&'static str, Vec<Dim>);
-
-fn sym(s: &str) -> Dim {
-    Dim::Symbol(s.to_string())
-}
 
 /// The contract's inputs and outputs of `model` at these dims (issue 3).
 fn contract(model: &str, dims: &Dims) -> (Vec<Io>, Vec<Io>) {
@@ -92,54 +85,9 @@ pub fn parse_sampler(name: &str) -> Result<Sampler, EngineError> {
     }
 }
 
-/// Loads a model and checks it against the contract: the names must be
-/// the contract's, a manifest shape must fit the contract's (fixed dims
-/// equal, symbols where the contract has symbols), and the contract's
-/// shapes become the ones checked on every run.
 fn load_checked(bundle: &Bundle, name: &str, dims: &Dims) -> Result<OnnxModel, EngineError> {
-    let mut model = bundle.model(name)?;
     let (inputs, outputs) = contract(name, dims);
-    let check = |kind, specs: &[TensorSpec], want: &[Io]| {
-        let found: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
-        if found
-            .iter()
-            .map(String::as_str)
-            .ne(want.iter().map(|w| w.0))
-        {
-            return Err(EngineError::WrongNames {
-                model: name.to_string(),
-                kind,
-                expected: want.iter().map(|w| w.0.to_string()).collect(),
-                found,
-            });
-        }
-        for (spec, (tensor, shape)) in specs.iter().zip(want) {
-            let Some(given) = &spec.shape else { continue };
-            let fits = given.len() == shape.len()
-                && given.iter().zip(shape).all(|(g, c)| match (g, c) {
-                    (Dim::Fixed(a), Dim::Fixed(b)) => a == b,
-                    (Dim::Symbol(_), Dim::Symbol(_)) => true,
-                    _ => false,
-                });
-            if !fits {
-                return Err(EngineError::WrongSpec {
-                    model: name.to_string(),
-                    tensor: tensor.to_string(),
-                    message: format!(
-                        "manifest shape {given:?} does not fit the contract's {shape:?} at the bundle dims"
-                    ),
-                });
-            }
-        }
-        Ok(())
-    };
-    check("inputs", model.inputs(), &inputs)?;
-    check("outputs", model.outputs(), &outputs)?;
-    model.set_shapes(
-        inputs.into_iter().map(|i| i.1).collect(),
-        outputs.into_iter().map(|o| o.1).collect(),
-    )?;
-    Ok(model)
+    bundle.checked_model(name, inputs, outputs)
 }
 
 fn check_positions(positions: &[[f32; 3]]) -> Result<(), EngineError> {

@@ -1,0 +1,354 @@
+//! `nexus generate` (point cloud in, mesh out) and `nexus vertices` (the
+//! vertex stage alone), on the shipped bundle with tract.
+//!
+//! The input is a mesh, from whose normalized surface a point cloud with
+//! normals is sampled (as in the paper), or a point cloud with normals
+//! (PLY with `nx ny nz`). Without an input, the built-in sample is used.
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use nexus_core::{
+    flow::FlowOptions,
+    mesh::{dequantize_point, quantize_mesh, Normalization},
+    metrics::chamfer_distance,
+    sample::sample_surface,
+    Mesh, Rng,
+};
+use nexus_engine::{
+    pipeline::{prepare_points, GenerateOptions},
+    topology::parse_sampler,
+    vertex::GrowOptions,
+    Bundle, Pipeline, Progress, VertexModels,
+};
+use nexus_formats::MeshData;
+use serde_json::{json, Map, Value};
+
+use crate::{files, sample_mesh, topology_models::bundle_dir};
+
+/// What the models are given: points with normals, and the mesh they were
+/// sampled from (normalized) when there is one.
+struct Input {
+    name: String,
+    points: Vec<[f32; 3]>,
+    normals: Vec<[f32; 3]>,
+    truth: Option<Mesh>,
+    /// Maps the normalized mesh back to the file's frame.
+    to_source: Option<Normalization>,
+}
+
+fn read_input(input: Option<&Path>, count: usize, seed: u64) -> Result<Input> {
+    let (name, data) = match input {
+        None => (
+            "the built-in sample".to_string(),
+            files::mesh_data(sample_mesh::pawn()),
+        ),
+        Some(path) => (path.display().to_string(), files::read(path)?),
+    };
+    if data.faces.is_empty() {
+        let Some(normals) = data.normals else {
+            bail!("{name} is a point cloud without normals: give a mesh, or a PLY with nx ny nz");
+        };
+        return Ok(Input {
+            name,
+            points: data.positions,
+            normals,
+            truth: None,
+            to_source: None,
+        });
+    }
+    let mesh = data.into_mesh();
+    mesh.validate().with_context(|| format!("reading {name}"))?;
+    let (mesh, to_source) = mesh
+        .normalized()
+        .with_context(|| format!("normalizing {name}"))?;
+    let samples = sample_surface(&mesh, count, &mut Rng::new(seed))
+        .with_context(|| format!("sampling points on {name}"))?;
+    Ok(Input {
+        name,
+        points: samples.points,
+        normals: samples.normals,
+        truth: Some(mesh),
+        to_source: Some(to_source),
+    })
+}
+
+fn load_bundle(bundle: Option<&Path>) -> Result<(PathBuf, Bundle)> {
+    let dir = bundle_dir(bundle)?;
+    let loaded = Bundle::from_dir(&dir)
+        .with_context(|| format!("loading the model bundle {}", dir.display()))?;
+    Ok((dir, loaded))
+}
+
+/// A progress bar over every model evaluation, hidden under `--json`.
+fn progress_bar(total: usize, hidden: bool) -> ProgressBar {
+    if hidden {
+        return ProgressBar::hidden();
+    }
+    ProgressBar::new(total as u64).with_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} {msg} [{elapsed}]")
+            .expect("a valid template"),
+    )
+}
+
+fn describe(p: &Progress) -> String {
+    match p.level {
+        Some(level) => format!("{} level {level}", p.stage.as_str()),
+        None => p.stage.as_str().to_string(),
+    }
+}
+
+fn print_report(report: Map<String, Value>, json: bool) {
+    if json {
+        println!("{}", Value::Object(report));
+    } else {
+        for (k, v) in &report {
+            println!("{k:>20}  {v}");
+        }
+    }
+}
+
+pub struct GenerateArgs<'a> {
+    pub input: Option<&'a Path>,
+    pub output: &'a Path,
+    pub faces: Option<u32>,
+    pub seed: u64,
+    pub steps: Option<usize>,
+    pub topology_steps: Option<usize>,
+    pub sampler: Option<&'a str>,
+    pub depth: Option<u8>,
+    /// Points sampled from a mesh input (default: the bundle's).
+    pub points: Option<usize>,
+    pub json: bool,
+    pub bundle: Option<&'a Path>,
+}
+
+pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
+    let start = Instant::now();
+    let (dir, bundle) = load_bundle(args.bundle)?;
+    let pipeline = Pipeline::from_bundle(&bundle)
+        .with_context(|| format!("loading the model bundle {}", dir.display()))?;
+    let load_s = start.elapsed().as_secs_f64();
+    let count = args.points.unwrap_or(pipeline.vertex.points);
+    let input = read_input(args.input, count, args.seed)?;
+    let options = GenerateOptions {
+        faces: args.faces,
+        seed: args.seed,
+        vertex_steps: args.steps,
+        topology_steps: args.topology_steps,
+        sampler: args.sampler.map(parse_sampler).transpose()?,
+        depth: args.depth,
+    };
+    let evaluations = |steps: Option<usize>, flow: FlowOptions| {
+        options
+            .sampler
+            .unwrap_or(flow.sampler)
+            .evaluations(steps.unwrap_or(flow.steps))
+    };
+    let levels = usize::from(args.depth.unwrap_or(pipeline.vertex.depth));
+    let total = 3
+        + levels * evaluations(args.steps, pipeline.vertex.flow)
+        + evaluations(args.topology_steps, pipeline.topology.flow);
+    let bar = progress_bar(total, args.json);
+    let mut on_progress = |p: &Progress| {
+        bar.inc(1);
+        bar.set_message(describe(p));
+        true
+    };
+    let generated = pipeline
+        .generate(&input.points, &input.normals, &options, &mut on_progress)
+        .with_context(|| format!("generating a mesh from {}", input.name))?;
+    bar.finish_and_clear();
+    let total_s = start.elapsed().as_secs_f64();
+    let mut mesh = generated.mesh;
+    if let Some(n) = input.to_source {
+        for p in &mut mesh.positions {
+            *p = n.invert(*p);
+        }
+    }
+    let (vertices, faces) = (mesh.positions.len(), mesh.faces.len());
+    files::write(args.output, &files::mesh_data(mesh))?;
+
+    let mut report = Map::new();
+    report.insert("input".into(), json!(input.name));
+    report.insert("points".into(), json!(input.points.len()));
+    report.insert(
+        "face_budget".into(),
+        json!(args
+            .faces
+            .unwrap_or(nexus_engine::pipeline::DEFAULT_FACE_BUDGET)),
+    );
+    report.insert("seed".into(), json!(args.seed));
+    report.insert("vertices".into(), json!(vertices));
+    report.insert("faces".into(), json!(faces));
+    report.insert(
+        "vertices_per_level".into(),
+        json!(generated.vertices_per_level),
+    );
+    report.insert("level_s".into(), json!(generated.level_seconds));
+    let stages: Map<String, Value> = generated
+        .stage_seconds
+        .iter()
+        .map(|(stage, s)| (stage.as_str().to_string(), json!(s)))
+        .collect();
+    report.insert("stage_s".into(), Value::Object(stages));
+    report.insert("load_s".into(), json!(load_s));
+    report.insert("total_s".into(), json!(total_s));
+    report.insert("output".into(), json!(args.output.display().to_string()));
+    if !args.json {
+        eprintln!(
+            "{} points -> {vertices} vertices, {faces} faces in {total_s:.2} s -> {}",
+            input.points.len(),
+            args.output.display()
+        );
+    }
+    print_report(report, args.json);
+    Ok(())
+}
+
+pub struct VerticesArgs<'a> {
+    pub input: &'a Path,
+    pub output: Option<&'a Path>,
+    pub faces: Option<u32>,
+    pub seed: u64,
+    pub steps: Option<usize>,
+    pub points: Option<usize>,
+    pub json: bool,
+    pub bundle: Option<&'a Path>,
+}
+
+/// The share of `cells` with a cell of `truth` at Chebyshev distance <= 1.
+fn within_one_cell(cells: &[[u32; 3]], truth: &[[u32; 3]]) -> f64 {
+    let set: HashSet<[u32; 3]> = truth.iter().copied().collect();
+    let near = |q: [u32; 3]| {
+        (-1i64..=1).any(|dx| {
+            (-1i64..=1).any(|dy| {
+                (-1i64..=1).any(|dz| {
+                    let n = [q[0] as i64 + dx, q[1] as i64 + dy, q[2] as i64 + dz];
+                    n.iter().all(|&c| (0..=u32::MAX as i64).contains(&c))
+                        && set.contains(&[n[0] as u32, n[1] as u32, n[2] as u32])
+                })
+            })
+        })
+    };
+    if cells.is_empty() {
+        return 0.0;
+    }
+    cells.iter().filter(|&&q| near(q)).count() as f64 / cells.len() as f64
+}
+
+pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
+    let (dir, bundle) = load_bundle(args.bundle)?;
+    let models = VertexModels::from_bundle(&bundle)
+        .with_context(|| format!("loading the vertex models of {}", dir.display()))?;
+    let count = args.points.unwrap_or(models.points);
+    let input = read_input(Some(args.input), count, args.seed)?;
+    let prepared = prepare_points(&input.points, &input.normals, models.points, args.seed)?;
+    let faces = args
+        .faces
+        .unwrap_or(nexus_engine::pipeline::DEFAULT_FACE_BUDGET);
+    let start = Instant::now();
+    let condition = models.condition(&prepared.points, &prepared.normals)?;
+    let flow = FlowOptions {
+        steps: args.steps.unwrap_or(models.flow.steps),
+        sampler: models.flow.sampler,
+    };
+    let bar = progress_bar(
+        usize::from(models.depth) * flow.sampler.evaluations(flow.steps),
+        args.json,
+    );
+    let mut level_s = Vec::new();
+    let mut level_start = Instant::now();
+    let mut on_progress = |p: &Progress| {
+        if p.step == 0 && p.level.is_some_and(|l| l > 1) {
+            level_s.push(level_start.elapsed().as_secs_f64());
+            level_start = Instant::now();
+        }
+        bar.inc(1);
+        bar.set_message(describe(p));
+        true
+    };
+    let grown = models
+        .grow(
+            &condition,
+            &GrowOptions {
+                faces: faces as f32,
+                level: models.depth,
+                flow,
+                seed: args.seed,
+            },
+            &mut on_progress,
+        )
+        .with_context(|| format!("generating vertices for {}", input.name))?;
+    level_s.push(level_start.elapsed().as_secs_f64());
+    bar.finish_and_clear();
+    let total_s = start.elapsed().as_secs_f64();
+    let normalized: Vec<[f32; 3]> = grown
+        .cells
+        .iter()
+        .map(|&q| dequantize_point(q, grown.level))
+        .collect();
+
+    let mut report = Map::new();
+    report.insert("vertices".into(), json!(normalized.len()));
+    report.insert("vertices_per_level".into(), json!(grown.per_level));
+    report.insert("level_s".into(), json!(level_s));
+    report.insert("total_s".into(), json!(total_s));
+    if let Some(truth) = &input.truth {
+        let quantized = quantize_mesh(truth, grown.level)
+            .with_context(|| format!("quantizing {}", input.name))?;
+        let true_positions: Vec<[f32; 3]> = quantized
+            .cells
+            .iter()
+            .map(|&q| dequantize_point(q, grown.level))
+            .collect();
+        // Generated vertices live in the points' frame: map them to the mesh's.
+        let in_mesh_frame: Vec<[f32; 3]> = normalized
+            .iter()
+            .map(|&p| prepared.normalization.invert(p))
+            .collect();
+        let cd = chamfer_distance(&in_mesh_frame, &true_positions)?;
+        report.insert("true_vertices".into(), json!(true_positions.len()));
+        report.insert("vertex_cd".into(), json!(cd.chamfer));
+        report.insert(
+            "vertex_ratio".into(),
+            json!(normalized.len() as f64 / true_positions.len() as f64),
+        );
+        report.insert(
+            "within_one_cell".into(),
+            json!(within_one_cell(&grown.cells, &quantized.cells)),
+        );
+    }
+    if let Some(out) = args.output {
+        let positions = normalized
+            .iter()
+            .map(|&p| prepared.normalization.invert(p))
+            .collect();
+        files::write(
+            out,
+            &MeshData {
+                positions,
+                normals: None,
+                faces: Vec::new(),
+            },
+        )?;
+    }
+    print_report(report, args.json);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn within_one_cell_counts_neighbours_by_hand() {
+        let truth = [[5, 5, 5]];
+        let cells = [[5, 5, 5], [6, 4, 5], [7, 5, 5], [0, 0, 0]];
+        assert_eq!(within_one_cell(&cells, &truth), 0.5);
+        assert_eq!(within_one_cell(&[], &truth), 0.0);
+    }
+}

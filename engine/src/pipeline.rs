@@ -1,0 +1,407 @@
+//! The whole generation: point cloud with normals in, oriented triangle
+//! mesh out, every stage run on one bundle.
+//!
+//! 1. The points are normalized (bounding-box centre to the origin, longest
+//!    side spanning `[-1, 1]`), and at most the bundle's `dims.points` of them
+//!    are kept (a seeded uniform choice without replacement).
+//! 2. The condition encoder turns them into condition tokens.
+//! 3. The vertex denoiser grows the octree level by level (steps per level
+//!    from the bundle unless given), with the face budget as input.
+//! 4. The topology denoiser generates per-vertex latents at the cell centres.
+//! 5. The topology decoder gives edge and face embeddings; core decodes edges
+//!    and faces from them, and orients the faces.
+//! 6. Unused vertices are dropped and the mesh is mapped back to the frame of
+//!    the input points.
+//!
+//! The same input, options and build give the same mesh, bit for bit: every
+//! random draw comes from `Rng::new(seed)` (vertex noise) or a second stream
+//! derived from the seed (topology noise and the point subset).
+//!
+//! Limits (each an `Err`, never an allocation failure): input points in
+//! `MIN_POINTS..=MAX_POINTS`, face budget in `1..=MAX_FACE_BUDGET`, occupied
+//! nodes per octree level at most [`MAX_LEVEL_TOKENS`](crate::vertex::MAX_LEVEL_TOKENS), vertices at most
+//! [`MAX_VERTICES`], faces at most 4 x the budget (and core's decode caps).
+
+use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler};
+use nexus_core::mesh::{check_finite, dequantize_point, Normalization};
+use nexus_core::orient::orient_faces;
+use nexus_core::topology::{decode_topology, DecodeOptions};
+use nexus_core::{Mesh, Rng};
+use web_time::Instant;
+
+use crate::bundle::Bundle;
+use crate::error::EngineError;
+use crate::progress::{report, Progress, ProgressFn, Stage, Watched};
+use crate::topology::{TopologyModels, MAX_VERTICES};
+use crate::vertex::{GrowOptions, VertexModels};
+
+/// Fewest input points: below this a point cloud says too little of a shape.
+pub const MIN_POINTS: usize = 16;
+
+/// Most input points (positions and normals are 24 bytes a point).
+pub const MAX_POINTS: usize = 1 << 25;
+
+/// The largest face budget.
+pub const MAX_FACE_BUDGET: u32 = 20_000;
+
+/// The face budget when none is asked for.
+pub const DEFAULT_FACE_BUDGET: u32 = 1000;
+
+/// Salt of the second random stream (topology noise, point subset).
+const TOPOLOGY_STREAM: u64 = 0x746f_706f_6c6f_6779;
+
+/// Options of [`Pipeline::generate`]; `None` takes the bundle's default.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GenerateOptions {
+    /// Target face count, `1..=MAX_FACE_BUDGET` (default [`DEFAULT_FACE_BUDGET`]).
+    pub faces: Option<u32>,
+    pub seed: u64,
+    /// Flow steps per octree level.
+    pub vertex_steps: Option<usize>,
+    /// Flow steps of the topology latents.
+    pub topology_steps: Option<usize>,
+    /// Sampler of both flows.
+    pub sampler: Option<Sampler>,
+    /// Stop the octree at this level (coarser vertices); at most the bundle's depth.
+    pub depth: Option<u8>,
+}
+
+/// The result of [`Pipeline::generate`].
+#[derive(Debug, Clone)]
+pub struct Generated {
+    /// The oriented mesh, in the frame of the input points.
+    pub mesh: Mesh,
+    /// Occupied octree nodes after each level.
+    pub vertices_per_level: Vec<usize>,
+    /// Seconds spent in each stage, in order.
+    pub stage_seconds: Vec<(Stage, f64)>,
+    /// Seconds spent on each octree level.
+    pub level_seconds: Vec<f64>,
+}
+
+/// Every model of a generation bundle, loaded and checked.
+#[derive(Debug, Clone)]
+pub struct Pipeline {
+    pub vertex: VertexModels,
+    pub topology: TopologyModels,
+}
+
+impl Pipeline {
+    /// Loads the condition encoder, the vertex denoiser and the topology
+    /// decoder and denoiser of `bundle`.
+    pub fn from_bundle(bundle: &Bundle) -> Result<Pipeline, EngineError> {
+        let pipeline = Pipeline {
+            vertex: VertexModels::from_bundle(bundle)?,
+            topology: TopologyModels::from_bundle(bundle)?,
+        };
+        if pipeline.vertex.depth != pipeline.topology.dims.depth {
+            return Err(EngineError::InvalidDims {
+                message: "the vertex and topology models disagree on the depth".to_string(),
+            });
+        }
+        Ok(pipeline)
+    }
+
+    /// Generates a mesh from points with normals (any frame; normals need
+    /// not be unit length). `progress` sees every model evaluation and may
+    /// cancel by returning `false`.
+    pub fn generate(
+        &self,
+        points: &[[f32; 3]],
+        normals: &[[f32; 3]],
+        options: &GenerateOptions,
+        progress: &mut ProgressFn<'_>,
+    ) -> Result<Generated, EngineError> {
+        let faces = options.faces.unwrap_or(DEFAULT_FACE_BUDGET);
+        if faces == 0 || faces > MAX_FACE_BUDGET {
+            return Err(EngineError::FaceBudget {
+                faces: u64::from(faces),
+                max: MAX_FACE_BUDGET,
+            });
+        }
+        let depth = self.vertex.depth;
+        let level = options.depth.unwrap_or(depth);
+        if level == 0 || level > depth {
+            return Err(EngineError::Depth {
+                depth: level,
+                max: depth,
+            });
+        }
+        let flow = |steps: Option<usize>, default: FlowOptions| FlowOptions {
+            steps: steps.unwrap_or(default.steps),
+            sampler: options.sampler.unwrap_or(default.sampler),
+        };
+        let vertex_flow = flow(options.vertex_steps, self.vertex.flow);
+        let topology_flow = flow(options.topology_steps, self.topology.flow);
+        for f in [vertex_flow, topology_flow] {
+            if f.steps == 0 {
+                return Err(EngineError::Flow(nexus_core::flow::FlowError::ZeroSteps));
+            }
+        }
+        let PreparedPoints {
+            normalization,
+            points,
+            normals,
+        } = prepare_points(points, normals, self.vertex.points, options.seed)?;
+
+        let mut stage_seconds = Vec::new();
+        let mut clock = Instant::now();
+        let mut lap = |stage: Stage, stage_seconds: &mut Vec<(Stage, f64)>| {
+            let now = Instant::now();
+            stage_seconds.push((stage, now.duration_since(clock).as_secs_f64()));
+            clock = now;
+        };
+
+        let one_step = |stage| Progress {
+            stage,
+            level: None,
+            step: 0,
+            steps: 1,
+        };
+        report(progress, one_step(Stage::Condition))?;
+        let condition = self.vertex.condition(&points, &normals)?;
+        lap(Stage::Condition, &mut stage_seconds);
+
+        let mut level_seconds = Vec::with_capacity(usize::from(level));
+        let mut level_clock = Instant::now();
+        let mut timed = |p: &Progress| {
+            if p.step == 0 && p.level.is_some_and(|l| l > 1) {
+                let now = Instant::now();
+                level_seconds.push(now.duration_since(level_clock).as_secs_f64());
+                level_clock = now;
+            }
+            progress(p)
+        };
+        let grown = self.vertex.grow(
+            &condition,
+            &GrowOptions {
+                faces: faces as f32,
+                level,
+                flow: vertex_flow,
+                seed: options.seed,
+            },
+            &mut timed,
+        )?;
+        level_seconds.push(level_clock.elapsed().as_secs_f64());
+        lap(Stage::Vertices, &mut stage_seconds);
+        if grown.cells.len() > MAX_VERTICES {
+            return Err(EngineError::TooLarge {
+                what: "the generated vertex count",
+                size: grown.cells.len(),
+                limit: MAX_VERTICES,
+            });
+        }
+        if grown.cells.len() < 3 {
+            return Err(EngineError::NothingGenerated {
+                vertices: grown.cells.len(),
+            });
+        }
+        let positions: Vec<[f32; 3]> = grown
+            .cells
+            .iter()
+            .map(|&q| dequantize_point(q, level))
+            .collect();
+
+        let field = self.topology.velocity_field(&positions)?;
+        let latent = self.topology.dims.latent;
+        let mut latents = vec![0.0f32; positions.len() * latent];
+        Rng::new(options.seed ^ TOPOLOGY_STREAM).fill_normal(&mut latents);
+        let mut watched = Watched {
+            field,
+            stage: Stage::Topology,
+            level: None,
+            step: 0,
+            steps: topology_flow.sampler.evaluations(topology_flow.steps),
+            callback: progress,
+        };
+        sample_flow(&mut watched, &mut latents, &topology_flow).map_err(|e| match e {
+            FlowSampleError::Flow(e) => EngineError::Flow(e),
+            FlowSampleError::Field(e) => e,
+        })?;
+        lap(Stage::Topology, &mut stage_seconds);
+
+        report(progress, one_step(Stage::Decode))?;
+        let (edge, face) = self.topology.decode(&latents, &positions)?;
+        let limits = DecodeOptions {
+            max_faces: 4 * faces as usize,
+            ..DecodeOptions::default()
+        };
+        let dims = &self.topology.dims;
+        let topology = decode_topology(&edge, dims.edge_width, &face, dims.face_width, &limits)
+            .map_err(|e| EngineError::Decode(e.to_string()))?;
+        lap(Stage::Decode, &mut stage_seconds);
+
+        report(progress, one_step(Stage::Orient))?;
+        let mut faces = topology.faces;
+        if faces.is_empty() {
+            return Err(EngineError::NothingGenerated {
+                vertices: positions.len(),
+            });
+        }
+        orient_faces(&positions, &mut faces).map_err(|e| EngineError::Decode(e.to_string()))?;
+        let mut mesh = compact(&positions, faces);
+        for p in &mut mesh.positions {
+            *p = normalization.invert(*p);
+        }
+        lap(Stage::Orient, &mut stage_seconds);
+        Ok(Generated {
+            mesh,
+            vertices_per_level: grown.per_level,
+            stage_seconds,
+            level_seconds,
+        })
+    }
+}
+
+/// Points ready for the condition encoder.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PreparedPoints {
+    /// Maps the input frame to the normalized one.
+    pub normalization: Normalization,
+    pub points: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+}
+
+/// Checks the points, normalizes them, makes the normals unit length and
+/// keeps at most `keep` of them (a seeded choice), as [`Pipeline::generate`] does.
+pub fn prepare_points(
+    points: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    keep: usize,
+    seed: u64,
+) -> Result<PreparedPoints, EngineError> {
+    if points.len() != normals.len() {
+        return Err(EngineError::Length {
+            what: "the normals",
+            expected: points.len(),
+            found: normals.len(),
+        });
+    }
+    if points.len() < MIN_POINTS {
+        return Err(EngineError::TooFewPoints {
+            found: points.len(),
+            min: MIN_POINTS,
+        });
+    }
+    if points.len() > MAX_POINTS {
+        return Err(EngineError::TooLarge {
+            what: "the point count",
+            size: points.len(),
+            limit: MAX_POINTS,
+        });
+    }
+    check_finite(points)?;
+    check_finite(normals)?;
+    let normalization =
+        Normalization::of(points).map_err(|e| EngineError::Points(e.to_string()))?;
+    let keep = keep.min(points.len());
+    let chosen = choose(points.len(), keep, &mut Rng::new(seed ^ TOPOLOGY_STREAM));
+    let p = chosen
+        .iter()
+        .map(|&i| normalization.apply(points[i]))
+        .collect();
+    let n = chosen.iter().map(|&i| unit(normals[i])).collect();
+    Ok(PreparedPoints {
+        normalization,
+        points: p,
+        normals: n,
+    })
+}
+
+/// `k` distinct indices of `0..n`, uniformly, in increasing order (a partial
+/// Fisher-Yates shuffle over a sparse map, so `O(k)` memory for huge `n`).
+fn choose(n: usize, k: usize, rng: &mut Rng) -> Vec<usize> {
+    if k >= n {
+        return (0..n).collect();
+    }
+    let mut swapped = std::collections::HashMap::with_capacity(k);
+    let mut out = Vec::with_capacity(k);
+    for i in 0..k {
+        let j = i + rng.below((n - i) as u64) as usize;
+        let at_j = *swapped.get(&j).unwrap_or(&j);
+        let at_i = *swapped.get(&i).unwrap_or(&i);
+        swapped.insert(j, at_i);
+        out.push(at_j);
+    }
+    out.sort_unstable();
+    out
+}
+
+fn unit(n: [f32; 3]) -> [f32; 3] {
+    let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if len > 0.0 {
+        [n[0] / len, n[1] / len, n[2] / len]
+    } else {
+        n
+    }
+}
+
+/// The mesh of `faces` without the vertices no face uses (order kept).
+fn compact(positions: &[[f32; 3]], faces: Vec<[u32; 3]>) -> Mesh {
+    let mut index = vec![u32::MAX; positions.len()];
+    let mut kept = Vec::new();
+    let mut faces = faces;
+    for f in &mut faces {
+        for v in f.iter_mut() {
+            let slot = &mut index[*v as usize];
+            if *slot == u32::MAX {
+                *slot = kept.len() as u32;
+                kept.push(*v);
+            }
+        }
+    }
+    // Keep the Morton order of the vertices: renumber by original index.
+    kept.sort_unstable();
+    for (new, &old) in kept.iter().enumerate() {
+        index[old as usize] = new as u32;
+    }
+    for f in &mut faces {
+        for v in f.iter_mut() {
+            *v = index[*v as usize];
+        }
+    }
+    Mesh {
+        positions: kept.iter().map(|&i| positions[i as usize]).collect(),
+        faces,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn choose_is_a_uniform_subset_without_repeats() {
+        let mut rng = Rng::new(7);
+        let picked = choose(1_000_000_000, 500, &mut rng);
+        assert_eq!(picked.len(), 500);
+        assert!(picked.windows(2).all(|w| w[0] < w[1]));
+        assert!(picked.iter().all(|&i| i < 1_000_000_000));
+        assert_eq!(choose(10, 20, &mut rng), (0..10).collect::<Vec<_>>());
+        // Every index of a small range is equally likely: 20000 draws of 2 of 4.
+        let mut counts = [0u32; 4];
+        for _ in 0..20_000 {
+            for i in choose(4, 2, &mut rng) {
+                counts[i] += 1;
+            }
+        }
+        assert!(
+            counts.iter().all(|&c| (9_500..10_500).contains(&c)),
+            "{counts:?}"
+        );
+    }
+
+    #[test]
+    fn compact_drops_unused_vertices_and_keeps_order() {
+        let p = [[0.0; 3], [1.0; 3], [2.0; 3], [3.0; 3], [4.0; 3]];
+        let m = compact(&p, vec![[4, 1, 3]]);
+        assert_eq!(m.positions, vec![[1.0; 3], [3.0; 3], [4.0; 3]]);
+        assert_eq!(m.faces, vec![[2, 0, 1]]);
+    }
+
+    #[test]
+    fn unit_normals() {
+        assert_eq!(unit([0.0, 3.0, 4.0]), [0.0, 0.6, 0.8]);
+        assert_eq!(unit([0.0; 3]), [0.0; 3]);
+    }
+}

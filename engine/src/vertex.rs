@@ -1,0 +1,288 @@
+//! The vertex stage of a bundle (issue-4 contract): the condition encoder
+//! and the vertex denoiser, which grows the octree of the vertices from the
+//! root to depth D, one flow per level.
+//!
+//! At level `d` the tokens are the occupied nodes of level `d - 1` in Morton
+//! order; each carries 8 analog child bits that are integrated from noise
+//! (t = 1) to data (t = 0) and read back with the keep-one-child rule of
+//! `nexus_core::octree::occupancy_from_analog`. Noise comes from one
+//! `Rng::new(seed)`, level after level, so a seed fixes the vertex set.
+//!
+//! Untrusted input: points and normals must be finite and as many; the
+//! number of occupied parents per level is capped at [`MAX_LEVEL_TOKENS`]
+//! (attention memory grows as N^2), so a run-away octree is an `Err`.
+
+use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, VelocityField};
+use nexus_core::mesh::check_finite;
+use nexus_core::octree::{child_cells, node_centre, occupancy_from_analog};
+use nexus_core::sample::farthest_point_sampling;
+use nexus_core::Rng;
+use tract_onnx::prelude::{tensor1, Tensor};
+
+use crate::bundle::{sym, Bundle, Dim, Io};
+use crate::error::EngineError;
+use crate::model::{matrix, values, OnnxModel};
+use crate::progress::{ProgressFn, Stage, Watched};
+use crate::topology::parse_sampler;
+
+pub const CONDITION_ENCODER: &str = "condition_encoder";
+pub const VERTEX_DENOISER: &str = "vertex_denoiser";
+
+/// Most occupied parents of one level (the denoiser's tokens).
+pub const MAX_LEVEL_TOKENS: usize = 8192;
+
+/// The vertex models of one bundle.
+#[derive(Debug, Clone)]
+pub struct VertexModels {
+    pub encoder: OnnxModel,
+    pub denoiser: OnnxModel,
+    /// The octree depth D the denoiser was trained to.
+    pub depth: u8,
+    /// Points the condition encoder takes (P).
+    pub points: usize,
+    /// Condition tokens (M, the farthest-point-sampled queries).
+    pub tokens: usize,
+    /// The bundle's vertex sampling defaults (steps per level).
+    pub flow: FlowOptions,
+}
+
+/// The condition tokens `[M, C]` of one point cloud.
+#[derive(Debug, Clone)]
+pub struct Condition(Tensor);
+
+/// The vertices grown by [`VertexModels::grow`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Grown {
+    /// Cells at the final level, in Morton order.
+    pub cells: Vec<[u32; 3]>,
+    /// The level of `cells`.
+    pub level: u8,
+    /// Occupied nodes after each level `1..=level`.
+    pub per_level: Vec<usize>,
+}
+
+/// How [`VertexModels::grow`] samples.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GrowOptions {
+    /// The face budget given to the denoiser.
+    pub faces: f32,
+    /// Stop at this level (at most the model's depth).
+    pub level: u8,
+    pub flow: FlowOptions,
+    pub seed: u64,
+}
+
+fn contract(model: &str, width: usize) -> (Vec<Io>, Vec<Io>) {
+    let (m, x) = (sym("M"), Dim::Fixed);
+    let condition = vec![m.clone(), x(width)];
+    match model {
+        CONDITION_ENCODER => (
+            vec![("points", vec![sym("P"), x(6)]), ("queries", vec![m, x(6)])],
+            vec![("condition", condition)],
+        ),
+        _ => {
+            let bits = vec![sym("N"), x(8)];
+            (
+                vec![
+                    ("bits", bits.clone()),
+                    ("t", vec![x(1)]),
+                    ("level", vec![x(1)]),
+                    ("parents", vec![sym("N"), x(3)]),
+                    ("condition", condition),
+                    ("faces", vec![x(1)]),
+                ],
+                vec![("velocity", bits)],
+            )
+        }
+    }
+}
+
+fn missing_dim(name: &str) -> EngineError {
+    EngineError::InvalidDims {
+        message: format!("the bundle has vertex models but no dims.{name}"),
+    }
+}
+
+impl VertexModels {
+    /// Loads both vertex models and checks them against the contract.
+    pub fn from_bundle(bundle: &Bundle) -> Result<VertexModels, EngineError> {
+        let dims = &bundle.manifest().dims;
+        let width = dims
+            .condition_width
+            .ok_or_else(|| missing_dim("condition_width"))?;
+        let points = dims.points.ok_or_else(|| missing_dim("points"))?;
+        let tokens = dims
+            .condition_tokens
+            .ok_or_else(|| missing_dim("condition_tokens"))?;
+        let load = |name| {
+            let (inputs, outputs) = contract(name, width);
+            bundle.checked_model(name, inputs, outputs)
+        };
+        let flow = match bundle
+            .manifest()
+            .sampler
+            .as_ref()
+            .and_then(|s| s.vertex.as_ref())
+        {
+            Some(s) => FlowOptions {
+                steps: s.steps,
+                sampler: parse_sampler(&s.sampler)?,
+            },
+            None => FlowOptions::default(),
+        };
+        Ok(VertexModels {
+            encoder: load(CONDITION_ENCODER)?,
+            denoiser: load(VERTEX_DENOISER)?,
+            depth: dims.depth,
+            points,
+            tokens,
+            flow,
+        })
+    }
+
+    /// The condition tokens of normalized points with unit normals; the
+    /// queries are the first [`VertexModels::tokens`] points of a farthest
+    /// point sampling from point 0.
+    pub fn condition(
+        &self,
+        points: &[[f32; 3]],
+        normals: &[[f32; 3]],
+    ) -> Result<Condition, EngineError> {
+        if points.len() != normals.len() {
+            return Err(EngineError::Length {
+                what: "the normals",
+                expected: points.len(),
+                found: normals.len(),
+            });
+        }
+        check_finite(points)?;
+        check_finite(normals)?;
+        if points.is_empty() {
+            return Err(EngineError::TooFewPoints { found: 0, min: 1 });
+        }
+        let rows = |idx: &mut dyn Iterator<Item = usize>| -> Vec<f32> {
+            idx.flat_map(|i| {
+                let (p, n) = (points[i], normals[i]);
+                [p[0], p[1], p[2], n[0], n[1], n[2]]
+            })
+            .collect()
+        };
+        let queries = farthest_point_sampling(points, self.tokens, 0)
+            .map_err(|e| EngineError::Points(e.to_string()))?;
+        let all = rows(&mut (0..points.len()));
+        let chosen = rows(&mut queries.iter().map(|&i| i as usize));
+        let out = self.encoder.run(vec![
+            ("points", matrix("points", points.len(), 6, &all)?),
+            ("queries", matrix("queries", queries.len(), 6, &chosen)?),
+        ])?;
+        Ok(Condition(out.into_iter().next().ok_or_else(|| {
+            EngineError::OutputType {
+                model: CONDITION_ENCODER.to_string(),
+                tensor: "condition".to_string(),
+            }
+        })?))
+    }
+
+    /// Grows the octree from the root to `options.level`, reporting every
+    /// denoiser evaluation to `progress` (which may cancel).
+    pub fn grow(
+        &self,
+        condition: &Condition,
+        options: &GrowOptions,
+        progress: &mut ProgressFn<'_>,
+    ) -> Result<Grown, EngineError> {
+        if options.level == 0 || options.level > self.depth {
+            return Err(EngineError::Depth {
+                depth: options.level,
+                max: self.depth,
+            });
+        }
+        if !(options.faces >= 1.0 && options.faces <= f32::from(u16::MAX)) {
+            return Err(EngineError::FaceBudget {
+                faces: options.faces as u64,
+                max: u32::from(u16::MAX),
+            });
+        }
+        let mut rng = Rng::new(options.seed);
+        let mut nodes: Vec<[u32; 3]> = vec![[0, 0, 0]];
+        let mut per_level = Vec::with_capacity(usize::from(options.level));
+        let faces = tensor1(&[options.faces]);
+        for level in 1..=options.level {
+            if nodes.len() > MAX_LEVEL_TOKENS {
+                return Err(EngineError::TooLarge {
+                    what: "the occupied nodes of one octree level",
+                    size: nodes.len(),
+                    limit: MAX_LEVEL_TOKENS,
+                });
+            }
+            let centres: Vec<f32> = nodes
+                .iter()
+                .flat_map(|&q| node_centre(q, level - 1))
+                .collect();
+            let field = LevelField {
+                model: &self.denoiser,
+                parents: matrix("parents", nodes.len(), 3, &centres)?,
+                level: tensor1(&[i64::from(level)]),
+                condition: condition.0.clone(),
+                faces: faces.clone(),
+                tokens: nodes.len(),
+            };
+            let mut watched = Watched {
+                field,
+                stage: Stage::Vertices,
+                level: Some(level),
+                step: 0,
+                steps: options.flow.sampler.evaluations(options.flow.steps),
+                callback: progress,
+            };
+            let mut x = vec![0.0f32; nodes.len() * 8];
+            rng.fill_normal(&mut x);
+            sample_flow(&mut watched, &mut x, &options.flow).map_err(|e| match e {
+                FlowSampleError::Flow(e) => EngineError::Flow(e),
+                FlowSampleError::Field(e) => e,
+            })?;
+            nodes = child_cells(&nodes, &occupancy_from_analog(&x));
+            per_level.push(nodes.len());
+        }
+        Ok(Grown {
+            cells: nodes,
+            level: options.level,
+            per_level,
+        })
+    }
+}
+
+/// The denoiser at one level's parents.
+struct LevelField<'a> {
+    model: &'a OnnxModel,
+    parents: Tensor,
+    level: Tensor,
+    condition: Tensor,
+    faces: Tensor,
+    tokens: usize,
+}
+
+impl VelocityField for LevelField<'_> {
+    type Error = EngineError;
+
+    fn velocity(&mut self, x: &[f32], t: f32, out: &mut [f32]) -> Result<(), EngineError> {
+        let result = self.model.run(vec![
+            ("bits", matrix("bits", self.tokens, 8, x)?),
+            ("t", tensor1(&[t])),
+            ("level", self.level.clone()),
+            ("parents", self.parents.clone()),
+            ("condition", self.condition.clone()),
+            ("faces", self.faces.clone()),
+        ])?;
+        let v = values(self.model, "velocity", &result[0])?;
+        if v.len() != out.len() {
+            return Err(EngineError::Length {
+                what: "the velocity output",
+                expected: out.len(),
+                found: v.len(),
+            });
+        }
+        out.copy_from_slice(&v);
+        Ok(())
+    }
+}
