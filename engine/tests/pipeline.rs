@@ -1,0 +1,274 @@
+//! The whole generation on the shipped bundle (`models/nexus-tiny`), run by
+//! real tract: a real `val` mesh gives a valid mesh near it, the same seed
+//! gives the same mesh, progress and cancellation work, and bad input gets
+//! a clear error (empty, tiny, NaN, degenerate, huge, out-of-range options).
+//!
+//! Most cases stop the octree early (`depth`) and take one flow step so the
+//! debug build stays quick; the quality case runs the bundle's defaults.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use nexus_core::metrics::{evaluate_meshes, EvalOptions};
+use nexus_core::sample::sample_surface;
+use nexus_core::{Mesh, Rng};
+use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_POINTS};
+use nexus_engine::{Bundle, EngineError, Pipeline, Progress, Stage};
+
+/// CD (normalized frame, DESIGN.md protocol) the rock must come within.
+const ROCK_CD_BOUND: f64 = 0.1;
+
+fn pipeline() -> &'static Pipeline {
+    static PIPELINE: OnceLock<Pipeline> = OnceLock::new();
+    PIPELINE.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+        Pipeline::from_bundle(&Bundle::from_dir(&dir).expect("the shipped bundle loads"))
+            .expect("the shipped bundle has every generation model")
+    })
+}
+
+/// The CC0 `val` mesh Rock1 (the CLI's fixture), normalized.
+fn rock() -> Mesh {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/fixtures/rock.ply");
+    let mesh = nexus_formats::read_mesh_file(&path).unwrap().into_mesh();
+    mesh.normalized().unwrap().0
+}
+
+fn cloud(mesh: &Mesh, n: usize) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+    let s = sample_surface(mesh, n, &mut Rng::new(1)).unwrap();
+    (s.points, s.normals)
+}
+
+fn quick(faces: u32) -> GenerateOptions {
+    GenerateOptions {
+        faces: Some(faces),
+        vertex_steps: Some(1),
+        topology_steps: Some(1),
+        depth: Some(6),
+        ..GenerateOptions::default()
+    }
+}
+
+fn run(
+    points: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    options: &GenerateOptions,
+) -> Result<Mesh, EngineError> {
+    pipeline()
+        .generate(points, normals, options, &mut |_| true)
+        .map(|g| g.mesh)
+}
+
+fn assert_valid(mesh: &Mesh) {
+    mesh.validate().expect("finite positions, indices in range");
+    assert!(!mesh.faces.is_empty());
+    for f in &mesh.faces {
+        assert!(
+            f[0] != f[1] && f[1] != f[2] && f[0] != f[2],
+            "degenerate face {f:?}"
+        );
+    }
+    let mut used = vec![false; mesh.positions.len()];
+    mesh.faces
+        .iter()
+        .flatten()
+        .for_each(|&v| used[v as usize] = true);
+    assert!(used.iter().all(|&u| u), "every vertex is used by a face");
+}
+
+#[test]
+fn a_real_val_mesh_gives_a_valid_mesh_near_it() {
+    let truth = rock();
+    let (p, n) = cloud(&truth, 2048);
+    let faces = truth.faces.len() as u32;
+    let generated = pipeline()
+        .generate(
+            &p,
+            &n,
+            &GenerateOptions {
+                faces: Some(faces),
+                ..GenerateOptions::default()
+            },
+            &mut |_| true,
+        )
+        .unwrap();
+    assert_valid(&generated.mesh);
+    assert_eq!(
+        generated.vertices_per_level.len(),
+        usize::from(pipeline().vertex.depth)
+    );
+    let report = evaluate_meshes(
+        &generated.mesh,
+        &truth,
+        &EvalOptions {
+            samples: 10_000,
+            seed: 0,
+        },
+    )
+    .unwrap();
+    assert!(
+        report.cd < ROCK_CD_BOUND,
+        "CD {} against the rock",
+        report.cd
+    );
+    let stages: Vec<Stage> = generated.stage_seconds.iter().map(|s| s.0).collect();
+    assert_eq!(
+        stages,
+        [
+            Stage::Condition,
+            Stage::Vertices,
+            Stage::Topology,
+            Stage::Decode,
+            Stage::Orient
+        ]
+    );
+}
+
+#[test]
+fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
+    let (p, n) = cloud(&rock(), 1000);
+    let mut seen: Vec<Progress> = Vec::new();
+    let a = pipeline()
+        .generate(&p, &n, &quick(300), &mut |p| {
+            seen.push(*p);
+            true
+        })
+        .unwrap()
+        .mesh;
+    let b = run(&p, &n, &quick(300)).unwrap();
+    assert_eq!(a.positions, b.positions);
+    assert_eq!(a.faces, b.faces);
+    let order = |s: Stage| {
+        [
+            Stage::Condition,
+            Stage::Vertices,
+            Stage::Topology,
+            Stage::Decode,
+            Stage::Orient,
+        ]
+        .iter()
+        .position(|&x| x == s)
+        .unwrap()
+    };
+    assert!(seen
+        .windows(2)
+        .all(|w| order(w[0].stage) <= order(w[1].stage)));
+    let levels: Vec<u8> = seen.iter().filter_map(|p| p.level).collect();
+    assert_eq!(
+        levels,
+        (1..=6).collect::<Vec<u8>>(),
+        "one report per level at one step"
+    );
+    assert!(seen.iter().all(|p| p.step < p.steps));
+}
+
+#[test]
+fn a_callback_returning_false_cancels() {
+    let (p, n) = cloud(&rock(), 500);
+    let mut calls = 0;
+    let result = pipeline().generate(&p, &n, &quick(300), &mut |_| {
+        calls += 1;
+        calls < 4
+    });
+    assert!(matches!(result, Err(EngineError::Cancelled)), "{result:?}");
+    assert_eq!(calls, 4);
+}
+
+#[test]
+fn an_unnormalized_cloud_comes_back_in_its_own_frame() {
+    let (p, n) = cloud(&rock(), 1000);
+    let moved: Vec<[f32; 3]> = p
+        .iter()
+        .map(|q| [q[0] * 500.0 + 1e4, q[1] * 500.0, q[2] * 500.0 - 3e3])
+        .collect();
+    let mesh = run(&moved, &n, &quick(300)).unwrap();
+    assert_valid(&mesh);
+    for v in &mesh.positions {
+        // The rock spans [-1, 1] before the move: cells stay inside 1.01x.
+        assert!(
+            (v[0] - 1e4).abs() < 505.0 && v[1].abs() < 505.0 && (v[2] + 3e3).abs() < 505.0,
+            "{v:?}"
+        );
+    }
+}
+
+#[test]
+fn bad_points_get_clear_errors() {
+    let (p, n) = cloud(&rock(), 100);
+    let o = quick(300);
+    assert!(matches!(
+        run(&[], &[], &o),
+        Err(EngineError::TooFewPoints { found: 0, .. })
+    ));
+    let tiny = MIN_POINTS - 1;
+    assert!(matches!(
+        run(&p[..tiny], &n[..tiny], &o),
+        Err(EngineError::TooFewPoints { .. })
+    ));
+    assert!(matches!(
+        run(&p, &n[..50], &o),
+        Err(EngineError::Length { .. })
+    ));
+    let mut nan = p.clone();
+    nan[7][1] = f32::NAN;
+    assert!(matches!(run(&nan, &n, &o), Err(EngineError::Mesh(_))));
+    let mut inf = n.clone();
+    inf[3][0] = f32::INFINITY;
+    assert!(matches!(run(&p, &inf, &o), Err(EngineError::Mesh(_))));
+    let same = vec![[0.25, 0.5, 0.75]; 100];
+    let err = run(&same, &n, &o).unwrap_err();
+    assert!(matches!(err, EngineError::Points(_)), "{err:?}");
+    assert!(!err.to_string().is_empty());
+}
+
+#[test]
+fn out_of_range_options_get_clear_errors() {
+    let (p, n) = cloud(&rock(), 100);
+    for faces in [0, MAX_FACE_BUDGET + 1] {
+        let err = run(&p, &n, &quick(faces)).unwrap_err();
+        assert!(matches!(err, EngineError::FaceBudget { .. }), "{err:?}");
+    }
+    for depth in [0, pipeline().vertex.depth + 1] {
+        let o = GenerateOptions {
+            depth: Some(depth),
+            ..quick(300)
+        };
+        assert!(matches!(run(&p, &n, &o), Err(EngineError::Depth { .. })));
+    }
+    let o = GenerateOptions {
+        vertex_steps: Some(0),
+        ..quick(300)
+    };
+    assert!(matches!(run(&p, &n, &o), Err(EngineError::Flow(_))));
+}
+
+/// Points on a line or a plane: a mesh or a clear error, never a panic.
+#[test]
+fn degenerate_clouds_work_or_fail_clearly() {
+    let line: Vec<[f32; 3]> = (0..200).map(|i| [i as f32 / 100.0, 0.0, 0.0]).collect();
+    let plane: Vec<[f32; 3]> = (0..400)
+        .map(|i| [(i % 20) as f32, (i / 20) as f32, 0.0])
+        .collect();
+    for points in [line, plane] {
+        let normals = vec![[0.0, 0.0, 1.0]; points.len()];
+        match run(&points, &normals, &quick(200)) {
+            Ok(mesh) => assert_valid(&mesh),
+            Err(e) => assert!(
+                matches!(
+                    e,
+                    EngineError::NothingGenerated { .. } | EngineError::TooLarge { .. }
+                ),
+                "{e:?}"
+            ),
+        }
+    }
+}
+
+/// 10^7 points are subsampled to the bundle's point count, not refused.
+#[test]
+fn a_huge_cloud_is_subsampled() {
+    let truth = rock();
+    let s = sample_surface(&truth, 10_000_000, &mut Rng::new(3)).unwrap();
+    let mesh = run(&s.points, &s.normals, &quick(300)).unwrap();
+    assert_valid(&mesh);
+}
