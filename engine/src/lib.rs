@@ -2,20 +2,22 @@
 //!
 //! A [`Bundle`] is a checked `manifest.json` plus model files (from a
 //! directory or from memory); [`OnnxModel`] is one optimized tract plan with
-//! checked input and output names and shapes; [`TopologyModels`] wraps the
-//! topology autoencoder and denoiser of the issue-3 contract, and drives the
-//! denoiser through `nexus_core::flow::sample_flow`.
+//! checked input and output names and shapes. [`VertexModels`] (condition
+//! encoder and vertex denoiser) grow the vertex octree level by level;
+//! [`TopologyModels`] (topology autoencoder and denoiser) give the faces;
+//! [`Pipeline`] chains them: points with normals in, oriented mesh out.
 //!
 //! ```no_run
-//! use nexus_engine::{Bundle, TopologyModels};
+//! use nexus_engine::{Bundle, GenerateOptions, Pipeline};
 //! # fn main() -> Result<(), nexus_engine::EngineError> {
-//! let models = TopologyModels::from_bundle(&Bundle::from_dir("models/topology-tiny".as_ref())?)?;
-//! // Quantized cell centres in [-1, 1] and their faces.
-//! let positions = [[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.0, 0.5, 0.0]];
-//! let latents = models.encode(&positions, &[[0, 1, 2]])?;
-//! let (edge, face) = models.decode(&latents, &positions)?;
-//! let generated = models.generate_latents(&positions, 20, models.flow.sampler, 0)?;
-//! # let _ = (edge, face, generated);
+//! let pipeline = Pipeline::from_bundle(&Bundle::from_dir("models/nexus-tiny".as_ref())?)?;
+//! # let (points, normals): (Vec<[f32; 3]>, Vec<[f32; 3]>) = (vec![], vec![]);
+//! let options = GenerateOptions { faces: Some(800), seed: 7, ..GenerateOptions::default() };
+//! let generated = pipeline.generate(&points, &normals, &options, &mut |progress| {
+//!     eprintln!("{:?} {}/{}", progress.stage, progress.step, progress.steps);
+//!     true // false cancels
+//! })?;
+//! println!("{} faces", generated.mesh.faces.len());
 //! # Ok(())
 //! # }
 //! ```

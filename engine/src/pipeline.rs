@@ -20,10 +20,10 @@
 //! Limits (each an `Err`, never an allocation failure): input points in
 //! `MIN_POINTS..=MAX_POINTS`, face budget in `1..=MAX_FACE_BUDGET`, occupied
 //! nodes per octree level at most [`MAX_LEVEL_TOKENS`](crate::vertex::MAX_LEVEL_TOKENS), vertices at most
-//! [`MAX_VERTICES`], faces at most 4 x the budget (and core's decode caps).
+//! [`MAX_VERTICES`], edges and faces within core's `DecodeOptions` caps.
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler};
-use nexus_core::mesh::{check_finite, dequantize_point, Normalization};
+use nexus_core::mesh::{check_finite, dequantize_point, Bounds, Normalization};
 use nexus_core::orient::orient_faces;
 use nexus_core::topology::{decode_topology, DecodeOptions};
 use nexus_core::{Mesh, Rng};
@@ -222,13 +222,15 @@ impl Pipeline {
 
         report(progress, one_step(Stage::Decode))?;
         let (edge, face) = self.topology.decode(&latents, &positions)?;
-        let limits = DecodeOptions {
-            max_faces: 4 * faces as usize,
-            ..DecodeOptions::default()
-        };
         let dims = &self.topology.dims;
-        let topology = decode_topology(&edge, dims.edge_width, &face, dims.face_width, &limits)
-            .map_err(|e| EngineError::Decode(e.to_string()))?;
+        let topology = decode_topology(
+            &edge,
+            dims.edge_width,
+            &face,
+            dims.face_width,
+            &DecodeOptions::default(),
+        )
+        .map_err(|e| EngineError::Decode(e.to_string()))?;
         lap(Stage::Decode, &mut stage_seconds);
 
         report(progress, one_step(Stage::Orient))?;
@@ -294,6 +296,12 @@ pub fn prepare_points(
     check_finite(normals)?;
     let normalization =
         Normalization::of(points).map_err(|e| EngineError::Points(e.to_string()))?;
+    let side = Bounds::of(points).map_or(0.0, |b| b.longest_side());
+    if !(side > 0.0 && (2.0 / side).is_finite()) {
+        return Err(EngineError::Points(
+            "all points are at one position (the cloud has no extent)".to_string(),
+        ));
+    }
     let keep = keep.min(points.len());
     let chosen = choose(points.len(), keep, &mut Rng::new(seed ^ TOPOLOGY_STREAM));
     let p = chosen

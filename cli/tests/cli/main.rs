@@ -2,5 +2,6 @@
 
 mod commands;
 mod common;
+mod generate;
 mod prepare;
 mod topology_models;

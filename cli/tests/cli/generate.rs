@@ -1,0 +1,132 @@
+//! `nexus generate` and `nexus vertices` on the shipped bundle
+//! (`models/nexus-tiny`), run by tract: the JSON contract, the written mesh
+//! and the error lines. Most runs stop the octree early (`--depth 6`) with
+//! one step so the suite stays quick; quality is measured by the set
+//! evaluation (docs/evaluation.md), not here.
+
+use std::process::Command;
+
+use crate::common::{fails_with, fixture, nexus, ok_json, s};
+
+#[test]
+fn generate_without_input_writes_out_glb_from_the_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_nexus"))
+        .args([
+            "generate",
+            "--depth",
+            "6",
+            "--steps",
+            "1",
+            "--topology-steps",
+            "1",
+            "--json",
+        ])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let glb = dir.path().join("out.glb");
+    let info = ok_json(&["info", s(&glb)]);
+    assert_eq!(info["faces"], j["faces"]);
+    assert!(j["faces"].as_u64().unwrap() > 0, "{j}");
+    assert_eq!(j["vertices_per_level"].as_array().unwrap().len(), 6);
+    assert_eq!(j["level_s"].as_array().unwrap().len(), 6);
+    for stage in ["condition", "vertices", "topology", "decode", "orient"] {
+        assert!(j["stage_s"][stage].as_f64().unwrap() >= 0.0, "{stage}: {j}");
+    }
+}
+
+#[test]
+fn generate_from_a_mesh_and_from_its_point_cloud() {
+    let dir = tempfile::tempdir().unwrap();
+    let quick = [
+        "--depth",
+        "6",
+        "--steps",
+        "1",
+        "--topology-steps",
+        "1",
+        "--json",
+    ];
+    let out = dir.path().join("rock.obj");
+    let mut args = vec![
+        "generate",
+        s(&fixture("rock.ply")),
+        "-o",
+        s(&out),
+        "--faces",
+        "200",
+    ];
+    args.extend(quick);
+    let j = ok_json(&args);
+    assert_eq!(j["face_budget"], 200);
+    assert_eq!(j["points"], 2048, "the bundle's point count by default");
+    assert_eq!(ok_json(&["info", s(&out)])["faces"], j["faces"]);
+
+    let cloud = dir.path().join("cloud.ply");
+    let sampled = nexus(&[
+        "sample",
+        s(&fixture("rock.ply")),
+        "-n",
+        "3000",
+        "-o",
+        s(&cloud),
+    ]);
+    assert!(sampled.status.success());
+    let mut args = vec!["generate", s(&cloud), "-o", s(&out)];
+    args.extend(quick);
+    let j = ok_json(&args);
+    assert_eq!(j["points"], 3000);
+    // The same input and seed give the same mesh.
+    let again = ok_json(&args);
+    assert_eq!(j["faces"], again["faces"]);
+    assert_eq!(j["vertices"], again["vertices"]);
+}
+
+#[test]
+fn vertices_reports_the_distance_to_the_true_vertices() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("v.ply");
+    let j = ok_json(&[
+        "vertices",
+        s(&fixture("rock.ply")),
+        "--steps",
+        "1",
+        "--json",
+        "-o",
+        s(&out),
+    ]);
+    let n = j["vertices"].as_u64().unwrap();
+    assert!(n > 0);
+    assert_eq!(j["level_s"].as_array().unwrap().len(), 9);
+    assert_eq!(j["true_vertices"], 19);
+    let cd = j["vertex_cd"].as_f64().unwrap();
+    assert!(cd.is_finite() && cd > 0.0 && cd < 2.0, "{j}");
+    let share = j["within_one_cell"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&share));
+    assert_eq!(ok_json(&["info", s(&out)])["vertices"].as_u64(), Some(n));
+}
+
+#[test]
+fn generate_errors_are_one_clear_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let bare = dir.path().join("bare.obj");
+    std::fs::write(&bare, "v 0 0 0\nv 1 0 0\nv 0 1 0\n").unwrap();
+    fails_with(&["generate", s(&bare)], "without normals");
+    fails_with(&["generate", "/no/such.ply"], "/no/such.ply");
+    let rock = fixture("rock.ply");
+    fails_with(&["generate", s(&rock), "--faces", "0"], "face budget 0");
+    fails_with(&["generate", s(&rock), "--depth", "12"], "depth 12");
+    fails_with(&["generate", s(&rock), "--sampler", "ddim"], "ddim");
+    fails_with(
+        &["generate", s(&rock), "--bundle", s(dir.path())],
+        "manifest.json",
+    );
+    fails_with(&["vertices", s(&bare)], "without normals");
+}
