@@ -33,6 +33,9 @@ venv="${NEXUS_VENV:-$HOME/.cache/nexus/venv}"
 "$venv/bin/pip" install --quiet --disable-pip-version-check -e "training[test]"
 (cd training && "$venv/bin/python" -m pytest -q)
 
+step "tools: pytest of the evaluation's pure parts (numpy only; the render test needs matplotlib)"
+"$venv/bin/python" -m pytest -q tools/tests
+
 step "no_std proof: nexus-core without default features"
 for target in thumbv7em-none-eabihf wasm32v1-none; do
     cargo build -p nexus-core --no-default-features --target "$target"
