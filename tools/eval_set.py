@@ -66,7 +66,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--points", type=int, default=2048, help="input points per mesh (default 2048)")
     p.add_argument("--seed", type=int, default=0, help="seed of sampling and generation")
     p.add_argument("--samples", type=int, default=50_000, help="surface samples per mesh in `nexus eval`")
+    p.add_argument(
+        "--poisson-trim",
+        type=float,
+        default=baselines.POISSON_DENSITY_QUANTILE,
+        help=f"trim Poisson vertices below this density quantile (default {baselines.POISSON_DENSITY_QUANTILE})",
+    )
     p.add_argument("--nexus", type=Path, default=default_nexus(), help="the nexus binary")
+    p.add_argument("--bundle", type=Path, help="model bundle of `nexus generate` (default: its own)")
     p.add_argument("--timeout", type=float, default=600.0, help="seconds per `nexus generate`")
     p.add_argument("--renders", type=int, default=4, help="render N meshes spread over face counts")
     p.add_argument("--render-ids", help="comma-separated ids to render instead")
@@ -76,6 +83,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     bad = [m for m in args.methods if m not in ALL_METHODS]
     if bad or not args.methods:
         p.error(f"--methods: unknown {bad}; choose from {ALL_METHODS}")
+    if not 0.0 <= args.poisson_trim < 1.0:
+        p.error(f"--poisson-trim must be in [0, 1), got {args.poisson_trim}")
     for name in ("ids", "render_ids"):
         value = getattr(args, name)
         setattr(args, name, [s.strip() for s in value.split(",") if s.strip()] if value else None)
@@ -146,12 +155,15 @@ def run_method(
         start = time.perf_counter()
         try:
             if method == "ours":
-                record["report"] = nexus.generate(points, out, faces, args.seed)
+                record["report"] = nexus.generate(points, out, faces, args.seed, args.bundle)
             else:
                 pc = o3d.io.read_point_cloud(str(points))
                 if not pc.has_normals() or len(pc.points) == 0:
                     raise ValueError(f"{points} has no points with normals")
-                mesh = baselines.BASELINES[method](pc, faces)
+                if method == "poisson":
+                    mesh = baselines.poisson(pc, faces, args.poisson_trim)
+                else:
+                    mesh = baselines.ball_pivoting(pc, faces)
                 if len(mesh.triangles) == 0:
                     raise RuntimeError("the reconstruction has no faces")
                 write_mesh(out, np.asarray(mesh.vertices), np.asarray(mesh.triangles))
@@ -282,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
         "options": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
         "baselines": {
             "poisson_depth": baselines.POISSON_DEPTH,
-            "poisson_density_quantile": baselines.POISSON_DENSITY_QUANTILE,
+            "poisson_density_quantile": args.poisson_trim,
             "ball_radius_factors": list(BALL_RADIUS_FACTORS),
         },
         "files": [str(it.file) for it in items],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ def face_bucket(faces: int) -> str:
     """The bucket label of a face count, e.g. 0-99, 100-499, ..., 20000+."""
     if faces < 0:
         raise ValueError(f"a face count cannot be negative: {faces}")
-    for lo, hi in zip(BUCKET_EDGES, BUCKET_EDGES[1:]):
+    for lo, hi in itertools.pairwise(BUCKET_EDGES):
         if lo <= faces < hi:
             return f"{lo}-{hi - 1}"
     return f"{BUCKET_EDGES[-1]}+"

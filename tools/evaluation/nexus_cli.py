@@ -25,7 +25,7 @@ def parse_json_stdout(stdout: str) -> Any:
     """The last JSON document a command printed (one per line)."""
     for line in reversed(stdout.splitlines()):
         line = line.strip()
-        if line.startswith("{") or line.startswith("["):
+        if line.startswith(("{", "[")):
             return json.loads(line)
     raise NexusError(f"no JSON on stdout: {stdout[-200:]!r}")
 
@@ -36,17 +36,14 @@ class Nexus:
         self.timeout_s = timeout_s
         if not self.binary.is_file():
             raise FileNotFoundError(
-                f"{self.binary} not found: build it with `cargo build --release -p nexus-cli`"
-                " or pass --nexus"
+                f"{self.binary} not found: build it with `cargo build --release -p nexus-cli` or pass --nexus"
             )
 
     def run(self, *args: str | Path, timeout_s: float | None = None) -> str:
         """Runs `nexus ARGS`; its stdout, or NexusError with its error line."""
         cmd = [str(self.binary), *map(str, args)]
         try:
-            done = subprocess.run(
-                cmd, capture_output=True, text=True, timeout=timeout_s or self.timeout_s, check=False
-            )
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s or self.timeout_s, check=False)
         except subprocess.TimeoutExpired as e:
             raise NexusError(f"`{' '.join(cmd[1:3])}` ran past {e.timeout:.0f} s") from e
         if done.returncode != 0:
@@ -66,8 +63,10 @@ class Nexus:
     def sample(self, mesh: Path, out: Path, count: int, seed: int) -> None:
         self.run("sample", mesh, "--count", str(count), "--seed", str(seed), "-o", out)
 
-    def generate(self, points: Path, out: Path, faces: int, seed: int) -> Any:
-        stdout = self.run("generate", points, "-o", out, "--faces", str(faces), "--seed", str(seed), "--json")
+    def generate(self, points: Path, out: Path, faces: int, seed: int, bundle: Path | None = None) -> Any:
+        """`nexus generate --json`: its report (counts, seconds per stage)."""
+        extra = ["--bundle", str(bundle)] if bundle is not None else []
+        stdout = self.run("generate", points, "-o", out, "--faces", str(faces), "--seed", str(seed), "--json", *extra)
         return parse_json_stdout(stdout)
 
     def eval_set(self, pred_dir: Path, gt_dir: Path, samples: int, seed: int) -> dict[str, dict[str, Any]]:

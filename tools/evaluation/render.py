@@ -38,7 +38,7 @@ def _draw(ax, panel: Panel) -> None:
     ax.set_xlim(lim)
     ax.set_ylim(lim)
     ax.set_zlim(lim)
-    ax.set_box_aspect((1, 1, 1))
+    ax.set_box_aspect((1, 1, 1), zoom=1.45)
     ax.view_init(elev=20, azim=-60)
     if panel.note is not None or panel.positions is None:
         ax.text2D(0.5, 0.5, panel.note or "", ha="center", va="center", transform=ax.transAxes)
@@ -51,9 +51,7 @@ def _draw(ax, panel: Panel) -> None:
     # Two-sided Lambert shading: generated windings may be inconsistent.
     shade = 0.25 + 0.75 * np.abs(face_normals(p, panel.faces) @ LIGHT)
     colors = np.clip(shade[:, None] * BASE_COLOR, 0.0, 1.0)
-    ax.add_collection3d(
-        Poly3DCollection(tris, facecolors=colors, edgecolors=(0.1, 0.1, 0.15, 0.35), linewidths=0.2)
-    )
+    ax.add_collection3d(Poly3DCollection(tris, facecolors=colors, edgecolors=(0.1, 0.1, 0.15, 0.35), linewidths=0.2))
 
 
 def render_row(panels: list[Panel], path: Path, title: str | None = None) -> None:
@@ -62,8 +60,8 @@ def render_row(panels: list[Panel], path: Path, title: str | None = None) -> Non
     for k, panel in enumerate(panels):
         _draw(fig.add_subplot(1, len(panels), k + 1, projection="3d"), panel)
     if title:
-        fig.suptitle(title, fontsize=9)
-    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.88, wspace=0)
+        fig.suptitle(title, fontsize=9, y=0.99)
+    fig.subplots_adjust(left=0, right=1, bottom=0, top=0.84, wspace=0)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     plt.close(fig)

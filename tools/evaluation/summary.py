@@ -82,9 +82,7 @@ def summarize(rows: Iterable[Row], methods: Sequence[str]) -> dict[str, Any]:
     if unknown:
         raise ValueError(f"rows of methods not asked for: {sorted(unknown)}")
     available = [m for m in methods if any(r["status"] != "unavailable" for r in by_method[m])]
-    ok_ids = [
-        {r["id"] for r in by_method[m] if r["status"] == "ok"} for m in available
-    ]
+    ok_ids = [{r["id"] for r in by_method[m] if r["status"] == "ok"} for m in available]
     common = set.intersection(*ok_ids) if ok_ids else set()
     summary: dict[str, Any] = {"methods": {}, "common_meshes": len(common)}
     for m in methods:
@@ -104,16 +102,14 @@ def summarize(rows: Iterable[Row], methods: Sequence[str]) -> dict[str, Any]:
     for r in rows:
         gt.setdefault(r["id"], r)
     gt_rows = [
-        {"status": "ok", "bucket": r["bucket"], "faces": r["gt_faces"], "verts": r["gt_verts"]}
-        for r in gt.values()
+        {"status": "ok", "bucket": r["bucket"], "faces": r["gt_faces"], "verts": r["gt_verts"]} for r in gt.values()
     ]
     summary["ground_truth"] = {
         "meshes": len(gt_rows),
         "mean_verts": statistics.fmean(r["verts"] for r in gt_rows) if gt_rows else None,
         "mean_faces": statistics.fmean(r["faces"] for r in gt_rows) if gt_rows else None,
         "buckets": {
-            b: sum(r["bucket"] == b for r in gt_rows)
-            for b in sorted({r["bucket"] for r in gt_rows}, key=bucket_order)
+            b: sum(r["bucket"] == b for r in gt_rows) for b in sorted({r["bucket"] for r in gt_rows}, key=bucket_order)
         },
     }
     return summary
@@ -163,9 +159,11 @@ def markdown(summary: dict[str, Any], methods: Sequence[str]) -> str:
     """
     gt = summary["ground_truth"]
     lines = [
-        f"Meshes: {gt['meshes']} (ground truth: mean #V {_fmt(gt['mean_verts'], 1)},"
-        f" mean #F {_fmt(gt['mean_faces'], 1)}). Each cell is mean (median) over the"
-        " meshes where the method succeeded; fail counts the others.",
+        (
+            f"Meshes: {gt['meshes']} (ground truth: mean #V {_fmt(gt['mean_verts'], 1)},"
+            f" mean #F {_fmt(gt['mean_faces'], 1)}). Each cell is mean (median) over the"
+            " meshes where the method succeeded; fail counts the others."
+        ),
         "",
         "| method | meshes | fail " + HEADER,
         "|---|---|---" + "|---" * 6 + "|",
@@ -202,9 +200,7 @@ def markdown(summary: dict[str, Any], methods: Sequence[str]) -> str:
                 s = summary["methods"][m]["buckets"].get(b)
                 if s is None:
                     continue
-                lines.append(
-                    f"| {b} | {m} | {s['meshes']} | {s['failures']} | " + " | ".join(_cells(s)) + " |"
-                )
+                lines.append(f"| {b} | {m} | {s['meshes']} | {s['failures']} | " + " | ".join(_cells(s)) + " |")
     if unavailable:
         lines += ["", *unavailable]
     return "\n".join(lines) + "\n"

@@ -92,7 +92,10 @@ def test_rows_are_checked():
 def test_markdown_has_every_table():
     s = summarize(rows(), ["ours", "poisson", "bpa"])
     md = markdown(s, ["ours", "poisson", "bpa"])
-    assert "| poisson | 3 | 1 | 0.0400 (0.0400) | 0.4000 (0.4000) | 0.0800 (0.0800) | 0.500 (0.500) | 60 (60) | 110 (110) |" in md
+    assert (
+        "| poisson | 3 | 1 | 0.0400 (0.0400) | 0.4000 (0.4000) | 0.0800 (0.0800) | 0.500 (0.500) | 60 (60) | 110 (110) |"
+        in md
+    )
     assert "On the 2 meshes where every method succeeded" in md
     assert "| 1000-1999 | bpa | 1 | 0 | 0.0600 (0.0600) |" in md
     assert "- `ours`: unavailable (it broke)" in md
