@@ -268,8 +268,12 @@ def git_commit() -> str | None:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    nexus = Nexus(args.nexus, timeout_s=args.timeout)
-    items = dataset.load_items(args.data, args.split, args.max_faces, args.limit, args.ids)
+    try:
+        nexus = Nexus(args.nexus, timeout_s=args.timeout)
+        items = dataset.load_items(args.data, args.split, args.max_faces, args.limit, args.ids)
+    except (FileNotFoundError, ValueError) as e:
+        log(f"error: {e}")
+        return 2
     if not items:
         log(f"error: no meshes in split {args.split!r} with at most {args.max_faces} faces")
         return 1

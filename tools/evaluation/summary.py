@@ -177,7 +177,9 @@ def markdown(summary: dict[str, Any], methods: Sequence[str]) -> str:
         o = s["overall"]
         lines.append(f"| {m} | {o['meshes']} | {o['failures']} | " + " | ".join(_cells(o)) + " |")
     available = [m for m in methods if summary["methods"][m]["status"] == "ok"]
-    if len(available) > 1:
+    if len(available) > 1 and summary["common_meshes"] == 0:
+        lines += ["", "No mesh has results from every method."]
+    elif len(available) > 1:
         lines += [
             "",
             f"On the {summary['common_meshes']} meshes where every method succeeded:",

@@ -77,6 +77,12 @@ def test_a_method_with_only_failures_has_no_means():
     assert "| bpa | 1 | 1 | - (-) |" in markdown(s, ["bpa"])
 
 
+def test_no_common_meshes_says_so():
+    s = summarize([ok("a", "bpa", 0.1), failed("a", "poisson")], ["poisson", "bpa"])
+    assert s["common_meshes"] == 0
+    assert "No mesh has results from every method." in markdown(s, ["poisson", "bpa"])
+
+
 def test_rows_are_checked():
     bad = ok("a", "bpa", math.nan)
     with pytest.raises(ValueError, match="cd"):
