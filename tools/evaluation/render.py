@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
+from PIL import Image  # noqa: E402  (a dependency of matplotlib)
 
 from .geometry import face_normals, normalize  # noqa: E402
 
@@ -62,6 +64,10 @@ def render_row(panels: list[Panel], path: Path, title: str | None = None) -> Non
     if title:
         fig.suptitle(title, fontsize=9, y=0.99)
     fig.subplots_adjust(left=0, right=1, bottom=0, top=0.84, wspace=0)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
     plt.close(fig)
+    # A 256-colour palette keeps the files small enough to commit.
+    image = Image.open(buffer).convert("RGB").quantize(colors=256)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    image.save(path, optimize=True)

@@ -52,7 +52,7 @@ def check_row(row: Row) -> None:
 
 
 def stats(rows: Sequence[Row]) -> dict[str, Any]:
-    """Counts, and mean and median of each metric over the ok rows."""
+    """Counts, and mean and median of each metric (and of the wall time) over the ok rows."""
     ok = [r for r in rows if r["status"] == "ok"]
     out: dict[str, Any] = {
         "meshes": len(rows),
@@ -61,8 +61,8 @@ def stats(rows: Sequence[Row]) -> dict[str, Any]:
         "mean": {},
         "median": {},
     }
-    for m in METRICS:
-        values = [float(r[m]) for r in ok]
+    for m in (*METRICS, "seconds"):
+        values = [float(r[m]) for r in ok if r.get(m) is not None]
         out["mean"][m] = statistics.fmean(values) if values else None
         out["median"][m] = statistics.median(values) if values else None
     return out
@@ -144,29 +144,31 @@ def _fmt(v: float | None, digits: int) -> str:
 
 def _cells(s: dict[str, Any]) -> list[str]:
     cells = []
-    for m, digits in (("cd", 4), ("hd", 4), ("ecd", 4), ("nc", 3), ("verts", 0), ("faces", 0)):
+    for m, digits in (("cd", 4), ("hd", 4), ("ecd", 4), ("nc", 3), ("verts", 0), ("faces", 0), ("seconds", 2)):
         cells.append(f"{_fmt(s['mean'][m], digits)} ({_fmt(s['median'][m], digits)})")
     return cells
 
 
-HEADER = "| CD | HD | ECD | NC | #V | #F |"
+HEADER = "| CD | HD | ECD | NC | #V | #F | s |"
 
 
 def markdown(summary: dict[str, Any], methods: Sequence[str]) -> str:
     """Tables of the summary: overall, on the common meshes, per bucket.
 
-    Each cell is `mean (median)`; `fail` counts the meshes without metrics.
+    Each cell is `mean (median)`; `fail` counts the meshes without metrics;
+    `s` is the method's wall time per mesh.
     """
     gt = summary["ground_truth"]
     lines = [
         (
             f"Meshes: {gt['meshes']} (ground truth: mean #V {_fmt(gt['mean_verts'], 1)},"
             f" mean #F {_fmt(gt['mean_faces'], 1)}). Each cell is mean (median) over the"
-            " meshes where the method succeeded; fail counts the others."
+            " meshes where the method succeeded; fail counts the others; s is the method's"
+            " wall time per mesh in seconds."
         ),
         "",
         "| method | meshes | fail " + HEADER,
-        "|---|---|---" + "|---" * 6 + "|",
+        "|---|---|---" + "|---" * 7 + "|",
     ]
     unavailable = []
     for m in methods:
@@ -185,7 +187,7 @@ def markdown(summary: dict[str, Any], methods: Sequence[str]) -> str:
             f"On the {summary['common_meshes']} meshes where every method succeeded:",
             "",
             "| method " + HEADER,
-            "|---" + "|---" * 6 + "|",
+            "|---" + "|---" * 7 + "|",
         ]
         for m in available:
             lines.append(f"| {m} | " + " | ".join(_cells(summary["methods"][m]["common"])) + " |")
@@ -195,7 +197,7 @@ def markdown(summary: dict[str, Any], methods: Sequence[str]) -> str:
             "By ground-truth face count:",
             "",
             "| faces | method | meshes | fail " + HEADER,
-            "|---|---|---|---" + "|---" * 6 + "|",
+            "|---|---|---|---" + "|---" * 7 + "|",
         ]
         for b in gt["buckets"]:
             for m in available:

@@ -52,6 +52,7 @@ def test_summary_counts_failures_and_averages_the_rest():
     assert bpa["mean"]["cd"] == pytest.approx(0.03)
     assert bpa["median"]["cd"] == pytest.approx(0.02)
     assert bpa["mean"]["hd"] == pytest.approx(0.3)
+    assert bpa["mean"]["seconds"] == pytest.approx(1.5)
     poisson = s["methods"]["poisson"]["overall"]
     assert (poisson["meshes"], poisson["ok"], poisson["failures"]) == (3, 2, 1)
     assert poisson["mean"]["cd"] == pytest.approx(0.04)
