@@ -77,7 +77,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--timeout", type=float, default=600.0, help="seconds per `nexus generate`")
     p.add_argument("--renders", type=int, default=4, help="render N meshes spread over face counts")
     p.add_argument("--render-ids", help="comma-separated ids to render instead")
-    p.add_argument("--reuse", action="store_true", help="keep outputs of an earlier run in OUT instead of redoing them")
+    p.add_argument(
+        "--reuse",
+        action="store_true",
+        help="keep inputs and successful outputs of an earlier run in OUT (failures are retried)",
+    )
     args = p.parse_args(argv)
     args.methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     bad = [m for m in args.methods if m not in ALL_METHODS]
@@ -145,9 +149,11 @@ def run_method(
     results = {}
     for k, item in enumerate(items, 1):
         out, log_file = out_dir / f"{item.id}.ply", log_dir / f"{item.id}.json"
-        if args.reuse and log_file.is_file():
-            results[item.id] = json.loads(log_file.read_text())
-            continue
+        if args.reuse and log_file.is_file() and out.is_file():
+            record = json.loads(log_file.read_text())
+            if record.get("error") is None:
+                results[item.id] = record
+                continue
         out.parent.mkdir(parents=True, exist_ok=True)
         points = args.out / "points" / f"{item.id}.ply"
         faces = true_faces[item.id]
