@@ -87,6 +87,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     bad = [m for m in args.methods if m not in ALL_METHODS]
     if bad or not args.methods:
         p.error(f"--methods: unknown {bad}; choose from {ALL_METHODS}")
+    for name in ("points", "samples", "max_faces"):
+        if getattr(args, name) < 1:
+            p.error(f"--{name.replace('_', '-')} must be at least 1")
     if not 0.0 <= args.poisson_trim < 1.0:
         p.error(f"--poisson-trim must be in [0, 1), got {args.poisson_trim}")
     for name in ("ids", "render_ids"):
@@ -132,7 +135,10 @@ def prepare_inputs(args: argparse.Namespace, nexus: Nexus, items: list[dataset.I
         true_faces[item.id] = faces
         if not (args.reuse and pts.is_file()):
             pts.parent.mkdir(parents=True, exist_ok=True)
-            nexus.sample(gt, pts, args.points, args.seed)
+            try:
+                nexus.sample(gt, pts, args.points, args.seed)
+            except NexusError as e:
+                raise NexusError(f"sampling the input points of {item.id}: {e}") from e
         if k % 20 == 0 or k == len(items):
             log(f"inputs: {k}/{len(items)}")
     return true_faces
@@ -285,7 +291,11 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     args.out.mkdir(parents=True, exist_ok=True)
     log(f"{len(items)} meshes of {args.split!r} (at most {args.max_faces} faces), methods {args.methods}")
-    true_faces = prepare_inputs(args, nexus, items)
+    try:
+        true_faces = prepare_inputs(args, nexus, items)
+    except (NexusError, ValueError, OSError) as e:
+        log(f"error: {e}")
+        return 1
     rows: list[summary.Row] = []
     for method in args.methods:
         rows += method_rows(method, args, nexus, items, true_faces)
