@@ -10,7 +10,6 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 
 mod commands;
-mod demo;
 mod embeddings;
 mod eval;
 mod files;
@@ -32,16 +31,6 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run the real pipeline parts on a built-in sample mesh (octree round
-    /// trip, orientation, metrics) and write the result.
-    Demo {
-        /// Where to write the processed sample mesh (.glb, .obj or .ply).
-        #[arg(short, long, default_value = "out.glb")]
-        output: PathBuf,
-        /// Print the report as JSON on stdout.
-        #[arg(long)]
-        json: bool,
-    },
     /// Generate a mesh from a point cloud with normals, or from a mesh (a
     /// point cloud is sampled from its surface); without INPUT, from the
     /// built-in sample.
@@ -191,7 +180,7 @@ enum TopologyCommand {
         mesh: PathBuf,
         #[arg(long)]
         json: bool,
-        /// Model bundle directory (default: models/topology-tiny).
+        /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
     },
@@ -212,7 +201,7 @@ enum TopologyCommand {
         /// Write the generated mesh (normalized frame; .glb, .obj or .ply).
         #[arg(short, long)]
         output: Option<PathBuf>,
-        /// Model bundle directory (default: models/topology-tiny).
+        /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
     },
@@ -220,7 +209,6 @@ enum TopologyCommand {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { output, json } => demo::run(&output, json),
         Command::Generate {
             input,
             output,

@@ -23,7 +23,7 @@ use serde_json::{json, Map, Value};
 use crate::files;
 
 /// The default bundle, relative to the current directory or to the workspace.
-const DEFAULT_BUNDLE: &str = "models/topology-tiny";
+const DEFAULT_BUNDLE: &str = "models/nexus-tiny";
 
 /// `--bundle DIR`, or the default bundle in `./` or in the workspace this
 /// binary was built from.

@@ -1,5 +1,5 @@
 //! Forward time of the topology decoder and denoiser in tract at
-//! V = 256, 1024, 4096, on the shipped bundle `models/topology-tiny`.
+//! V = 256, 1024, 4096, on the shipped bundle `models/nexus-tiny`.
 //! Run: `cargo bench -p nexus-engine`.
 
 use std::hint::black_box;
@@ -22,7 +22,7 @@ fn inputs(v: usize, latent: usize) -> (Vec<[f32; 3]>, Vec<f32>) {
 }
 
 fn bench(c: &mut Criterion) {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/topology-tiny");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
     let models = TopologyModels::from_bundle(&Bundle::from_dir(&dir).unwrap()).unwrap();
     let mut group = c.benchmark_group("topology");
     group.sample_size(10);

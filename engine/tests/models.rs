@@ -142,11 +142,12 @@ fn check_against_pytorch(name: &str) {
     );
 }
 
-/// The shipped bundle (`models/topology-tiny`, trained and exported by
-/// `training/`) against the PyTorch reference file of each of its models.
+/// The shipped bundle (`models/nexus-tiny`, trained and exported by
+/// `training/`) against the PyTorch reference file of each topology model
+/// (the vertex models: `vertex_models.rs`).
 #[test]
 fn the_shipped_bundle_matches_its_pytorch_references() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/topology-tiny");
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
     assert!(
         dir.join(MANIFEST_FILE).is_file(),
         "the shipped bundle is missing: {}",
@@ -154,7 +155,7 @@ fn the_shipped_bundle_matches_its_pytorch_references() {
     );
     let bundle = Bundle::from_dir(&dir).unwrap();
     TopologyModels::from_bundle(&bundle).unwrap();
-    for name in bundle.manifest().models.keys() {
+    for name in [ENCODER, DECODER, DENOISER] {
         let model = bundle.model(name).unwrap();
         compare_with_reference(&model, &dir.join(format!("{name}.io.npz")));
     }

@@ -230,8 +230,15 @@ fn sample_orient_and_eval() {
     assert!(e["ecd"].as_f64().unwrap() < 0.02, "{e}");
     assert_eq!(e["faces"], 34);
     // Against a different shape: clearly larger.
-    let pawn = dir.path().join("pawn.glb");
-    assert!(nexus(&["demo", "-o", s(&pawn)]).status.success());
+    // A unit cube: the same bounding box after normalization, another shape.
+    let pawn = dir.path().join("cube.obj");
+    std::fs::write(
+        &pawn,
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
+         f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\n\
+         f 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n",
+    )
+    .unwrap();
     let far = ok_json(&["eval", s(&pawn), s(&rock), "--samples", "20000", "--json"]);
     assert!(
         far["cd"].as_f64().unwrap() > 3.0 * e["cd"].as_f64().unwrap(),
@@ -263,19 +270,6 @@ fn eval_set_mode_matches_by_relative_path() {
     let rows = j["meshes"].as_array().unwrap();
     assert_eq!(rows.len(), 2);
     assert!(j["mean"]["cd"].as_f64().unwrap() < 0.05);
-}
-
-#[test]
-fn demo_runs_and_writes_a_mesh() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out.glb");
-    let j = ok_json(&["demo", "-o", s(&out), "--json"]);
-    assert_eq!(j["octree"]["round_trip_exact"], true);
-    assert_eq!(j["orient"]["consistent_after"], true);
-    assert_eq!(j["orient"]["consistent_before"], false);
-    assert!(j["metrics_vs_original"]["cd"].as_f64().unwrap() < 0.01);
-    let info = ok_json(&["info", s(&out)]);
-    assert_eq!(info["watertight"], true);
 }
 
 #[test]

@@ -55,14 +55,8 @@ fn generate_from_a_mesh_and_from_its_point_cloud() {
         "--json",
     ];
     let out = dir.path().join("rock.obj");
-    let mut args = vec![
-        "generate",
-        s(&fixture("rock.ply")),
-        "-o",
-        s(&out),
-        "--faces",
-        "200",
-    ];
+    let rock = fixture("rock.ply");
+    let mut args = vec!["generate", s(&rock), "-o", s(&out), "--faces", "200"];
     args.extend(quick);
     let j = ok_json(&args);
     assert_eq!(j["face_budget"], 200);
@@ -70,14 +64,7 @@ fn generate_from_a_mesh_and_from_its_point_cloud() {
     assert_eq!(ok_json(&["info", s(&out)])["faces"], j["faces"]);
 
     let cloud = dir.path().join("cloud.ply");
-    let sampled = nexus(&[
-        "sample",
-        s(&fixture("rock.ply")),
-        "-n",
-        "3000",
-        "-o",
-        s(&cloud),
-    ]);
+    let sampled = nexus(&["sample", s(&rock), "-n", "3000", "-o", s(&cloud)]);
     assert!(sampled.status.success());
     let mut args = vec!["generate", s(&cloud), "-o", s(&out)];
     args.extend(quick);
@@ -93,9 +80,10 @@ fn generate_from_a_mesh_and_from_its_point_cloud() {
 fn vertices_reports_the_distance_to_the_true_vertices() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("v.ply");
+    let rock = fixture("rock.ply");
     let j = ok_json(&[
         "vertices",
-        s(&fixture("rock.ply")),
+        s(&rock),
         "--steps",
         "1",
         "--json",
