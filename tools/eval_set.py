@@ -46,7 +46,9 @@ from evaluation.nexus_cli import Nexus, NexusError  # noqa: E402
 from evaluation.render import Panel, render_row  # noqa: E402
 
 REPO = Path(__file__).resolve().parent.parent
-ALL_METHODS = ("ours", "poisson", "bpa")
+# `topology` is the topology stage alone, given each mesh's true (quantized)
+# vertices: `nexus topology generate`, not a method a user would pick.
+ALL_METHODS = ("ours", "poisson", "bpa", "topology")
 
 
 def default_nexus() -> Path:
@@ -168,6 +170,9 @@ def run_method(
         try:
             if method == "ours":
                 record["report"] = nexus.generate(points, out, faces, args.seed, args.bundle)
+            elif method == "topology":
+                gt = args.out / "gt" / f"{item.id}.ply"
+                record["report"] = nexus.topology_generate(gt, out, args.seed, args.bundle)
             else:
                 pc = o3d.io.read_point_cloud(str(points))
                 if not pc.has_normals() or len(pc.points) == 0:
@@ -269,6 +274,20 @@ def renders(args: argparse.Namespace, ids: list[str], rows: list[summary.Row]) -
     return written
 
 
+def topology_scores(args: argparse.Namespace) -> dict[str, Any]:
+    """Mean face F1 and share of non-manifold edges of the `topology` method."""
+    reports = []
+    for log_file in sorted((args.out / "logs" / "topology").rglob("*.json")):
+        record = json.loads(log_file.read_text())
+        if record.get("error") is None and "report" in record:
+            reports.append(record["report"])
+    keys = ("edge_f1", "face_precision", "face_recall", "face_f1", "non_manifold_share")
+    return {
+        "meshes": len(reports),
+        **{k: float(np.mean([r[k] for r in reports])) if reports else None for k in keys},
+    }
+
+
 def git_commit() -> str | None:
     try:
         return subprocess.run(
@@ -301,8 +320,15 @@ def main(argv: list[str] | None = None) -> int:
         rows += method_rows(method, args, nexus, items, true_faces)
     summary.write_csv(args.out / "table.csv", rows)
     result = summary.summarize(rows, args.methods)
+    if "topology" in args.methods:
+        result["topology_given_true_vertices"] = topology_scores(args)
     (args.out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
     table = summary.markdown(result, args.methods)
+    if "topology" in args.methods:
+        t = result["topology_given_true_vertices"]
+        table += "\n\nTopology given the true vertices (mean over meshes): " + ", ".join(
+            f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in t.items()
+        ) + "\n"
     (args.out / "summary.md").write_text(table)
     run = {
         "command": [sys.executable, *sys.argv] if argv is None else ["eval_set.py", *argv],

@@ -135,7 +135,8 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     let decoded = decode(&models, &latents, &q.positions)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     let mut faces = decoded.faces;
-    orient_faces(&q.positions, &mut faces).context("orienting the generated faces")?;
+    let stats = orient_faces(&q.positions, &mut faces).context("orienting the generated faces")?;
+    let edges = mesh_topology(&faces).edges.len();
     let generated = Mesh {
         positions: q.positions,
         faces,
@@ -159,6 +160,11 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     report.insert("cd".into(), cd);
     report.insert("hd".into(), hd);
     report.insert("faces".into(), json!(generated.faces.len()));
+    // Edges with more than two faces, as a share of the generated edges.
+    report.insert(
+        "non_manifold_share".into(),
+        json!(stats.non_manifold_edges as f64 / edges.max(1) as f64),
+    );
     eprintln!(
         "{} vertices, {} steps ({:?}): {} faces generated",
         generated.positions.len(),

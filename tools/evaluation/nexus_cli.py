@@ -69,6 +69,12 @@ class Nexus:
         stdout = self.run("generate", points, "-o", out, "--faces", str(faces), "--seed", str(seed), "--json", *extra)
         return parse_json_stdout(stdout)
 
+    def topology_generate(self, mesh: Path, out: Path, seed: int, bundle: Path | None = None) -> Any:
+        """`nexus topology generate --json`: faces for the mesh's own quantized vertices."""
+        extra = ["--bundle", str(bundle)] if bundle is not None else []
+        stdout = self.run("topology", "generate", mesh, "-o", out, "--seed", str(seed), "--json", *extra)
+        return parse_json_stdout(stdout)
+
     def eval_set(self, pred_dir: Path, gt_dir: Path, samples: int, seed: int) -> dict[str, dict[str, Any]]:
         """`nexus eval` in set mode: its per-mesh rows keyed by relative path."""
         stdout = self.run(

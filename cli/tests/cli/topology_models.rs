@@ -99,9 +99,11 @@ fn generate_writes_the_mesh_it_reports() {
     ];
     let v = ok_json(&args);
     let mut want = SCORE_KEYS.to_vec();
-    want.extend(["cd", "hd", "faces"]);
+    want.extend(["cd", "hd", "faces", "non_manifold_share"]);
     assert_eq!(keys(&v), sorted(&want));
     check_scores(&v);
+    let share = v["non_manifold_share"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&share), "{v}");
     let faces = v["faces"].as_u64().unwrap();
     if faces > 0 {
         let (cd, hd) = (v["cd"].as_f64().unwrap(), v["hd"].as_f64().unwrap());
