@@ -59,6 +59,74 @@ class TrainConfig:
 
 
 @dataclass
+class VertexConfig:
+    depth: int = 9  # octree depth D: levels 1..D are created, RoPE coordinates 0..2^D
+    points: int = 2048  # P, surface points with normals fed to the condition encoder
+    condition_tokens: int = 128  # M, FPS queries = condition tokens
+    condition_width: int = 96  # C, width of the condition encoder and its tokens
+    encoder_layers: int = 1  # self-attention blocks after the queries' cross-attention
+    width: int = 96  # denoiser width
+    heads: int = 4  # attention heads (width / heads divisible by 6 for 3D RoPE)
+    layers: int = 4  # adaLN blocks of the denoiser, each with a cross-attention to the condition
+    fourier: int = 9  # sinusoidal frequencies per axis of the point and parent-centre features
+    mlp_ratio: float = 2.0  # MLP hidden size / width
+
+
+@dataclass
+class VertexTrainConfig:
+    steps: int = 6000  # optimizer steps
+    batch_size: int = 8  # (mesh, level) samples per step (per process under DDP)
+    lr: float = 1e-3  # peak AdamW learning rate
+    warmup: int = 200  # linear warm-up steps, then cosine decay to lr / 10
+    weight_decay: float = 0.01  # AdamW weight decay
+    grad_clip: float = 1.0  # global gradient-norm clip
+    max_tokens: int = 512  # a level with more parents is cropped to a random Morton-contiguous window
+    level_uniform: float = 0.5  # level sampling: this share uniform over 1..D, the rest by token count
+    val_every: int = 500  # steps between validation passes (teacher-forced flow loss on val)
+    val_meshes: int = 96  # at most this many validation meshes per pass
+    ckpt_every: int = 250  # steps between checkpoints
+    log_every: int = 10  # steps between JSONL log rows
+    seed: int = 0  # seed of torch, numpy and the data order
+    workers: int = 0  # DataLoader worker processes
+    threads: int = 1  # torch intra-op threads on CPU
+    # distillation (stage "student"): reflow on pairs (noise, teacher sample) at teacher-forced parents
+    teacher_steps: int = 8  # Euler steps of the teacher that make each pair
+    student_steps: int = 2  # the sampling steps per level the student is shipped with (recorded in the bundle)
+
+
+@dataclass
+class VertexRunConfig:
+    vertex: VertexConfig = field(default_factory=VertexConfig)
+    train: VertexTrainConfig = field(default_factory=VertexTrainConfig)
+
+
+def _vertex_tiny() -> VertexRunConfig:
+    return VertexRunConfig()
+
+
+def _vertex_small() -> VertexRunConfig:
+    return VertexRunConfig(
+        VertexConfig(points=4096, condition_tokens=256, condition_width=192, encoder_layers=2, width=192, heads=4,
+                     layers=8, mlp_ratio=4.0),
+        VertexTrainConfig(steps=40000, batch_size=32, lr=5e-4, max_tokens=4096, val_every=2000, ckpt_every=1000,
+                          workers=4, threads=4),
+    )
+
+
+VERTEX_SIZES = {"tiny": _vertex_tiny, "small": _vertex_small}
+
+
+def get_vertex_config(name: str) -> VertexRunConfig:
+    if name not in VERTEX_SIZES:
+        raise KeyError(f"unknown vertex config {name!r}; known: {sorted(VERTEX_SIZES)}")
+    return VERTEX_SIZES[name]()
+
+
+def vertex_from_dict(d: dict) -> VertexRunConfig:
+    return VertexRunConfig(VertexConfig(**d["vertex"]), VertexTrainConfig(**d["train"]))
+
+
+@dataclass
 class RunConfig:
     autoencoder: AutoencoderConfig = field(default_factory=AutoencoderConfig)
     denoiser: DenoiserConfig = field(default_factory=DenoiserConfig)

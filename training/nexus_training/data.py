@@ -31,8 +31,11 @@ def shard_files(root, split: str) -> list[Path]:
     return sorted(p for p in root.glob(f"{split}-*.safetensors"))
 
 
-def read_shard(path) -> list[dict]:
-    """One shard -> list of meshes {id, positions (V,3) f32, cells (V,3) i32, faces (F,3) i64}."""
+def read_shard(path, points: bool = False) -> list[dict]:
+    """One shard -> list of meshes {id, positions (V,3) f32, cells (V,3) i32, faces (F,3) i64}.
+
+    With `points`, each mesh also gets `points` (P,6) f32: the surface samples and their normals.
+    """
     with safe_open(str(path), framework="numpy") as f:
         meta = f.metadata() or {}
     if meta.get("format") != SHARD_FORMAT:
@@ -51,13 +54,16 @@ def read_shard(path) -> list[dict]:
             raise ShardError(f"{path}: mesh {mesh_id} has a face index outside 0..{nv}")
         meshes.append({"id": mesh_id, "positions": t["positions"][v0:v1].astype(np.float32),
                        "cells": t["cells"][v0:v1], "faces": faces, "depth": int(meta.get("depth", 9))})
+        if points:
+            meshes[-1]["points"] = np.concatenate([t["points"][m], t["normals"][m]], axis=-1).astype(np.float32)
     return meshes
 
 
 class MeshDataset(Dataset):
     """All meshes of a split with 3 <= V <= max_vertices and at least one face, in shard order."""
 
-    def __init__(self, root, split: str = "train", max_vertices: int | None = None, limit: int | None = None):
+    def __init__(self, root, split: str = "train", max_vertices: int | None = None, limit: int | None = None,
+                 points: bool = False):
         self.root = Path(root)
         files = shard_files(root, split)
         if not files:
@@ -65,7 +71,7 @@ class MeshDataset(Dataset):
         self.meshes = []
         self.skipped = 0
         for path in files:
-            for m in read_shard(path):
+            for m in read_shard(path, points):
                 nv = len(m["positions"])
                 if nv < 3 or len(m["faces"]) == 0 or (max_vertices and nv > max_vertices):
                     self.skipped += 1

@@ -84,3 +84,73 @@ def octree_levels(cells: np.ndarray, depth: int) -> list[list[int]]:
             byte[p] |= 1 << bit
         levels.append([byte[int(p)] for p in order])
     return levels
+
+
+def node_centres(nodes: np.ndarray, level: int) -> np.ndarray:
+    """Integer node coordinates [N,3] of `level` -> float32 centres in [-1,1]^3, like core `node_centre`."""
+    if level == 0:
+        return np.zeros((len(nodes), 3), np.float32)
+    return cell_centres(nodes, level)
+
+
+def level_tokens(cells: np.ndarray, depth: int, level: int):
+    """The vertex model's tokens for creating `level` (1..=D), like core `Octree::level_tokens`.
+
+    `cells` [V,3] are the quantized cells at depth D. Returns (parents [N,3] int64, the nodes of
+    level-1 in Morton order, occupancy [N] uint8 with bit k = 4*bx + 2*by + bz of each occupied child).
+    """
+    if not 1 <= level <= depth:
+        raise ValueError(f"level {level} outside 1..={depth}")
+    children = np.unique(morton_encode(np.asarray(cells, np.int64) >> (depth - level)))  # Morton order
+    parent_codes, inverse = np.unique(children >> np.uint64(3), return_inverse=True)
+    occupancy = np.zeros(len(parent_codes), np.uint8)
+    np.bitwise_or.at(occupancy, inverse.reshape(-1), (np.uint8(1) << (children & np.uint64(7)).astype(np.uint8)))
+    return morton_decode(parent_codes), occupancy
+
+
+def _compact3(x: np.ndarray) -> np.ndarray:
+    """Inverse of `_spread3`: keeps every third bit."""
+    x = x.astype(np.uint64) & np.uint64(0x1249249249249249)
+    x = (x | (x >> np.uint64(2))) & np.uint64(0x10C30C30C30C30C3)
+    x = (x | (x >> np.uint64(4))) & np.uint64(0x100F00F00F00F00F)
+    x = (x | (x >> np.uint64(8))) & np.uint64(0x1F0000FF0000FF)
+    x = (x | (x >> np.uint64(16))) & np.uint64(0x1F00000000FFFF)
+    x = (x | (x >> np.uint64(32))) & np.uint64(0x1FFFFF)
+    return x.astype(np.int64)
+
+
+def morton_decode(codes: np.ndarray) -> np.ndarray:
+    """uint64 Morton codes -> int64 cells [N,3] (inverse of `morton_encode`)."""
+    c = np.asarray(codes, dtype=np.uint64)
+    return np.stack([_compact3(c >> np.uint64(2)), _compact3(c >> np.uint64(1)), _compact3(c)], axis=-1)
+
+
+def child_cells(parents: np.ndarray, occupancy: np.ndarray) -> np.ndarray:
+    """Parents [N,3] and their occupancy bytes -> the occupied children [K,3] in Morton order."""
+    p = np.asarray(parents, np.int64)
+    bits = (np.asarray(occupancy, np.uint8)[:, None] >> np.arange(8, dtype=np.uint8)) & 1  # (N,8)
+    n, k = np.nonzero(bits)
+    offs = np.stack([(k >> 2) & 1, (k >> 1) & 1, k & 1], axis=-1)
+    return 2 * p[n] + offs
+
+
+def farthest_point_sampling(points: np.ndarray, count: int, start: int = 0) -> np.ndarray:
+    """Indices of `count` points by FPS, like `nexus_core::sample::farthest_point_sampling`.
+
+    Squared distances in float64 from the float32 coordinates; the first index is `start`;
+    ties go to the lowest index; chosen points are never chosen again (even duplicates).
+    """
+    p = np.asarray(points, dtype=np.float32).astype(np.float64)[:, :3]
+    count = min(count, len(p))
+    chosen = np.empty(count, np.int64)
+    min_d2 = np.full(len(p), np.inf)
+    nxt = start
+    for i in range(count):
+        chosen[i] = nxt
+        min_d2[nxt] = -1.0
+        d = p - p[nxt]
+        d2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+        live = min_d2 >= 0.0
+        min_d2[live] = np.minimum(min_d2[live], d2[live])
+        nxt = int(np.argmax(min_d2))  # first maximum = lowest index
+    return chosen

@@ -1,0 +1,245 @@
+//! The vertex models of the shipped generation bundle (`models/nexus-tiny`,
+//! trained and exported by `training/nexus_training/vertex_export.py`) run
+//! by real tract against their PyTorch reference files.
+//!
+//! Each model has two reference files at different sizes (`*.io.npz` and
+//! `*.io2.npz`: the condition encoder at (P, M) and (P/2, M/2), the vertex
+//! denoiser at two levels with different token counts), so one optimized
+//! plan must serve both dynamic sizes.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use nexus_engine::bundle::{sha256_hex, MANIFEST_FILE};
+use nexus_engine::model::Tensor;
+use nexus_engine::{Bundle, OnnxModel};
+
+const TOLERANCE: f32 = 1e-4;
+const CONDITION_ENCODER: &str = "condition_encoder";
+const VERTEX_DENOISER: &str = "vertex_denoiser";
+/// The whole bundle must stay small enough to ship to a browser.
+const MAX_BUNDLE_BYTES: u64 = 10_000_000;
+
+fn bundle_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny")
+}
+
+fn bundle() -> &'static Bundle {
+    static BUNDLE: OnceLock<Bundle> = OnceLock::new();
+    BUNDLE.get_or_init(|| {
+        let dir = bundle_dir();
+        assert!(
+            dir.join(MANIFEST_FILE).is_file(),
+            "the generation bundle is missing: {}",
+            dir.display()
+        );
+        Bundle::from_dir(&dir).unwrap()
+    })
+}
+
+/// One array of a reference file: its shape and its values, float32 or int64.
+enum Array {
+    F32(Vec<usize>, Vec<f32>),
+    I64(Vec<usize>, Vec<i64>),
+}
+
+impl Array {
+    fn shape(&self) -> &[usize] {
+        match self {
+            Array::F32(s, _) | Array::I64(s, _) => s,
+        }
+    }
+
+    fn tensor(&self) -> Tensor {
+        match self {
+            Array::F32(s, v) => Tensor::from_shape(s, v).unwrap(),
+            Array::I64(s, v) => Tensor::from_shape(s, v).unwrap(),
+        }
+    }
+
+    fn f32s(&self) -> &[f32] {
+        match self {
+            Array::F32(_, v) => v,
+            Array::I64(..) => panic!("expected a float32 array"),
+        }
+    }
+}
+
+fn read_npz(path: &Path) -> BTreeMap<String, Array> {
+    let mut npz =
+        npyz::npz::NpzArchive::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let names: Vec<String> = npz.array_names().map(str::to_string).collect();
+    let mut out = BTreeMap::new();
+    for n in names {
+        let npy = npz.by_name(&n).unwrap().unwrap();
+        let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
+        let dtype = match npy.dtype() {
+            npyz::DType::Plain(ty) => ty.to_string(),
+            other => panic!("{n}: unsupported dtype {other:?}"),
+        };
+        let array = match dtype.trim_start_matches(['<', '=', '|']) {
+            "f4" => Array::F32(shape, npy.into_vec::<f32>().unwrap()),
+            "i8" => Array::I64(shape, npy.into_vec::<i64>().unwrap()),
+            other => panic!("{n}: unsupported dtype {other}"),
+        };
+        out.insert(n, array);
+    }
+    out
+}
+
+/// Runs `model` on the inputs of `path` and compares every output within
+/// `TOLERANCE * (1 + |reference|)`; returns the reference arrays.
+fn compare_with_reference(model: &OnnxModel, path: &Path) -> BTreeMap<String, Array> {
+    let io = read_npz(path);
+    let inputs = model
+        .inputs()
+        .iter()
+        .map(|s| {
+            let a = io
+                .get(&s.name)
+                .unwrap_or_else(|| panic!("{}: no input {}", path.display(), s.name));
+            (s.name.as_str(), a.tensor())
+        })
+        .collect();
+    let out = model.run(inputs).unwrap();
+    assert_eq!(out.len(), model.outputs().len());
+    for (spec, t) in model.outputs().iter().zip(&out) {
+        let want = &io[&spec.name];
+        assert_eq!(t.shape(), want.shape(), "{} {}", model.name(), spec.name);
+        let got = t.to_plain_array_view::<f32>().unwrap();
+        for (i, (g, w)) in got.iter().zip(want.f32s()).enumerate() {
+            assert!(
+                (g - w).abs() <= TOLERANCE * (1.0 + w.abs()),
+                "{}: {} [{i}] = {g}, PyTorch {w}",
+                path.display(),
+                spec.name
+            );
+        }
+    }
+    io
+}
+
+/// Both reference files through one plan; returns each file's arrays.
+fn check_two_sizes(name: &str) -> [BTreeMap<String, Array>; 2] {
+    let model = bundle().model(name).unwrap();
+    ["io", "io2"].map(|suffix| {
+        compare_with_reference(&model, &bundle_dir().join(format!("{name}.{suffix}.npz")))
+    })
+}
+
+fn dim(name: &str) -> usize {
+    let v = &bundle().manifest().dims.extra[name];
+    v.as_u64()
+        .unwrap_or_else(|| panic!("dims.{name} = {v}, not a count")) as usize
+}
+
+#[test]
+fn condition_encoder_matches_pytorch_at_two_sizes() {
+    let [a, b] = check_two_sizes(CONDITION_ENCODER);
+    let (p, m, c) = (
+        dim("points"),
+        dim("condition_tokens"),
+        dim("condition_width"),
+    );
+    // the first file is at the bundle's default sizes, the second at other ones
+    assert_eq!(a["points"].shape(), [p, 6]);
+    assert_eq!(a["queries"].shape(), [m, 6]);
+    assert_eq!(a["condition"].shape(), [m, c]);
+    assert_ne!(b["points"].shape()[0], p);
+    assert_ne!(b["condition"].shape()[0], m);
+}
+
+#[test]
+fn vertex_denoiser_matches_pytorch_at_two_levels() {
+    let [a, b] = check_two_sizes(VERTEX_DENOISER);
+    let depth = bundle().manifest().dims.depth as i64;
+    for io in [&a, &b] {
+        let Array::I64(shape, level) = &io["level"] else {
+            panic!("level is not int64")
+        };
+        assert_eq!(shape, &[1]);
+        assert!((1..=depth).contains(&level[0]), "level {}", level[0]);
+        let n = io["bits"].shape()[0];
+        assert_eq!(io["parents"].shape(), [n, 3]);
+        assert_eq!(io["velocity"].shape(), [n, 8]);
+        assert_eq!(
+            io["condition"].shape(),
+            [dim("condition_tokens"), dim("condition_width")]
+        );
+    }
+    assert_ne!(
+        a["bits"].shape()[0],
+        b["bits"].shape()[0],
+        "two token counts"
+    );
+}
+
+/// The parents of a reference file are node centres of level d-1 in the
+/// common frame: `((q + 0.5) / 2^(d-1)) * 2 - 1` for integer q, in Morton
+/// order (strictly increasing codes).
+#[test]
+fn denoiser_references_hold_parent_centres_in_morton_order() {
+    for suffix in ["io", "io2"] {
+        let io = read_npz(&bundle_dir().join(format!("{VERTEX_DENOISER}.{suffix}.npz")));
+        let Array::I64(_, level) = &io["level"] else {
+            panic!("level is not int64")
+        };
+        let cells = f64::from(1u32 << (level[0] - 1));
+        let codes: Vec<u64> = io["parents"]
+            .f32s()
+            .chunks(3)
+            .map(|p| {
+                let q: Vec<u64> = p
+                    .iter()
+                    .map(|&x| {
+                        let q = (f64::from(x) + 1.0) / 2.0 * cells - 0.5;
+                        assert!((q - q.round()).abs() < 1e-4, "{x} is not a centre");
+                        q.round() as u64
+                    })
+                    .collect();
+                (0..16).fold(0u64, |code, bit| {
+                    code | (q[0] >> bit & 1) << (3 * bit + 2)
+                        | (q[1] >> bit & 1) << (3 * bit + 1)
+                        | (q[2] >> bit & 1) << (3 * bit)
+                })
+            })
+            .collect();
+        assert!(codes.windows(2).all(|w| w[0] < w[1]), "{suffix}: not in Morton order");
+    }
+}
+
+#[test]
+fn the_topology_models_are_those_of_topology_tiny() {
+    let topo = Bundle::from_dir(&bundle_dir().join("../topology-tiny")).unwrap();
+    let ours = bundle().manifest();
+    for (name, entry) in &topo.manifest().models {
+        assert_eq!(ours.models[name].sha256, entry.sha256, "{name}");
+    }
+    assert_eq!(ours.dims.depth, topo.manifest().dims.depth);
+    assert_eq!(ours.dims.latent, topo.manifest().dims.latent);
+    for name in [CONDITION_ENCODER, VERTEX_DENOISER] {
+        assert!(ours.models.contains_key(name), "{name} missing");
+    }
+}
+
+#[test]
+fn the_bundle_is_small_and_its_reference_files_are_hashed() {
+    let mut total = 0;
+    for entry in std::fs::read_dir(bundle_dir()).unwrap() {
+        total += entry.unwrap().metadata().unwrap().len();
+    }
+    assert!(total <= MAX_BUNDLE_BYTES, "{total} bytes");
+    let raw: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(bundle_dir().join(MANIFEST_FILE)).unwrap()).unwrap();
+    for name in [CONDITION_ENCODER, VERTEX_DENOISER] {
+        let entry = &raw["models"][name];
+        let io = entry["io"].as_str().unwrap();
+        let bytes = std::fs::read(bundle_dir().join(io)).unwrap();
+        assert_eq!(entry["io_sha256"].as_str().unwrap(), sha256_hex(&bytes), "{io}");
+    }
+    let vertex = &raw["sampler"]["vertex"];
+    let steps = vertex["steps"].as_u64().unwrap();
+    assert!((1..=8).contains(&steps), "vertex steps {steps}");
+    assert_eq!(vertex["sampler"], "euler");
+}

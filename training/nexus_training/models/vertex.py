@@ -1,0 +1,119 @@
+"""The vertex stage: the point-cloud condition encoder (VecSet) and the octree vertex denoiser.
+
+Shapes: B meshes, P points, M condition tokens (queries), N tokens (the occupied parents of
+level d-1, Morton order), C width. Masks are bool with True for real tokens.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from ..config import VertexConfig
+from .layers import AdaBlock, Block, CrossAttention, Rope3d, fourier_features, mlp, rope_coordinates, \
+    timestep_embedding
+
+FACES_LOG_MEAN = 6.0  # log(faces) is fed as (log(faces) - 6) / 2: about [-2, 2] for 20..20000 faces
+FACES_LOG_SCALE = 2.0
+
+
+class PointEmbed(nn.Module):
+    """(…,6) xyz + normal -> (…,C): Fourier features of xyz, the normal, one linear layer."""
+
+    def __init__(self, width: int, fourier: int):
+        super().__init__()
+        self.fourier = fourier
+        self.lin = nn.Linear(3 + 6 * fourier + 3, width)
+
+    def forward(self, x):
+        return self.lin(torch.cat([fourier_features(x[..., :3], self.fourier), x[..., 3:6]], dim=-1))
+
+
+class ConditionEncoder(nn.Module):
+    """VecSet encoder: queries (an FPS subset of the points) cross-attend to all points, then self-attention."""
+
+    def __init__(self, cfg: VertexConfig):
+        super().__init__()
+        w = cfg.condition_width
+        self.embed = PointEmbed(w, cfg.fourier)
+        self.norm_q = nn.LayerNorm(w)
+        self.norm_kv = nn.LayerNorm(w)
+        self.cross = CrossAttention(w, w, cfg.heads)
+        self.norm_mlp = nn.LayerNorm(w)
+        self.mlp = mlp(w, cfg.mlp_ratio)
+        self.blocks = nn.ModuleList(Block(w, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.encoder_layers))
+        self.norm_out = nn.LayerNorm(w)
+
+    def forward(self, points, queries, point_mask=None, query_mask=None):
+        """points (B,P,6), queries (B,M,6) -> condition (B,M,C)."""
+        kv = self.norm_kv(self.embed(points))
+        x = self.embed(queries)
+        x = x + self.cross(self.norm_q(x), kv, point_mask)
+        x = x + self.mlp(self.norm_mlp(x))
+        for blk in self.blocks:
+            x = blk(x, mask=query_mask)
+        return self.norm_out(x)
+
+
+def faces_feature(faces: torch.Tensor) -> torch.Tensor:
+    """Face budget (B,) -> normalized log (B,)."""
+    return (torch.log(faces.float().clamp(min=1.0)) - FACES_LOG_MEAN) / FACES_LOG_SCALE
+
+
+class VertexDenoiser(nn.Module):
+    """Velocity of the 8 analog child bits of every occupied parent, for one level at a time.
+
+    Conditioning: adaLN on time + learned level embedding + face-budget embedding; the parents'
+    centres through 3D RoPE (common frame, `rope_coordinates` at depth D) and Fourier features;
+    the condition tokens by cross-attention in every block.
+    """
+
+    def __init__(self, cfg: VertexConfig):
+        super().__init__()
+        self.cfg = cfg
+        w = cfg.width
+        self.inp = nn.Linear(8, w)
+        self.pos = nn.Linear(3 + 6 * cfg.fourier, w)
+        self.time = nn.Sequential(nn.Linear(w, w), nn.SiLU(), nn.Linear(w, w))
+        self.level = nn.Embedding(cfg.depth + 1, w)  # index d = the level being created (0 unused)
+        self.faces = nn.Sequential(nn.Linear(16, w), nn.SiLU(), nn.Linear(w, w))
+        self.rope = Rope3d(w // cfg.heads)
+        self.blocks = nn.ModuleList(AdaBlock(w, cfg.heads, cfg.mlp_ratio, cfg.condition_width)
+                                    for _ in range(cfg.layers))
+        self.norm_out = nn.LayerNorm(w, elementwise_affine=False, eps=1e-6)
+        self.ada_out = nn.Sequential(nn.SiLU(), nn.Linear(w, 2 * w))
+        self.out = nn.Linear(w, 8)
+        for layer in (self.ada_out[1], self.out):
+            nn.init.zeros_(layer.weight)
+            nn.init.zeros_(layer.bias)
+
+    def forward(self, bits, t, level, parents, condition, faces, mask=None, cond_mask=None):
+        """bits (B,N,8), t (B,), level (B,) int64, parents (B,N,3), condition (B,M,Cc), faces (B,) -> (B,N,8)."""
+        w = self.cfg.width
+        x = self.inp(bits) + self.pos(fourier_features(parents, self.cfg.fourier))
+        f = faces_feature(faces)
+        freqs = torch.exp((torch.arange(8, dtype=torch.float32, device=f.device) - 3.0) * math.log(2.0))  # 1/8..16
+        fe = torch.cat([torch.sin(f[:, None] * freqs), torch.cos(f[:, None] * freqs)], dim=-1)
+        c = self.time(timestep_embedding(t, w)) + self.level(level) + self.faces(fe)
+        rope = self.rope.angles(rope_coordinates(parents, self.cfg.depth))
+        for blk in self.blocks:
+            x = blk(x, c, rope, mask, condition, cond_mask)
+        shift, scale = self.ada_out(c).chunk(2, dim=-1)
+        x = self.norm_out(x) * (1.0 + scale.unsqueeze(1)) + shift.unsqueeze(1)
+        return self.out(x)
+
+
+class VertexModel(nn.Module):
+    """Condition encoder + vertex denoiser, trained jointly."""
+
+    def __init__(self, cfg: VertexConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.encoder = ConditionEncoder(cfg)
+        self.denoiser = VertexDenoiser(cfg)
+
+    def forward(self, batch, bits, t):
+        cond = self.encoder(batch["points"], batch["queries"])
+        return self.denoiser(bits, t, batch["level"], batch["parents"], cond, batch["faces"], batch["token_mask"])

@@ -1,0 +1,81 @@
+"""Coarse-to-fine vertex sampling (Euler per level, the consistency rule) and the vertex metrics.
+
+Level d = 1..D: the tokens are the occupied nodes of level d-1 (the root first), the model turns
+noise into 8 analog child bits per token, bits > 0 are occupied, and a token with no positive bit
+keeps its largest one (DESIGN.md). The children, in Morton order, are the next level's tokens.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .geometry import cell_centres, child_cells, node_centres
+
+
+def euler_bits(denoiser, cond, level: int, parents: torch.Tensor, faces: float, steps: int,
+               generator: torch.Generator | None = None, noise: torch.Tensor | None = None) -> torch.Tensor:
+    """Integrates the velocity from t=1 (noise) to t=0 for one level; parents (N,3) -> analog bits (N,8)."""
+    x = noise if noise is not None else torch.randn(len(parents), 8, generator=generator)
+    lv = torch.tensor([level], dtype=torch.int64)
+    fc = torch.tensor([faces], dtype=torch.float32)
+    for i in range(steps):
+        t = torch.tensor([1.0 - i / steps])
+        v = denoiser(x[None], t, lv, parents[None], cond, fc)[0]
+        x = x - v / steps
+    return x
+
+
+def consistent_occupancy(bits: torch.Tensor) -> np.ndarray:
+    """Analog bits (N,8) -> occupancy bytes (N,): bit k set where bits[:,k] > 0; an empty row keeps its argmax."""
+    on = (bits > 0).cpu().numpy()
+    empty = ~on.any(1)
+    on[np.nonzero(empty)[0], bits[torch.from_numpy(empty)].argmax(1).cpu().numpy()] = True
+    return (on.astype(np.uint8) << np.arange(8, dtype=np.uint8)).sum(1).astype(np.uint8)
+
+
+@torch.no_grad()
+def generate_cells(model, points: np.ndarray, queries: np.ndarray, faces: float, steps: int, depth: int,
+                   seed: int = 0, max_tokens: int = 50000, teacher_forced_cells: np.ndarray | None = None):
+    """Grows the octree from the root; returns (cells at depth D in Morton order (K,3), tokens per level).
+
+    Stops early (returning the cells reached, scaled to depth D) if a level would exceed `max_tokens`.
+    """
+    g = torch.Generator().manual_seed(seed)
+    cond = model.encoder(torch.from_numpy(points)[None], torch.from_numpy(queries)[None])
+    nodes = np.zeros((1, 3), np.int64)
+    counts = []
+    for level in range(1, depth + 1):
+        counts.append(len(nodes))
+        parents = torch.from_numpy(node_centres(nodes, level - 1))
+        bits = euler_bits(model.denoiser, cond, level, parents, faces, steps, g)
+        nodes = child_cells(nodes, consistent_occupancy(bits))
+        if len(nodes) > max_tokens and level < depth:
+            return nodes << (depth - level), counts
+    return nodes, counts
+
+
+def nearest_distances(a: np.ndarray, b: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """For each row of a (n,3), the Euclidean distance to the nearest row of b (m,3), in float64."""
+    ta, tb = torch.from_numpy(np.asarray(a, np.float64)), torch.from_numpy(np.asarray(b, np.float64))
+    return torch.cat([torch.cdist(ta[i:i + chunk], tb).min(1).values for i in range(0, len(ta), chunk)]).numpy()
+
+
+def vertex_metrics(cells: np.ndarray, true_cells: np.ndarray, depth: int) -> dict:
+    """Chamfer (as core `chamfer_distance`: mean of the two directed means, not squared) between cell centres,
+    count ratio, and the shares of generated cells on a true cell / within one cell (Chebyshev <= 1)."""
+    gen, true = cell_centres(cells, depth), cell_centres(true_cells, depth)
+    d_gt, d_tg = nearest_distances(gen, true), nearest_distances(true, gen)
+    cheb = nearest_chebyshev(cells, true_cells)
+    return {"vertices": int(len(cells)), "true_vertices": int(len(true_cells)),
+            "vertex_cd": float((d_gt.mean() + d_tg.mean()) / 2), "count_ratio": len(cells) / len(true_cells),
+            "exact_share": float((cheb == 0).mean()), "within_one_cell": float((cheb <= 1).mean()),
+            "recall_within_one_cell": float((nearest_chebyshev(true_cells, cells) <= 1).mean())}
+
+
+def nearest_chebyshev(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """For each integer cell of a, the Chebyshev distance to the nearest cell of b."""
+    chunk = max(1, 4_000_000 // max(1, len(b)))
+    ta, tb = torch.from_numpy(np.asarray(a, np.int64)), torch.from_numpy(np.asarray(b, np.int64))
+    out = [(ta[i:i + chunk, None, :] - tb[None]).abs().amax(-1).amin(1) for i in range(0, len(ta), chunk)]
+    return torch.cat(out).numpy()

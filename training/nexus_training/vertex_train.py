@@ -1,0 +1,235 @@
+"""Training of the vertex stage: the teacher (condition encoder + vertex denoiser, jointly) and the few-step student.
+
+    python -m nexus_training.vertex_train --stage teacher --config tiny --data SHARDS --out runs/vertex-teacher
+    python -m nexus_training.vertex_train --stage student --config tiny --data SHARDS --out runs/vertex-student \
+        --teacher runs/vertex-teacher/ckpt.pt
+    torchrun --nproc_per_node 8 -m nexus_training.vertex_train ...   # DDP (gloo on CPU, nccl on CUDA)
+
+Teacher: rectified flow on the analog child bits of one random level per mesh (x_t = (1-t) x0 + t e,
+v = e - x0, x0 = 2b - 1), the parents taken from the true octree. Student: one round of reflow
+initialized from the teacher: pairs (e, x0') where x0' is the teacher's `teacher_steps`-step Euler
+sample from e at the same true parents and condition; the student learns the straight velocity
+e - x0' on x_t = (1-t) x0' + t e, half of the t drawn on its own sampling grid. Plumbing (process
+group, JSONL log, checkpoints, `--resume`, SIGINT) is `train.Run`, as for the topology stages.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import config as C
+from .data import MeshDataset, dataset_info, to_device
+from .models.vertex import VertexModel
+from .train import Run, apply_overrides, hardware, lr_at, make_loader
+from .vertex_data import VertexCollate, collate_samples, validation_samples
+
+
+def load_vertex(path, device="cpu") -> tuple[VertexModel, dict]:
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    model = VertexModel(C.VertexConfig(**ck["config"]["vertex"]))
+    model.load_state_dict(ck["model"])
+    return model.to(device).eval(), ck
+
+
+def masked_mse(v, target, mask):
+    m = mask.unsqueeze(-1).float()
+    return (((v - target) ** 2) * m).sum() / (m.sum() * v.shape[-1])
+
+
+def sample_t(B: int, device, grid: int = 0) -> torch.Tensor:
+    """Logit-normal t (as SD3); with `grid` > 0, half of the batch takes a random point of the grid 1, 1-1/grid, …"""
+    t = torch.sigmoid(torch.randn(B, device=device))
+    if grid > 0:
+        on_grid = 1.0 - torch.randint(0, grid, (B,), device=device).float() / grid
+        t = torch.where(torch.rand(B, device=device) < 0.5, on_grid, t)
+    return t
+
+
+@torch.no_grad()
+def teacher_pairs(teacher: VertexModel, batch: dict, steps: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """(e, x0'): noise and the teacher's Euler sample from it at the batch's true parents."""
+    cond = teacher.encoder(batch["points"], batch["queries"])
+    e = torch.randn_like(batch["bits"])
+    x = e
+    B = x.shape[0]
+    for i in range(steps):
+        t = torch.full((B,), 1.0 - i / steps, device=x.device)
+        x = x - teacher.denoiser(x, t, batch["level"], batch["parents"], cond, batch["faces"], batch["token_mask"]) / steps
+    return e, x
+
+
+def flow_loss(net, batch: dict, x0, e, t):
+    xt = (1 - t[:, None, None]) * x0 + t[:, None, None] * e
+    return masked_mse(net(batch, xt, t), e - x0, batch["token_mask"])
+
+
+@torch.no_grad()
+def validate(model: VertexModel, samples: list[dict], steps: int, device, seed: int = 0, batch: int = 8) -> dict:
+    """Teacher-forced: flow loss against the true bits, and after `steps` Euler steps from noise with the
+    consistency rule, the share of wrong child bits and of wrong occupancy bytes (per level too)."""
+    model.eval()
+    g = torch.Generator().manual_seed(seed)
+    loss_sum, n_loss, wrong_bits, wrong_bytes, tokens = 0.0, 0, 0, 0, 0
+    per_level: dict[int, list[int]] = {}
+    for i in range(0, len(samples), batch):
+        b = to_device(collate_samples(samples[i:i + batch]), device)
+        x0, mask = b["bits"], b["token_mask"]
+        B = x0.shape[0]
+        e = torch.randn(x0.shape, generator=g).to(device)
+        t = torch.rand(B, generator=g).to(device)
+        loss_sum += float(flow_loss(model, b, x0, e, t)) * B
+        n_loss += B
+        cond = model.encoder(b["points"], b["queries"])
+        x = torch.randn(x0.shape, generator=g).to(device)
+        for k in range(steps):
+            tk = torch.full((B,), 1.0 - k / steps, device=device)
+            x = x - model.denoiser(x, tk, b["level"], b["parents"], cond, b["faces"], mask) / steps
+        on = x > 0
+        empty = ~on.any(-1, keepdim=True)
+        on = on | (empty & (torch.nn.functional.one_hot(x.argmax(-1), 8) > 0))
+        bad = (on != (x0 > 0)) & mask[..., None]
+        wrong_bits += int(bad.sum())
+        bad_byte = bad.any(-1) & mask
+        wrong_bytes += int(bad_byte.sum())
+        tokens += int(mask.sum())
+        for j in range(B):
+            lv = int(b["level"][j])
+            acc = per_level.setdefault(lv, [0, 0])
+            acc[0] += int(bad_byte[j].sum())
+            acc[1] += int(mask[j].sum())
+    model.train()
+    return {"flow_loss": loss_sum / n_loss, "bit_error": wrong_bits / (8 * tokens), "byte_error": wrong_bytes / tokens,
+            "steps": steps, "samples": len(samples),
+            "byte_error_by_level": {str(k): round(v[0] / v[1], 4) for k, v in sorted(per_level.items())}}
+
+
+def train(args) -> dict:
+    out = Path(args.out)
+    run = Run(out)
+    ckpt_path = out / "ckpt.pt"
+    resume = None
+    if args.resume and ckpt_path.exists():
+        resume = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        cfg = C.vertex_from_dict(resume["config"])
+    else:
+        cfg = C.get_vertex_config(args.config)
+        apply_overrides(cfg, args.set or [])
+    if args.steps is not None:
+        cfg.train.steps = args.steps
+    t = cfg.train
+    torch.manual_seed(t.seed + run.rank)
+    np.random.seed(t.seed + run.rank)
+    if run.device.type == "cpu":
+        torch.set_num_threads(t.threads)
+
+    teacher, teacher_ck = None, None
+    if args.stage == "student":
+        if not args.teacher:
+            raise SystemExit("--stage student needs --teacher CKPT")
+        teacher, teacher_ck = load_vertex(args.teacher, run.device)
+        for p in teacher.parameters():
+            p.requires_grad_(False)
+        cfg.vertex = teacher.cfg
+    v = cfg.vertex
+    train_ds = MeshDataset(args.data, "train", limit=args.limit, points=True)
+    val_ds = MeshDataset(args.data, args.val_split, limit=t.val_meshes, points=True)
+    run.log({"event": "start", "stage": args.stage, "config": C.to_dict(cfg), "train_meshes": len(train_ds),
+             "val_meshes": len(val_ds), "world": run.world, "hardware": hardware(), "resume": resume is not None})
+
+    model = VertexModel(v).to(run.device)
+    if teacher is not None and resume is None:
+        model.load_state_dict(teacher.state_dict())
+    opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
+    step, seconds = 0, 0.0
+    if resume is not None:
+        model.load_state_dict(resume["model"])
+        opt.load_state_dict(resume["optimizer"])
+        step, seconds = resume["step"], resume["seconds"]
+    net = model
+    if run.distributed:
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[run.device.index] if run.device.type == "cuda" else None)
+
+    collate = VertexCollate(v, t, seed=t.seed * 7919 + run.rank + step)
+    val_samples = validation_samples(val_ds.meshes, v, t.max_tokens, seed=t.seed)
+    val_steps = t.student_steps if args.stage == "student" else t.teacher_steps
+    info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
+    last_val = resume.get("val") if resume else None
+
+    def checkpoint():
+        state = {"stage": args.stage, "config": C.to_dict(cfg), "model": model.state_dict(),
+                 "optimizer": opt.state_dict(), "step": step, "seconds": seconds, "val": last_val} | info
+        if teacher_ck is not None:
+            state |= {"teacher_path": str(args.teacher), "teacher_step": teacher_ck["step"],
+                      "teacher_seconds": teacher_ck["seconds"], "teacher_val": teacher_ck.get("val")}
+        run.save(state)
+
+    epoch = step // max(1, len(train_ds) // (t.batch_size * run.world))
+    t0 = time.time()
+    model.train()
+    interrupted = False
+    try:  # SIGINT (e.g. `timeout --signal=INT`) stops cleanly with a checkpoint
+        while step < t.steps:
+            for batch in make_loader(train_ds, t, run, collate, epoch):
+                if step >= t.steps:
+                    break
+                for group in opt.param_groups:
+                    group["lr"] = lr_at(step, t)
+                batch = to_device(batch, run.device)
+                B = batch["bits"].shape[0]
+                if teacher is None:
+                    x0, e = batch["bits"], torch.randn_like(batch["bits"])
+                    tt = sample_t(B, run.device)
+                else:
+                    e, x0 = teacher_pairs(teacher, batch, t.teacher_steps)
+                    tt = sample_t(B, run.device, grid=t.student_steps)
+                loss = flow_loss(net, batch, x0, e, tt)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                gn = torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
+                opt.step()
+                step += 1
+                now = time.time()
+                seconds += now - t0
+                t0 = now
+                if step % t.log_every == 0 or step == 1:
+                    run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": float(gn),
+                             "loss": loss.item(), "tokens": int(batch["token_mask"].sum())})
+                if run.main and (step % t.val_every == 0 or step == t.steps):
+                    last_val = validate(model, val_samples, val_steps, run.device, t.seed)
+                    run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
+                    t0 = time.time()  # validation time is not training time
+                if step % t.ckpt_every == 0 or step == t.steps:
+                    checkpoint()
+            epoch += 1
+    except KeyboardInterrupt:
+        interrupted = True
+    checkpoint()
+    run.log({"event": "interrupted" if interrupted else "done", "step": step, "seconds": round(seconds, 1),
+             "val": last_val})
+    run.close()
+    return {"step": step, "seconds": seconds, "val": last_val}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--stage", choices=["teacher", "student"], required=True)
+    ap.add_argument("--config", default="tiny", choices=sorted(C.VERTEX_SIZES))
+    ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
+    ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
+    ap.add_argument("--steps", type=int, help="override train.steps")
+    ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
+    ap.add_argument("--teacher", help="trained teacher checkpoint (student stage)")
+    ap.add_argument("--set", action="append", help="override, e.g. --set train.batch_size=4")
+    ap.add_argument("--limit", type=int, help="use only the first N train meshes (debugging, overfitting)")
+    ap.add_argument("--val-split", default="val", help="split used for validation")
+    train(ap.parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
