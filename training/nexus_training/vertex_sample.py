@@ -36,10 +36,11 @@ def consistent_occupancy(bits: torch.Tensor) -> np.ndarray:
 
 @torch.no_grad()
 def generate_cells(model, points: np.ndarray, queries: np.ndarray, faces: float, steps: int, depth: int,
-                   seed: int = 0, max_tokens: int = 50000, teacher_forced_cells: np.ndarray | None = None):
+                   seed: int = 0, max_tokens: int = 50000, on_level=None):
     """Grows the octree from the root; returns (cells at depth D in Morton order (K,3), tokens per level).
 
     Stops early (returning the cells reached, scaled to depth D) if a level would exceed `max_tokens`.
+    `on_level()` is called after each level (timing).
     """
     g = torch.Generator().manual_seed(seed)
     cond = model.encoder(torch.from_numpy(points)[None], torch.from_numpy(queries)[None])
@@ -50,6 +51,8 @@ def generate_cells(model, points: np.ndarray, queries: np.ndarray, faces: float,
         parents = torch.from_numpy(node_centres(nodes, level - 1))
         bits = euler_bits(model.denoiser, cond, level, parents, faces, steps, g)
         nodes = child_cells(nodes, consistent_occupancy(bits))
+        if on_level is not None:
+            on_level()
         if len(nodes) > max_tokens and level < depth:
             return nodes << (depth - level), counts
     return nodes, counts
