@@ -33,7 +33,7 @@ def bits_of(occupancy: np.ndarray) -> np.ndarray:
 
 
 def condition_inputs(points: np.ndarray, count: int, queries: int, rng: np.random.Generator | None):
-    """(P0,6) surface samples -> `count` of them (a random subset, or the first ones without rng) and the FPS queries."""
+    """(P0,6) surface samples -> `count` of them (a random subset; the first ones without rng), and the FPS queries."""
     if rng is not None and len(points) > count:
         pts = points[np.sort(rng.choice(len(points), count, replace=False))]
     else:

@@ -203,7 +203,8 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
             "queries": "farthest point sampling of the points' xyz, start index 0"}},
         "dataset": topo["dataset"],
         "training": {"topology": topo["training"],
-                     "vertex": {"shipped": training_info(ck)} | ({"teacher": training_info(teacher)} if teacher else {})},
+                     "vertex": {"shipped": training_info(ck)}
+                     | ({"teacher": training_info(teacher)} if teacher else {})},
         "metrics": topo["metrics"] | {"vertex": evaluation or {}},
         "note": note,
         "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

@@ -6,10 +6,11 @@
     torchrun --nproc_per_node 8 -m nexus_training.vertex_train ...   # DDP (gloo on CPU, nccl on CUDA)
 
 Teacher: rectified flow on the analog child bits of one random level per mesh (x_t = (1-t) x0 + t e,
-v = e - x0, x0 = 2b - 1), the parents taken from the true octree. Student: one round of reflow
+v = e - x0, x0 = 2b - 1, uniform t), the parents taken from the true octree; the network predicts
+x0 (loss: MSE to x0) and outputs the velocity (x_t - x0_hat) / t. Student: one round of reflow
 initialized from the teacher: pairs (e, x0') where x0' is the teacher's `teacher_steps`-step Euler
-sample from e at the same true parents and condition; the student learns the straight velocity
-e - x0' on x_t = (1-t) x0' + t e, half of the t drawn on its own sampling grid. Plumbing (process
+sample from e at the same true parents and condition; the student learns the straight flow from e
+to x0' (x0-prediction of x0' on x_t = (1-t) x0' + t e), half of the t drawn on its own sampling grid. Plumbing (process
 group, JSONL log, checkpoints, `--resume`, SIGINT) is `train.Run`, as for the topology stages.
 """
 
@@ -42,8 +43,8 @@ def masked_mse(v, target, mask):
 
 
 def sample_t(B: int, device, grid: int = 0) -> torch.Tensor:
-    """Logit-normal t (as SD3); with `grid` > 0, half of the batch takes a random point of the grid 1, 1-1/grid, …"""
-    t = torch.sigmoid(torch.randn(B, device=device))
+    """Uniform t; with `grid` > 0, half of the batch takes a random point of the grid 1, 1-1/grid, …"""
+    t = torch.rand(B, device=device)
     if grid > 0:
         on_grid = 1.0 - torch.randint(0, grid, (B,), device=device).float() / grid
         t = torch.where(torch.rand(B, device=device) < 0.5, on_grid, t)
@@ -59,18 +60,20 @@ def teacher_pairs(teacher: VertexModel, batch: dict, steps: int) -> tuple[torch.
     B = x.shape[0]
     for i in range(steps):
         t = torch.full((B,), 1.0 - i / steps, device=x.device)
-        x = x - teacher.denoiser(x, t, batch["level"], batch["parents"], cond, batch["faces"], batch["token_mask"]) / steps
+        v = teacher.denoiser(x, t, batch["level"], batch["parents"], cond, batch["faces"], batch["token_mask"])
+        x = x - v / steps
     return e, x
 
 
 def flow_loss(net, batch: dict, x0, e, t):
+    """MSE of the x0 prediction at x_t = (1-t) x0 + t e (the velocity MSE weighted by t^2)."""
     xt = (1 - t[:, None, None]) * x0 + t[:, None, None] * e
-    return masked_mse(net(batch, xt, t), e - x0, batch["token_mask"])
+    return masked_mse(net(batch, xt, t), x0, batch["token_mask"])
 
 
 @torch.no_grad()
 def validate(model: VertexModel, samples: list[dict], steps: int, device, seed: int = 0, batch: int = 8) -> dict:
-    """Teacher-forced: flow loss against the true bits, and after `steps` Euler steps from noise with the
+    """Teacher-forced: x0 MSE against the true bits (random t), and after `steps` Euler steps from noise with the
     consistency rule, the share of wrong child bits and of wrong occupancy bytes (per level too)."""
     model.eval()
     g = torch.Generator().manual_seed(seed)
@@ -103,7 +106,7 @@ def validate(model: VertexModel, samples: list[dict], steps: int, device, seed: 
             acc[0] += int(bad_byte[j].sum())
             acc[1] += int(mask[j].sum())
     model.train()
-    return {"flow_loss": loss_sum / n_loss, "bit_error": wrong_bits / (8 * tokens), "byte_error": wrong_bytes / tokens,
+    return {"x0_mse": loss_sum / n_loss, "bit_error": wrong_bits / (8 * tokens), "byte_error": wrong_bytes / tokens,
             "steps": steps, "samples": len(samples),
             "byte_error_by_level": {str(k): round(v[0] / v[1], 4) for k, v in sorted(per_level.items())}}
 

@@ -17,6 +17,7 @@ from .layers import AdaBlock, Block, CrossAttention, Rope3d, fourier_features, m
 
 FACES_LOG_MEAN = 6.0  # log(faces) is fed as (log(faces) - 6) / 2: about [-2, 2] for 20..20000 faces
 FACES_LOG_SCALE = 2.0
+T_MIN = 1e-3  # velocity = (x_t - x0_hat) / max(t, T_MIN); Euler never evaluates t = 0
 
 
 class PointEmbed(nn.Module):
@@ -65,6 +66,10 @@ def faces_feature(faces: torch.Tensor) -> torch.Tensor:
 class VertexDenoiser(nn.Module):
     """Velocity of the 8 analog child bits of every occupied parent, for one level at a time.
 
+    The network predicts the clean bits x0_hat (as Bit Diffusion does: a classification-like target,
+    where a velocity network would first have to learn to copy the noise through); the output is the
+    rectified-flow velocity of that prediction, v = (x_t - x0_hat) / t, so the contract stays "velocity".
+
     Conditioning: adaLN on time + learned level embedding + face-budget embedding; the parents'
     centres through 3D RoPE (common frame, `rope_coordinates` at depth D) and Fourier features;
     the condition tokens by cross-attention in every block.
@@ -90,7 +95,12 @@ class VertexDenoiser(nn.Module):
             nn.init.zeros_(layer.bias)
 
     def forward(self, bits, t, level, parents, condition, faces, mask=None, cond_mask=None):
-        """bits (B,N,8), t (B,), level (B,) int64, parents (B,N,3), condition (B,M,Cc), faces (B,) -> (B,N,8)."""
+        """bits (B,N,8), t (B,), level (B,) int64, parents (B,N,3), condition (B,M,Cc), faces (B,) -> velocity."""
+        x0 = self.predict_x0(bits, t, level, parents, condition, faces, mask, cond_mask)
+        return (bits - x0) / t.clamp(min=T_MIN)[:, None, None]
+
+    def predict_x0(self, bits, t, level, parents, condition, faces, mask=None, cond_mask=None):
+        """The clean analog bits x0_hat (B,N,8)."""
         w = self.cfg.width
         x = self.inp(bits) + self.pos(fourier_features(parents, self.cfg.fourier))
         f = faces_feature(faces)
@@ -115,5 +125,7 @@ class VertexModel(nn.Module):
         self.denoiser = VertexDenoiser(cfg)
 
     def forward(self, batch, bits, t):
+        """x0_hat (B,N,8) for the noisy bits at times t (B,)."""
         cond = self.encoder(batch["points"], batch["queries"])
-        return self.denoiser(bits, t, batch["level"], batch["parents"], cond, batch["faces"], batch["token_mask"])
+        return self.denoiser.predict_x0(bits, t, batch["level"], batch["parents"], cond, batch["faces"],
+                                        batch["token_mask"])
