@@ -63,7 +63,7 @@ class VertexConfig:
     depth: int = 9  # octree depth D: levels 1..D are created, RoPE coordinates 0..2^D
     points: int = 2048  # P, surface points with normals fed to the condition encoder
     condition_tokens: int = 128  # M, FPS queries = condition tokens
-    condition_width: int = 96  # C, width of the condition encoder and its tokens
+    condition_width: int = 99  # C of the condition tokens: C-3 encoder features (width / heads divisible by 6) + xyz
     encoder_layers: int = 1  # self-attention blocks after the queries' cross-attention
     width: int = 96  # denoiser width
     heads: int = 4  # attention heads (width / heads divisible by 6 for 3D RoPE)
@@ -106,7 +106,7 @@ def _vertex_tiny() -> VertexRunConfig:
 
 def _vertex_small() -> VertexRunConfig:
     return VertexRunConfig(
-        VertexConfig(points=4096, condition_tokens=256, condition_width=192, encoder_layers=2, width=192, heads=4,
+        VertexConfig(points=4096, condition_tokens=256, condition_width=195, encoder_layers=2, width=192, heads=4,
                      layers=8, mlp_ratio=4.0),
         VertexTrainConfig(steps=40000, batch_size=32, lr=5e-4, max_tokens=4096, val_every=2000, ckpt_every=1000,
                           workers=4, threads=4),

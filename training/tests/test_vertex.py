@@ -17,7 +17,7 @@ from nexus_training.vertex_sample import consistent_occupancy, generate_cells, v
 
 from conftest import GOLDEN
 
-SMALL = C.VertexConfig(points=16, condition_tokens=8, condition_width=24, encoder_layers=1, width=24, heads=2,
+SMALL = C.VertexConfig(points=16, condition_tokens=8, condition_width=27, encoder_layers=1, width=24, heads=2,
                        layers=2, fourier=4)
 REPO = Path(__file__).resolve().parents[2]
 
@@ -153,7 +153,7 @@ def test_vertex_metrics_by_hand():
 def _train(shards, out, stage, steps, extra=()):
     from nexus_training.vertex_train import main
 
-    sets = ["vertex.points=16", "vertex.condition_tokens=8", "vertex.condition_width=24", "vertex.width=24",
+    sets = ["vertex.points=16", "vertex.condition_tokens=8", "vertex.condition_width=27", "vertex.width=24",
             "vertex.heads=2", "vertex.layers=1", "vertex.fourier=4", "train.batch_size=2", "train.val_every=4",
             "train.ckpt_every=2", "train.log_every=1", "train.warmup=2", "train.teacher_steps=2"]
     args = ["--stage", stage, "--data", str(shards), "--out", str(out), "--steps", str(steps), *extra]

@@ -78,12 +78,16 @@ class CrossAttention(nn.Module):
         self.kv = nn.Linear(cond_width, 2 * width)
         self.proj = nn.Linear(width, width)
 
-    def forward(self, x, cond, cond_mask=None):
+    def forward(self, x, cond, cond_mask=None, rope=None):
+        """rope: optional (query angles, key angles), each a (cos, sin) pair of `Rope3d.angles`."""
         B, N, C = x.shape
         M = cond.shape[1]
         q = self.q(x).reshape(B, N, self.heads, C // self.heads).transpose(1, 2)
         kv = self.kv(cond).reshape(B, M, 2, self.heads, C // self.heads).permute(2, 0, 3, 1, 4)
-        y = F.scaled_dot_product_attention(q, kv[0], kv[1], attn_mask=key_mask(cond_mask))
+        k = kv[0]
+        if rope is not None:
+            q, k = apply_rope(q, *rope[0]), apply_rope(k, *rope[1])
+        y = F.scaled_dot_product_attention(q, k, kv[1], attn_mask=key_mask(cond_mask))
         return self.proj(y.transpose(1, 2).reshape(B, N, C))
 
 
@@ -129,12 +133,12 @@ class AdaBlock(nn.Module):
         nn.init.zeros_(self.ada[1].weight)
         nn.init.zeros_(self.ada[1].bias)
 
-    def forward(self, x, c, rope=None, mask=None, cond=None, cond_mask=None):
-        # c (B,C) time embedding; cond (B,M,Cc) condition tokens
+    def forward(self, x, c, rope=None, mask=None, cond=None, cond_mask=None, cond_rope=None):
+        # c (B,C) time embedding; cond (B,M,Cc) condition tokens; cond_rope (token, condition) RoPE angles
         s1, g1, a1, s2, g2, a2 = self.ada(c).chunk(6, dim=-1)
         x = x + a1.unsqueeze(1) * self.attn(modulate(self.norm1(x), s1, g1), rope, mask)
         if self.cross is not None and cond is not None:
-            x = x + self.cross(self.norm_cross(x), cond, cond_mask)
+            x = x + self.cross(self.norm_cross(x), cond, cond_mask, cond_rope)
         return x + a2.unsqueeze(1) * self.mlp(modulate(self.norm2(x), s2, g2))
 
 

@@ -33,11 +33,18 @@ class PointEmbed(nn.Module):
 
 
 class ConditionEncoder(nn.Module):
-    """VecSet encoder: queries (an FPS subset of the points) cross-attend to all points, then self-attention."""
+    """VecSet encoder: queries (an FPS subset of the points) cross-attend to all points, then self-attention.
+
+    The output token = C-3 features and the query's xyz (3 channels, passed through), so the
+    denoiser can apply 3D RoPE between its parents and the condition tokens. The cross-attention
+    from queries to points uses 3D RoPE on their xyz too (locality is a relative-position matter).
+    """
 
     def __init__(self, cfg: VertexConfig):
         super().__init__()
-        w = cfg.condition_width
+        w = cfg.condition_width - 3
+        self.depth = cfg.depth
+        self.rope = Rope3d(w // cfg.heads)
         self.embed = PointEmbed(w, cfg.fourier)
         self.norm_q = nn.LayerNorm(w)
         self.norm_kv = nn.LayerNorm(w)
@@ -48,14 +55,16 @@ class ConditionEncoder(nn.Module):
         self.norm_out = nn.LayerNorm(w)
 
     def forward(self, points, queries, point_mask=None, query_mask=None):
-        """points (B,P,6), queries (B,M,6) -> condition (B,M,C)."""
+        """points (B,P,6), queries (B,M,6) -> condition (B,M,C): features (C-3) then the queries' xyz."""
         kv = self.norm_kv(self.embed(points))
         x = self.embed(queries)
-        x = x + self.cross(self.norm_q(x), kv, point_mask)
+        q_rope = self.rope.angles(rope_coordinates(queries[..., :3], self.depth))
+        p_rope = self.rope.angles(rope_coordinates(points[..., :3], self.depth))
+        x = x + self.cross(self.norm_q(x), kv, point_mask, (q_rope, p_rope))
         x = x + self.mlp(self.norm_mlp(x))
         for blk in self.blocks:
-            x = blk(x, mask=query_mask)
-        return self.norm_out(x)
+            x = blk(x, rope=q_rope, mask=query_mask)
+        return torch.cat([self.norm_out(x), queries[..., :3]], dim=-1)
 
 
 def faces_feature(faces: torch.Tensor) -> torch.Tensor:
@@ -72,7 +81,8 @@ class VertexDenoiser(nn.Module):
 
     Conditioning: adaLN on time + learned level embedding + face-budget embedding; the parents'
     centres through 3D RoPE (common frame, `rope_coordinates` at depth D) and Fourier features;
-    the condition tokens by cross-attention in every block.
+    the condition tokens by cross-attention in every block, with 3D RoPE between the parents and the
+    condition tokens' positions (their last 3 channels).
     """
 
     def __init__(self, cfg: VertexConfig):
@@ -85,7 +95,7 @@ class VertexDenoiser(nn.Module):
         self.level = nn.Embedding(cfg.depth + 1, w)  # index d = the level being created (0 unused)
         self.faces = nn.Sequential(nn.Linear(16, w), nn.SiLU(), nn.Linear(w, w))
         self.rope = Rope3d(w // cfg.heads)
-        self.blocks = nn.ModuleList(AdaBlock(w, cfg.heads, cfg.mlp_ratio, cfg.condition_width)
+        self.blocks = nn.ModuleList(AdaBlock(w, cfg.heads, cfg.mlp_ratio, cfg.condition_width - 3)
                                     for _ in range(cfg.layers))
         self.norm_out = nn.LayerNorm(w, elementwise_affine=False, eps=1e-6)
         self.ada_out = nn.Sequential(nn.SiLU(), nn.Linear(w, 2 * w))
@@ -108,8 +118,10 @@ class VertexDenoiser(nn.Module):
         fe = torch.cat([torch.sin(f[:, None] * freqs), torch.cos(f[:, None] * freqs)], dim=-1)
         c = self.time(timestep_embedding(t, w)) + self.level(level) + self.faces(fe)
         rope = self.rope.angles(rope_coordinates(parents, self.cfg.depth))
+        feats, cond_pos = condition[..., :-3], condition[..., -3:]
+        cond_rope = (rope, self.rope.angles(rope_coordinates(cond_pos, self.cfg.depth)))
         for blk in self.blocks:
-            x = blk(x, c, rope, mask, condition, cond_mask)
+            x = blk(x, c, rope, mask, feats, cond_mask, cond_rope)
         shift, scale = self.ada_out(c).chunk(2, dim=-1)
         x = self.norm_out(x) * (1.0 + scale.unsqueeze(1)) + shift.unsqueeze(1)
         return self.out(x)
