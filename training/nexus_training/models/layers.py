@@ -78,8 +78,9 @@ class CrossAttention(nn.Module):
         self.kv = nn.Linear(cond_width, 2 * width)
         self.proj = nn.Linear(width, width)
 
-    def forward(self, x, cond, cond_mask=None, rope=None):
-        """rope: optional (query angles, key angles), each a (cos, sin) pair of `Rope3d.angles`."""
+    def forward(self, x, cond, cond_mask=None, rope=None, bias=None):
+        """rope: optional (query angles, key angles), each a (cos, sin) pair of `Rope3d.angles`;
+        bias: optional additive attention logits (B,H,N,M) (used without `cond_mask`)."""
         B, N, C = x.shape
         M = cond.shape[1]
         q = self.q(x).reshape(B, N, self.heads, C // self.heads).transpose(1, 2)
@@ -87,8 +88,15 @@ class CrossAttention(nn.Module):
         k = kv[0]
         if rope is not None:
             q, k = apply_rope(q, *rope[0]), apply_rope(k, *rope[1])
-        y = F.scaled_dot_product_attention(q, k, kv[1], attn_mask=key_mask(cond_mask))
+        mask = key_mask(cond_mask) if bias is None else bias
+        y = F.scaled_dot_product_attention(q, k, kv[1], attn_mask=mask)
         return self.proj(y.transpose(1, 2).reshape(B, N, C))
+
+
+def squared_distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """a (B,N,3), b (B,M,3) -> (B,N,M) squared Euclidean distances (matmul form, exports to ONNX)."""
+    ab = torch.matmul(a, b.transpose(1, 2))
+    return ((a * a).sum(-1, keepdim=True) - 2.0 * ab + (b * b).sum(-1).unsqueeze(1)).clamp(min=0.0)
 
 
 def mlp(width: int, ratio: float) -> nn.Sequential:
@@ -133,12 +141,13 @@ class AdaBlock(nn.Module):
         nn.init.zeros_(self.ada[1].weight)
         nn.init.zeros_(self.ada[1].bias)
 
-    def forward(self, x, c, rope=None, mask=None, cond=None, cond_mask=None, cond_rope=None):
-        # c (B,C) time embedding; cond (B,M,Cc) condition tokens; cond_rope (token, condition) RoPE angles
+    def forward(self, x, c, rope=None, mask=None, cond=None, cond_mask=None, cond_rope=None, cond_bias=None):
+        # c (B,C) time embedding; cond (B,M,Cc) condition tokens; cond_rope (token, condition) RoPE angles;
+        # cond_bias (B,H,N,M) additive cross-attention logits
         s1, g1, a1, s2, g2, a2 = self.ada(c).chunk(6, dim=-1)
         x = x + a1.unsqueeze(1) * self.attn(modulate(self.norm1(x), s1, g1), rope, mask)
         if self.cross is not None and cond is not None:
-            x = x + self.cross(self.norm_cross(x), cond, cond_mask, cond_rope)
+            x = x + self.cross(self.norm_cross(x), cond, cond_mask, cond_rope, cond_bias)
         return x + a2.unsqueeze(1) * self.mlp(modulate(self.norm2(x), s2, g2))
 
 

@@ -13,11 +13,18 @@ from torch import nn
 
 from ..config import VertexConfig
 from .layers import AdaBlock, Block, CrossAttention, Rope3d, fourier_features, mlp, rope_coordinates, \
-    timestep_embedding
+    squared_distances, timestep_embedding
 
 FACES_LOG_MEAN = 6.0  # log(faces) is fed as (log(faces) - 6) / 2: about [-2, 2] for 20..20000 faces
 FACES_LOG_SCALE = 2.0
 T_MIN = 1e-3  # velocity = (x_t - x0_hat) / max(t, T_MIN); Euler never evaluates t = 0
+ENCODER_RADIUS = 0.1  # initial radius of the queries' locality bias over the points
+CONDITION_RADIUS = 0.15  # smallest initial radius of the parents' locality bias over the condition tokens
+
+
+def locality_bias(a, b, log_gain):
+    """-|a_i - b_j|^2 * exp(log_gain) as attention logits: a (B,N,3), b (B,M,3), log_gain (B,H) -> (B,H,N,M)."""
+    return -squared_distances(a, b).unsqueeze(1) * torch.exp(log_gain)[:, :, None, None]
 
 
 class PointEmbed(nn.Module):
@@ -37,7 +44,9 @@ class ConditionEncoder(nn.Module):
 
     The output token = C-3 features and the query's xyz (3 channels, passed through), so the
     denoiser can apply 3D RoPE between its parents and the condition tokens. The cross-attention
-    from queries to points uses 3D RoPE on their xyz too (locality is a relative-position matter).
+    from queries to points uses 3D RoPE on their xyz too, and a learned Gaussian locality bias
+    -|q - p|^2 / (2 r_h^2) per head (r_h starts at ENCODER_RADIUS): a VecSet query summarizes its
+    neighbourhood from the first step instead of having to learn locality through RoPE.
     """
 
     def __init__(self, cfg: VertexConfig):
@@ -45,6 +54,7 @@ class ConditionEncoder(nn.Module):
         w = cfg.condition_width - 3
         self.depth = cfg.depth
         self.rope = Rope3d(w // cfg.heads)
+        self.log_gain = nn.Parameter(torch.full((cfg.heads,), -math.log(2 * ENCODER_RADIUS ** 2)))
         self.embed = PointEmbed(w, cfg.fourier)
         self.norm_q = nn.LayerNorm(w)
         self.norm_kv = nn.LayerNorm(w)
@@ -54,13 +64,14 @@ class ConditionEncoder(nn.Module):
         self.blocks = nn.ModuleList(Block(w, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.encoder_layers))
         self.norm_out = nn.LayerNorm(w)
 
-    def forward(self, points, queries, point_mask=None, query_mask=None):
+    def forward(self, points, queries, query_mask=None):
         """points (B,P,6), queries (B,M,6) -> condition (B,M,C): features (C-3) then the queries' xyz."""
         kv = self.norm_kv(self.embed(points))
         x = self.embed(queries)
         q_rope = self.rope.angles(rope_coordinates(queries[..., :3], self.depth))
         p_rope = self.rope.angles(rope_coordinates(points[..., :3], self.depth))
-        x = x + self.cross(self.norm_q(x), kv, point_mask, (q_rope, p_rope))
+        bias = locality_bias(queries[..., :3], points[..., :3], self.log_gain.expand(len(points), -1))
+        x = x + self.cross(self.norm_q(x), kv, None, (q_rope, p_rope), bias)
         x = x + self.mlp(self.norm_mlp(x))
         for blk in self.blocks:
             x = blk(x, rope=q_rope, mask=query_mask)
@@ -82,7 +93,8 @@ class VertexDenoiser(nn.Module):
     Conditioning: adaLN on time + learned level embedding + face-budget embedding; the parents'
     centres through 3D RoPE (common frame, `rope_coordinates` at depth D) and Fourier features;
     the condition tokens by cross-attention in every block, with 3D RoPE between the parents and the
-    condition tokens' positions (their last 3 channels).
+    condition tokens' positions (their last 3 channels), and a Gaussian locality bias per level
+    and head (radius init max(parent cell size, CONDITION_RADIUS), learned).
     """
 
     def __init__(self, cfg: VertexConfig):
@@ -95,6 +107,10 @@ class VertexDenoiser(nn.Module):
         self.level = nn.Embedding(cfg.depth + 1, w)  # index d = the level being created (0 unused)
         self.faces = nn.Sequential(nn.Linear(16, w), nn.SiLU(), nn.Linear(w, w))
         self.rope = Rope3d(w // cfg.heads)
+        radius = [max(2.0 / 2 ** max(d - 1, 0), CONDITION_RADIUS) for d in range(cfg.depth + 1)]
+        self.log_gain = nn.Embedding(cfg.depth + 1, cfg.heads)  # per level d created, per head
+        with torch.no_grad():
+            self.log_gain.weight.copy_(-torch.log(2 * torch.tensor(radius) ** 2)[:, None].expand(-1, cfg.heads))
         self.blocks = nn.ModuleList(AdaBlock(w, cfg.heads, cfg.mlp_ratio, cfg.condition_width - 3)
                                     for _ in range(cfg.layers))
         self.norm_out = nn.LayerNorm(w, elementwise_affine=False, eps=1e-6)
@@ -120,8 +136,9 @@ class VertexDenoiser(nn.Module):
         rope = self.rope.angles(rope_coordinates(parents, self.cfg.depth))
         feats, cond_pos = condition[..., :-3], condition[..., -3:]
         cond_rope = (rope, self.rope.angles(rope_coordinates(cond_pos, self.cfg.depth)))
+        bias = locality_bias(parents, cond_pos, self.log_gain(level))
         for blk in self.blocks:
-            x = blk(x, c, rope, mask, feats, cond_mask, cond_rope)
+            x = blk(x, c, rope, mask, feats, cond_mask, cond_rope, bias)
         shift, scale = self.ada_out(c).chunk(2, dim=-1)
         x = self.norm_out(x) * (1.0 + scale.unsqueeze(1)) + shift.unsqueeze(1)
         return self.out(x)
