@@ -61,7 +61,7 @@ class TrainConfig:
 @dataclass
 class VertexConfig:
     depth: int = 9  # octree depth D: levels 1..D are created, RoPE coordinates 0..2^D
-    points: int = 2048  # P, surface points with normals fed to the condition encoder
+    points: int = 1024  # P, surface points with normals fed to the condition encoder
     condition_tokens: int = 128  # M, FPS queries = condition tokens
     condition_width: int = 99  # C of the condition tokens: C-3 encoder features (width / heads divisible by 6) + xyz
     encoder_layers: int = 1  # self-attention blocks after the queries' cross-attention
@@ -74,21 +74,22 @@ class VertexConfig:
 
 @dataclass
 class VertexTrainConfig:
-    steps: int = 6000  # optimizer steps
+    steps: int = 700  # optimizer steps
     batch_size: int = 8  # (mesh, level) samples per step (per process under DDP)
     lr: float = 1e-3  # peak AdamW learning rate
-    warmup: int = 200  # linear warm-up steps, then cosine decay to lr / 10
+    warmup: int = 100  # linear warm-up steps, then cosine decay to lr / 10
     weight_decay: float = 0.01  # AdamW weight decay
     grad_clip: float = 1.0  # global gradient-norm clip
     max_tokens: int = 512  # a level with more parents is cropped to a random Morton-contiguous window
     level_uniform: float = 0.5  # level sampling: this share uniform over 1..D, the rest by token count
-    val_every: int = 500  # steps between validation passes (teacher-forced flow loss on val)
+    val_every: int = 250  # steps between validation passes (teacher-forced, on val)
     val_meshes: int = 96  # at most this many validation meshes per pass
     ckpt_every: int = 250  # steps between checkpoints
     log_every: int = 10  # steps between JSONL log rows
     seed: int = 0  # seed of torch, numpy and the data order
     workers: int = 0  # DataLoader worker processes
     threads: int = 1  # torch intra-op threads on CPU
+    max_minutes: float = 0.0  # > 0: stop cleanly (checkpoint, "time_limit" row) after this much training time
     # distillation (stage "student"): reflow on pairs (noise, teacher sample) at teacher-forced parents
     teacher_steps: int = 8  # Euler steps of the teacher that make each pair
     student_steps: int = 2  # the sampling steps per level the student is shipped with (recorded in the bundle)

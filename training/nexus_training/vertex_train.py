@@ -175,7 +175,7 @@ def train(args) -> dict:
     epoch = step // max(1, len(train_ds) // (t.batch_size * run.world))
     t0 = time.time()
     model.train()
-    interrupted = False
+    interrupted = timed_out = False
     try:  # SIGINT (e.g. `timeout --signal=INT`) stops cleanly with a checkpoint
         while step < t.steps:
             for batch in make_loader(train_ds, t, run, collate, epoch):
@@ -209,11 +209,15 @@ def train(args) -> dict:
                     t0 = time.time()  # validation time is not training time
                 if step % t.ckpt_every == 0 or step == t.steps:
                     checkpoint()
+                if t.max_minutes > 0 and seconds >= 60 * t.max_minutes:
+                    raise TimeoutError
             epoch += 1
     except KeyboardInterrupt:
         interrupted = True
+    except TimeoutError:
+        timed_out = True
     checkpoint()
-    run.log({"event": "interrupted" if interrupted else "done", "step": step, "seconds": round(seconds, 1),
+    run.log({"event": "interrupted" if interrupted else "time_limit" if timed_out else "done", "step": step, "seconds": round(seconds, 1),
              "val": last_val})
     run.close()
     return {"step": step, "seconds": seconds, "val": last_val}

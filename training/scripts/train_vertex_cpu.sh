@@ -1,16 +1,21 @@
 #!/usr/bin/env bash
 # The CPU-sized vertex stage: teacher, then the reflow student initialized from it (one torch thread).
-#   scripts/train_vertex_cpu.sh SHARDS [OUT=/work/runs] [TEACHER_STEPS=1600] [STUDENT_STEPS=250]
-# Both stages resume from OUT/vertex-{teacher,student}/ckpt.pt when rerun.
+#   scripts/train_vertex_cpu.sh SHARDS [OUT=/work/runs] [TEACHER_STEPS=700] [STUDENT_STEPS=120]
+#       [TEACHER_MINUTES=34] [STUDENT_MINUTES=12]
+# Each stage stops at its step count or its training-time limit, whichever comes first, with a
+# checkpoint; both resume from OUT/vertex-{teacher,student}/ckpt.pt when rerun.
 set -euo pipefail
 SHARDS=${1:?usage: train_vertex_cpu.sh SHARDS [OUT] [TEACHER_STEPS] [STUDENT_STEPS]}
 OUT=${2:-/work/runs}
-TEACHER_STEPS=${3:-1600}
-STUDENT_STEPS=${4:-250}
+TEACHER_STEPS=${3:-700}
+STUDENT_STEPS=${4:-120}
+TEACHER_MINUTES=${5:-34}
+STUDENT_MINUTES=${6:-12}
 PY=${PYTHON:-python}
 cd "$(dirname "$0")/.."
 $PY -m nexus_training.vertex_train --stage teacher --config tiny --data "$SHARDS" --out "$OUT/vertex-teacher" \
-    --steps "$TEACHER_STEPS" --resume
+    --steps "$TEACHER_STEPS" --resume --set train.max_minutes="$TEACHER_MINUTES"
 $PY -m nexus_training.vertex_train --stage student --config tiny --data "$SHARDS" --out "$OUT/vertex-student" \
     --teacher "$OUT/vertex-teacher/ckpt.pt" --steps "$STUDENT_STEPS" --resume \
-    --set train.lr=3e-4 --set train.warmup=20 --set train.val_every=125 --set train.ckpt_every=50
+    --set train.lr=3e-4 --set train.warmup=20 --set train.val_every=60 --set train.ckpt_every=30 \
+    --set train.max_minutes="$STUDENT_MINUTES"
