@@ -38,8 +38,11 @@ def load_vertex(path, device="cpu") -> tuple[VertexModel, dict]:
 
 
 def masked_mse(v, target, mask):
+    """Mean over samples of each sample's mean over its real tokens: every (mesh, level) sample weighs the
+    same, so a coarse level with a few tokens is not drowned by the thousands of tokens of the deep ones."""
     m = mask.unsqueeze(-1).float()
-    return (((v - target) ** 2) * m).sum() / (m.sum() * v.shape[-1])
+    per_sample = (((v - target) ** 2) * m).sum((1, 2)) / (m.sum((1, 2)) * v.shape[-1]).clamp(min=1.0)
+    return per_sample.mean()
 
 
 def sample_t(B: int, device, grid: int = 0) -> torch.Tensor:
