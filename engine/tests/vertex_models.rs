@@ -205,7 +205,10 @@ fn denoiser_references_hold_parent_centres_in_morton_order() {
                 })
             })
             .collect();
-        assert!(codes.windows(2).all(|w| w[0] < w[1]), "{suffix}: not in Morton order");
+        assert!(
+            codes.windows(2).all(|w| w[0] < w[1]),
+            "{suffix}: not in Morton order"
+        );
     }
 }
 
@@ -236,7 +239,11 @@ fn the_bundle_is_small_and_its_reference_files_are_hashed() {
         let entry = &raw["models"][name];
         let io = entry["io"].as_str().unwrap();
         let bytes = std::fs::read(bundle_dir().join(io)).unwrap();
-        assert_eq!(entry["io_sha256"].as_str().unwrap(), sha256_hex(&bytes), "{io}");
+        assert_eq!(
+            entry["io_sha256"].as_str().unwrap(),
+            sha256_hex(&bytes),
+            "{io}"
+        );
     }
     let vertex = &raw["sampler"]["vertex"];
     let steps = vertex["steps"].as_u64().unwrap();
