@@ -215,17 +215,30 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
     return manifest
 
 
+def merge_evaluations(evals: list[dict]) -> dict:
+    """Several `vertex_eval` results (same val meshes) -> one: the union of the models, the last budget curve."""
+    out = {"meshes": evals[0]["meshes"], "models": {}}
+    for e in evals:
+        if e["meshes"] != out["meshes"]:
+            raise SystemExit("the evaluations were run on different val meshes")
+        out["models"] |= e["models"]
+        if "budget" in e:
+            out["budget"] = e["budget"]
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True, help="vertex checkpoint (student or teacher)")
     ap.add_argument("--data", required=True, help="shards; the reference mesh comes from the val split")
     ap.add_argument("--topology", required=True, help="topology bundle folder to take the topology models from")
     ap.add_argument("--out", required=True)
-    ap.add_argument("--eval", help="JSON written by `nexus_training.vertex_eval` to store as metrics.vertex")
+    ap.add_argument("--eval", action="append", default=[],
+                    help="JSON written by `nexus_training.vertex_eval`, stored as metrics.vertex (repeat to merge)")
     ap.add_argument("--note", help="free text stored in the manifest (e.g. how far training got)")
     ap.add_argument("--name")
     a = ap.parse_args(argv)
-    ev = json.loads(Path(a.eval).read_text()) if a.eval else None
+    ev = merge_evaluations([json.loads(Path(p).read_text()) for p in a.eval]) if a.eval else None
     m = assemble_bundle(a.checkpoint, a.topology, a.out, a.data, ev, a.note, a.name)
     size = sum(p.stat().st_size for p in Path(a.out).iterdir() if p.is_file())
     print(json.dumps({"out": a.out, "bytes": size, "checks": m["checks"]}, indent=1))
