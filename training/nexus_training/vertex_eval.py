@@ -25,9 +25,9 @@ import torch
 
 from .data import MeshDataset
 from .train import bucket_of
-from .vertex_data import condition_inputs
+from .vertex_data import collate_samples, condition_inputs, validation_samples
 from .vertex_sample import generate_cells, vertex_metrics
-from .vertex_train import load_vertex
+from .vertex_train import flow_loss, load_vertex
 
 KEYS = ("vertex_cd", "count_ratio", "exact_share", "within_one_cell", "recall_within_one_cell")
 
@@ -49,6 +49,32 @@ def summarize(rows: list[dict]) -> dict:
     s["level_s"] = [float(x) for x in np.mean([r["level_s"] for r in rows], axis=0)]
     s["seconds_per_mesh"] = float(np.mean([sum(r["level_s"]) for r in rows]))
     return s
+
+
+@torch.no_grad()
+def condition_sensitivity(model, meshes: list[dict], t: float = 0.9, batch: int = 8) -> dict:
+    """Teacher-forced x0 MSE at time t on one fixed level per val mesh, with each mesh's own condition and
+    with the condition of the next mesh in the batch: equal values mean the condition is not used."""
+    samples = validation_samples(meshes, model.cfg, 512)
+    groups = {"1-3": (1, 2, 3), "4-6": (4, 5, 6), "7-9": (7, 8, 9)}
+    out = {}
+    for name, levels in groups.items():
+        sums = {"own": 0.0, "shuffled": 0.0}
+        count = 0
+        for i in range(0, len(samples), batch):
+            chunk = [s for s in samples[i:i + batch] if s["level"] in levels]
+            if len(chunk) < 2:
+                continue
+            b = collate_samples(chunk)
+            g = torch.Generator().manual_seed(i)
+            e = torch.randn(b["bits"].shape, generator=g)
+            tt = torch.full((len(chunk),), t)
+            for key in sums:
+                bb = b if key == "own" else b | {"points": b["points"].roll(1, 0), "queries": b["queries"].roll(1, 0)}
+                sums[key] += float(flow_loss(model, bb, b["bits"], e, tt)) * len(chunk)
+            count += len(chunk)
+        out[name] = {k: v / max(count, 1) for k, v in sums.items()} | {"samples": count}
+    return out
 
 
 def run_mesh(model, mesh: dict, index: int, steps: int, faces: float) -> dict:
@@ -82,7 +108,9 @@ def evaluate(checkpoints: list[tuple[str, list[int]]], data, meshes: int, budget
     for path, steps_list in checkpoints:
         model, ck = load_vertex(path)
         label = f"{ck.get('stage', 'model')}@{ck['step']}"
-        entry = {"checkpoint": str(path), "stage": ck.get("stage"), "train_steps": ck["step"], "by_steps": {}}
+        entry = {"checkpoint": str(path), "stage": ck.get("stage"), "train_steps": ck["step"], "by_steps": {},
+                 "condition_sensitivity": condition_sensitivity(model, val.meshes)}
+        log(json.dumps({"model": label, "condition_sensitivity": entry["condition_sensitivity"]}))
         for steps in steps_list:
             rows = [run_mesh(model, m, i, steps, float(len(m["faces"]))) for i, m in enumerate(val.meshes)]
             entry["by_steps"][str(steps)] = summarize(rows)

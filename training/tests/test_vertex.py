@@ -200,3 +200,24 @@ def test_collate_draws_levels_weighted_by_tokens(shards):
     # with no uniform share, level 1 (one token) is drawn about 1/sum(counts) of the time
     assert levels.count(1) < 200 * 3 / counts.sum() + 5
     assert max(set(levels), key=levels.count) >= 6
+
+
+def test_evaluation_reports_every_figure(shards):
+    from nexus_training.vertex_eval import evaluate
+
+    torch.manual_seed(0)
+    model = VertexModel(SMALL)
+    _perturb_zero_init(model)
+    ck = {"config": {"vertex": SMALL.__dict__, "train": C.VertexTrainConfig().__dict__}, "model": model.state_dict(),
+          "step": 1, "seconds": 0.1, "stage": "teacher"}
+    path = Path(shards) / "eval-model.pt"
+    torch.save(ck, path)
+    res = evaluate([(str(path), [1, 2])], shards, 3, [0.5, 2.0], log=lambda _: None)
+    entry = res["models"]["teacher@1"]
+    for steps in ("1", "2"):
+        s = entry["by_steps"][steps]
+        assert s["meshes"] == 3 and len(s["level_s"]) == 9 and s["buckets"]
+        assert 0 <= s["within_one_cell"] <= 1 and s["vertex_cd"] >= 0
+    sens = entry["condition_sensitivity"]
+    assert all(np.isfinite(v["own"]) and np.isfinite(v["shuffled"]) for v in sens.values())
+    assert [p["factor"] for p in res["budget"]["curve"]] == [0.5, 2.0]
