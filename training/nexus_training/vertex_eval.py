@@ -24,6 +24,7 @@ import numpy as np
 import torch
 
 from .data import MeshDataset
+from .geometry import morton_encode, quantize_points
 from .train import bucket_of
 from .vertex_data import collate_samples, condition_inputs, validation_samples
 from .vertex_sample import generate_cells, vertex_metrics
@@ -103,7 +104,15 @@ def evaluate(checkpoints: list[tuple[str, list[int]]], data, meshes: int, budget
              threads: int = 1, log=print) -> dict:
     torch.set_num_threads(threads)
     val = MeshDataset(data, "val", points=True, limit=meshes)
-    result: dict = {"meshes": [m["id"] for m in val.meshes], "models": {}}
+    result: dict = {"meshes": [m["id"] for m in val.meshes], "models": {}, "baselines": {}}
+    # scale of the figures: the quantized surface samples themselves (P of them, deduplicated) as "vertices"
+    rows = []
+    for m in val.meshes:
+        q = quantize_points(m["points"][:, :3], m["depth"])
+        cells = q[np.unique(morton_encode(q), return_index=True)[1]]
+        rows.append(vertex_metrics(cells, m["cells"], m["depth"]) | {"faces": len(m["faces"]), "truncated": False})
+    result["baselines"]["surface_points"] = aggregate(rows) | {"note": "all P0 shard surface samples, quantized"}
+    log(json.dumps({"baseline": result["baselines"]["surface_points"]}))
     model = None
     for path, steps_list in checkpoints:
         model, ck = load_vertex(path)

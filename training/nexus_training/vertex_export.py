@@ -217,7 +217,8 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
 
 def merge_evaluations(evals: list[dict]) -> dict:
     """Several `vertex_eval` results (same val meshes) -> one: the union of the models, the last budget curve."""
-    out = {"meshes": evals[0]["meshes"], "models": {}}
+    out = {"meshes": evals[0]["meshes"], "models": {},
+           "baselines": next((e["baselines"] for e in evals if e.get("baselines")), {})}
     for e in evals:
         if e["meshes"] != out["meshes"]:
             raise SystemExit("the evaluations were run on different val meshes")
