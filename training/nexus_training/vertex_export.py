@@ -166,7 +166,7 @@ def training_info(ck: dict) -> dict:
 
 
 def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = None, note: str | None = None,
-                    name: str | None = None) -> dict:
+                    name: str | None = None, steps: int | None = None) -> dict:
     """`out` = the topology bundle's models and manifest entries + the exported vertex models."""
     out, topology = Path(out), Path(topology)
     if out.exists():
@@ -185,8 +185,9 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
     ds = next(iter(ck.get("dataset", {}).values()), {})
     vertex_ds = {"dataset_json_sha256": ds.get("dataset_json_sha256"), "manifest_sha256": ds.get("manifest_sha256"),
                  "meshes": ds.get("meshes"), "data_dir": ds.get("data_dir")}
-    steps = ck["config"]["train"]["student_steps"] if ck.get("stage") == "student" else \
-        ck["config"]["train"]["teacher_steps"]
+    if steps is None:
+        steps = ck["config"]["train"]["student_steps"] if ck.get("stage") == "student" else \
+            ck["config"]["train"]["teacher_steps"]
     manifest = {
         "format": BUNDLE_FORMAT,
         "name": name or out.name,
@@ -216,7 +217,7 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
 
 
 def merge_evaluations(evals: list[dict]) -> dict:
-    """Several `vertex_eval` results (same val meshes) -> one: the union of the models, the last budget curve."""
+    """Several `vertex_eval` results (same val meshes) -> one: the union of the models, all budget curves."""
     out = {"meshes": evals[0]["meshes"], "models": {},
            "baselines": next((e["baselines"] for e in evals if e.get("baselines")), {})}
     for e in evals:
@@ -224,7 +225,7 @@ def merge_evaluations(evals: list[dict]) -> dict:
             raise SystemExit("the evaluations were run on different val meshes")
         out["models"] |= e["models"]
         if "budget" in e:
-            out["budget"] = e["budget"]
+            out.setdefault("budgets", []).append(e["budget"])
     return out
 
 
@@ -238,9 +239,10 @@ def main(argv=None):
                     help="JSON written by `nexus_training.vertex_eval`, stored as metrics.vertex (repeat to merge)")
     ap.add_argument("--note", help="free text stored in the manifest (e.g. how far training got)")
     ap.add_argument("--name")
+    ap.add_argument("--steps", type=int, help="sampler.vertex.steps (default: the config's student / teacher steps)")
     a = ap.parse_args(argv)
     ev = merge_evaluations([json.loads(Path(p).read_text()) for p in a.eval]) if a.eval else None
-    m = assemble_bundle(a.checkpoint, a.topology, a.out, a.data, ev, a.note, a.name)
+    m = assemble_bundle(a.checkpoint, a.topology, a.out, a.data, ev, a.note, a.name, a.steps)
     size = sum(p.stat().st_size for p in Path(a.out).iterdir() if p.is_file())
     print(json.dumps({"out": a.out, "bytes": size, "checks": m["checks"]}, indent=1))
 

@@ -1,21 +1,21 @@
 #!/usr/bin/env bash
-# Evaluates the vertex teacher and student on val and assembles the generation bundle models/nexus-tiny
-# (the topology models of models/topology-tiny + the shipped vertex checkpoint, its eval in the manifest).
-#   scripts/build_nexus_tiny.sh SHARDS [RUNS=/work/runs] [MESHES=48] [SHIPPED=RUNS/vertex-student/ckpt.pt]
+# Evaluates the vertex teacher and the reflow student on val and assembles the generation bundle
+# models/nexus-tiny (the topology models of models/topology-tiny + the shipped vertex checkpoint,
+# both evaluations in its manifest).
+#   scripts/build_nexus_tiny.sh SHARDS [RUNS=/work/runs] [MESHES=32] [SHIPPED=teacher|student] [STEPS=4]
 set -euo pipefail
-SHARDS=${1:?usage: build_nexus_tiny.sh SHARDS [RUNS] [MESHES] [SHIPPED]}
+SHARDS=${1:?usage: build_nexus_tiny.sh SHARDS [RUNS] [MESHES] [SHIPPED] [STEPS]}
 RUNS=${2:-/work/runs}
-MESHES=${3:-48}
-SHIPPED=${4:-$RUNS/vertex-student/ckpt.pt}
+MESHES=${3:-32}
+SHIPPED=${4:-teacher}
+STEPS=${5:-4}
 PY=${PYTHON:-python}
 cd "$(dirname "$0")/.."
-EVAL="$RUNS/vertex-eval.json"
-if [ "$SHIPPED" = "$RUNS/vertex-student/ckpt.pt" ]; then
-  $PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets 0.25,0.5,1,2,4 --out "$EVAL" \
-      --checkpoint "$RUNS/vertex-teacher/ckpt.pt" --steps 1,2,4,8 --checkpoint "$SHIPPED" --steps 2,1,4
-else
-  $PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets 0.25,0.5,1,2,4 --out "$EVAL" \
-      --checkpoint "$SHIPPED" --steps 8,1,2,4
-fi
-$PY -m nexus_training.vertex_export --checkpoint "$SHIPPED" --data "$SHARDS" --topology ../models/topology-tiny \
-    --out ../models/nexus-tiny --eval "$EVAL" ${NOTE:+--note "$NOTE"}
+BUDGETS=0.25,0.5,1,2,4
+$PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets $BUDGETS \
+    --checkpoint "$RUNS/vertex-student/ckpt.pt" --steps 2,1,4 --out "$RUNS/vertex-eval-student.json"
+$PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets $BUDGETS \
+    --checkpoint "$RUNS/vertex-teacher/ckpt.pt" --steps 4,1,2,8 --out "$RUNS/vertex-eval-teacher.json"
+$PY -m nexus_training.vertex_export --checkpoint "$RUNS/vertex-$SHIPPED/ckpt.pt" --steps "$STEPS" --data "$SHARDS" \
+    --topology ../models/topology-tiny --out ../models/nexus-tiny \
+    --eval "$RUNS/vertex-eval-student.json" --eval "$RUNS/vertex-eval-teacher.json" ${NOTE:+--note "$NOTE"}
