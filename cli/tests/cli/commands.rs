@@ -231,15 +231,15 @@ fn sample_orient_and_eval() {
     assert_eq!(e["faces"], 34);
     // Against a different shape: clearly larger.
     // A unit cube: the same bounding box after normalization, another shape.
-    let pawn = dir.path().join("cube.obj");
+    let cube = dir.path().join("cube.obj");
     std::fs::write(
-        &pawn,
+        &cube,
         "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0 0 1\nv 1 0 1\nv 1 1 1\nv 0 1 1\n\
          f 1 3 2\nf 1 4 3\nf 5 6 7\nf 5 7 8\nf 1 2 6\nf 1 6 5\n\
          f 2 3 7\nf 2 7 6\nf 3 4 8\nf 3 8 7\nf 4 1 5\nf 4 5 8\n",
     )
     .unwrap();
-    let far = ok_json(&["eval", s(&pawn), s(&rock), "--samples", "20000", "--json"]);
+    let far = ok_json(&["eval", s(&cube), s(&rock), "--samples", "20000", "--json"]);
     assert!(
         far["cd"].as_f64().unwrap() > 3.0 * e["cd"].as_f64().unwrap(),
         "{far}"

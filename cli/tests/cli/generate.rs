@@ -1,8 +1,7 @@
 //! `nexus generate` and `nexus vertices` on the shipped bundle
 //! (`models/nexus-tiny`), run by tract: the JSON contract, the written mesh
-//! and the error lines. Most runs stop the octree early (`--depth 6`) with
-//! one step so the suite stays quick; quality is measured by the set
-//! evaluation (docs/evaluation.md), not here.
+//! and the error lines. Quality is measured by the set evaluation
+//! (docs/evaluation.md), not here.
 
 use std::process::Command;
 
@@ -12,16 +11,7 @@ use crate::common::{fails_with, fixture, nexus, ok_json, s};
 fn generate_without_input_writes_out_glb_from_the_sample() {
     let dir = tempfile::tempdir().unwrap();
     let out = Command::new(env!("CARGO_BIN_EXE_nexus"))
-        .args([
-            "generate",
-            "--depth",
-            "6",
-            "--steps",
-            "1",
-            "--topology-steps",
-            "1",
-            "--json",
-        ])
+        .args(["generate", "--json"])
         .current_dir(dir.path())
         .output()
         .unwrap();
@@ -35,8 +25,8 @@ fn generate_without_input_writes_out_glb_from_the_sample() {
     let info = ok_json(&["info", s(&glb)]);
     assert_eq!(info["faces"], j["faces"]);
     assert!(j["faces"].as_u64().unwrap() > 0, "{j}");
-    assert_eq!(j["vertices_per_level"].as_array().unwrap().len(), 6);
-    assert_eq!(j["level_s"].as_array().unwrap().len(), 6);
+    assert_eq!(j["vertices_per_level"].as_array().unwrap().len(), 9);
+    assert_eq!(j["level_s"].as_array().unwrap().len(), 9);
     for stage in ["condition", "vertices", "topology", "decode", "orient"] {
         assert!(j["stage_s"][stage].as_f64().unwrap() >= 0.0, "{stage}: {j}");
     }
@@ -45,22 +35,14 @@ fn generate_without_input_writes_out_glb_from_the_sample() {
 #[test]
 fn generate_from_a_mesh_and_from_its_point_cloud() {
     let dir = tempfile::tempdir().unwrap();
-    let quick = [
-        "--depth",
-        "6",
-        "--steps",
-        "1",
-        "--topology-steps",
-        "1",
-        "--json",
-    ];
+    let quick = ["--json"];
     let out = dir.path().join("rock.obj");
     let rock = fixture("rock.ply");
     let mut args = vec!["generate", s(&rock), "-o", s(&out), "--faces", "200"];
     args.extend(quick);
     let j = ok_json(&args);
     assert_eq!(j["face_budget"], 200);
-    assert_eq!(j["points"], 2048, "the bundle's point count by default");
+    assert_eq!(j["points"], 1024, "the bundle's point count by default");
     assert_eq!(ok_json(&["info", s(&out)])["faces"], j["faces"]);
 
     let cloud = dir.path().join("cloud.ply");
