@@ -1,7 +1,7 @@
 """ONNX export of the topology models plus reference io.npz files and the bundle manifest (issue-3 contract).
 
     python -m nexus_training.export --autoencoder runs/ae/ckpt.pt [--denoiser runs/dn/ckpt.pt] \
-        --data SHARDS --out ../models/topology-tiny
+        --data SHARDS --out /work/runs/topology-tiny
 
 Graphs have no batch axis and dynamic V / F axes, float32, opset 17, legacy
 exporter (`dynamo=False`), single file. The exported latent space is the

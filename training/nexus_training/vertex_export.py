@@ -1,7 +1,7 @@
 """ONNX export of the vertex stage and the assembly of the generation bundle `models/nexus-tiny`.
 
     python -m nexus_training.vertex_export --checkpoint runs/vertex-student/ckpt.pt --data SHARDS \
-        --topology ../models/topology-tiny --out ../models/nexus-tiny [--eval eval.json]
+        --topology /work/runs/topology-tiny --out ../models/nexus-tiny [--eval eval.json]
 
 Contract: `condition_encoder` points [P,6], queries [M,6] -> condition [M,C]; `vertex_denoiser`
 bits [N,8], t [1], level [1] int64, parents [N,3], condition [M,C], faces [1] -> velocity [N,8].

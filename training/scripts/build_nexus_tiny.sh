@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # Evaluates the vertex teacher and the reflow student on val and assembles the generation bundle
-# models/nexus-tiny (the topology models of models/topology-tiny + the shipped vertex checkpoint,
-# both evaluations in its manifest).
-#   scripts/build_nexus_tiny.sh SHARDS [RUNS=/work/runs] [MESHES=32] [SHIPPED=teacher|student] [STEPS=4]
+# models/nexus-tiny (the topology bundle exported by `nexus_training.export` to $TOPOLOGY, default
+# RUNS/topology-tiny, + the shipped vertex checkpoint, both evaluations in its manifest).
+#   [TOPOLOGY=DIR] scripts/build_nexus_tiny.sh SHARDS [RUNS=/work/runs] [MESHES=32] [SHIPPED=teacher|student] [STEPS=4]
 set -euo pipefail
 SHARDS=${1:?usage: build_nexus_tiny.sh SHARDS [RUNS] [MESHES] [SHIPPED] [STEPS]}
 RUNS=${2:-/work/runs}
 MESHES=${3:-32}
 SHIPPED=${4:-teacher}
 STEPS=${5:-4}
+TOPOLOGY=${TOPOLOGY:-$RUNS/topology-tiny}
 PY=${PYTHON:-python}
 cd "$(dirname "$0")/.."
 BUDGETS=0.25,0.5,1,2,4
@@ -17,5 +18,5 @@ $PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets 
 $PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets $BUDGETS \
     --checkpoint "$RUNS/vertex-teacher/ckpt.pt" --steps 4,1,2,8 --out "$RUNS/vertex-eval-teacher.json"
 $PY -m nexus_training.vertex_export --checkpoint "$RUNS/vertex-$SHIPPED/ckpt.pt" --steps "$STEPS" --data "$SHARDS" \
-    --topology ../models/topology-tiny --out ../models/nexus-tiny \
+    --topology "$TOPOLOGY" --out ../models/nexus-tiny \
     --eval "$RUNS/vertex-eval-student.json" --eval "$RUNS/vertex-eval-teacher.json" ${NOTE:+--note "$NOTE"}
