@@ -3,7 +3,7 @@ on one thread, at V = 256, 1024, 4096: the counterpart of
 `cargo bench -p nexus-engine` (tract) on the same ONNX files.
 
     pip install onnxruntime
-    python scripts/bench_onnxruntime.py [../models/topology-tiny]
+    python scripts/bench_onnxruntime.py [../models/nexus-tiny]
 
 Prints the median of 10 runs after 2 warm-up runs, in milliseconds.
 """
@@ -37,7 +37,7 @@ def median_ms(run, repeats: int = 10, warmup: int = 2) -> float:
 
 
 def main() -> None:
-    bundle = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "../models/topology-tiny")
+    bundle = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else "../models/nexus-tiny")
     manifest = json.loads((bundle / "manifest.json").read_text())
     latent = manifest["dims"]["latent"]
     decoder = session(bundle / manifest["models"]["topology_decoder"]["file"])
