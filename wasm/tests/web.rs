@@ -1,0 +1,353 @@
+//! The bindings under a real JS engine: `wasm-pack test --node` and
+//! `wasm-pack test --headless --chrome` (tools/test-web.sh runs both). The
+//! expected values are worked out by hand from the conventions of
+//! DESIGN.md section 3, or come from PyTorch (the bundle's `*.io.npz`).
+#![cfg(target_arch = "wasm32")]
+
+use std::collections::BTreeMap;
+use std::io::Cursor;
+
+use js_sys::{Float32Array, Map, Reflect, Uint32Array, Uint8Array};
+use nexus_wasm::*;
+use wasm_bindgen::prelude::*;
+use wasm_bindgen_test::*;
+
+fn get(obj: &JsValue, key: &str) -> JsValue {
+    Reflect::get(obj, &key.into()).unwrap()
+}
+
+fn f32s(obj: &JsValue, key: &str) -> Vec<f32> {
+    get(obj, key).dyn_into::<Float32Array>().unwrap().to_vec()
+}
+
+fn u32s(obj: &JsValue, key: &str) -> Vec<u32> {
+    get(obj, key).dyn_into::<Uint32Array>().unwrap().to_vec()
+}
+
+/// The message of the JS `Error` an `Err` becomes.
+fn message<T>(result: Result<T, JsError>) -> String {
+    let Err(e) = result else {
+        panic!("expected an error")
+    };
+    let value = JsValue::from(e);
+    assert!(value.is_instance_of::<js_sys::Error>(), "a JS Error");
+    get(&value, "message").as_string().unwrap()
+}
+
+/// A unit right tetrahedron in OBJ.
+const TETRA_OBJ: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n";
+const TETRA_POSITIONS: [f32; 12] = [0., 0., 0., 1., 0., 0., 0., 1., 0., 0., 0., 1.];
+const TETRA_INDICES: [u32; 12] = [0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3];
+
+#[wasm_bindgen_test]
+fn reads_obj_as_written() {
+    let mesh = read_mesh(TETRA_OBJ.as_bytes(), None).unwrap();
+    assert_eq!(get(&mesh, "format").as_string().unwrap(), "obj");
+    assert_eq!(f32s(&mesh, "positions"), TETRA_POSITIONS);
+    assert_eq!(u32s(&mesh, "indices"), TETRA_INDICES);
+    assert!(get(&mesh, "normals").is_null());
+}
+
+#[wasm_bindgen_test]
+fn glb_and_obj_round_trip() {
+    for format in ["glb", "obj", "ply"] {
+        let bytes = write_mesh(&TETRA_POSITIONS, &TETRA_INDICES, format, None).unwrap();
+        let mesh = read_mesh(&bytes, Some(format.into())).unwrap();
+        assert_eq!(f32s(&mesh, "positions"), TETRA_POSITIONS, "{format}");
+        assert_eq!(u32s(&mesh, "indices"), TETRA_INDICES, "{format}");
+    }
+    let glb = write_mesh(&TETRA_POSITIONS, &TETRA_INDICES, "glb", None).unwrap();
+    assert_eq!(&glb[..4], b"glTF");
+}
+
+#[wasm_bindgen_test]
+fn bad_files_are_js_errors_with_clear_messages() {
+    let m = message(read_mesh(b"this is not a mesh", None));
+    assert!(m.contains("unrecognised mesh file"), "{m}");
+    let m = message(read_mesh(b"v 0 0 0\nv 1 0 0\nf 1 2 7\n", Some("obj".into())));
+    assert!(m.contains('7') || m.contains("index"), "{m}");
+    let m = message(read_mesh(b"ply\nformat ascii 1.0\nelement vertex 3\n", None));
+    assert!(!m.is_empty());
+    let m = message(read_mesh(b"glTF\x02\x00\x00\x00", None));
+    assert!(!m.is_empty());
+    let m = message(read_mesh(TETRA_OBJ.as_bytes(), Some("fbx".into())));
+    assert!(m.contains("unknown mesh format \"fbx\""), "{m}");
+    let m = message(write_mesh(&[0.0; 7], &[], "glb", None));
+    assert!(m.contains("positions has 7 values"), "{m}");
+    let m = message(write_mesh(&TETRA_POSITIONS, &[0, 1, 9], "obj", None));
+    assert!(m.contains('9'), "{m}");
+    let m = message(write_mesh(&[f32::NAN, 0., 0.], &[], "obj", None));
+    assert!(!m.is_empty());
+}
+
+#[wasm_bindgen_test]
+fn samples_lie_on_the_surface_with_its_normal() {
+    // The unit square in z = 0, wound counter-clockwise seen from +z.
+    let square = [0., 0., 0., 1., 0., 0., 1., 1., 0., 0., 1., 0.];
+    let s = sample_surface(&square, &[0, 1, 2, 0, 2, 3], 500, 7.0).unwrap();
+    let (p, n) = (f32s(&s, "points"), f32s(&s, "normals"));
+    assert_eq!((p.len(), n.len()), (1500, 1500));
+    for (q, m) in p.chunks(3).zip(n.chunks(3)) {
+        assert!((0.0..=1.0).contains(&q[0]) && (0.0..=1.0).contains(&q[1]) && q[2] == 0.0);
+        assert_eq!(m, [0.0, 0.0, 1.0]);
+    }
+    // Both halves get points (each has half the area).
+    let below = p.chunks(3).filter(|q| q[1] < q[0]).count();
+    assert!((150..350).contains(&below), "{below}");
+    assert_eq!(s_points(7.0), s_points(7.0), "the same seed");
+    assert_ne!(s_points(7.0), s_points(8.0));
+    assert!(message(sample_surface(&square, &[0, 1, 2], 0, 0.0)).contains("sample count 0"));
+    assert!(message(sample_surface(&square, &[0, 1, 2], 1, 0.5)).contains("seed"));
+}
+
+fn s_points(seed: f64) -> Vec<f32> {
+    let square = [0., 0., 0., 1., 0., 0., 1., 1., 0.];
+    f32s(&sample_surface(&square, &[0, 1, 2], 20, seed).unwrap(), "points")
+}
+
+#[wasm_bindgen_test]
+fn normalize_maps_the_longest_side_to_minus_one_one() {
+    let n = normalize(&[1., 2., 3., 5., 3., 4.]).unwrap();
+    assert_eq!(f32s(&n, "positions"), [-1., -0.25, -0.25, 1., 0.25, 0.25]);
+    assert_eq!(f32s(&n, "centre"), [3., 2.5, 3.5]);
+    assert_eq!(get(&n, "scale").as_f64().unwrap(), 0.5);
+    assert!(message(normalize(&[])).contains("empty") || message(normalize(&[])).len() > 3);
+}
+
+#[wasm_bindgen_test]
+fn octree_round_trips_cell_centres_in_morton_order() {
+    // Depth 2: cell centres are ((q + 0.5) / 4) * 2 - 1 = -0.75, -0.25, 0.25, 0.75.
+    // Cells (3,0,0) and (0,0,1): Morton order puts (0,0,1) first (x is the
+    // most significant bit of each triple).
+    let input = [0.75, -0.75, -0.75, -0.75, -0.75, -0.25, 0.7, -0.8, -0.7];
+    let bytes = encode_octree(&input, 2).unwrap();
+    assert_eq!(&bytes[..4], b"NXOT");
+    let decoded = decode_octree(&bytes).unwrap();
+    assert_eq!(get(&decoded, "depth").as_f64().unwrap(), 2.0);
+    assert_eq!(
+        f32s(&decoded, "positions"),
+        [-0.75, -0.75, -0.25, 0.75, -0.75, -0.75]
+    );
+    // Level 0: the root has children (0,0,0) (k = 0) and (1,0,0) (k = 4).
+    // Level 1: (0,0,0) has child (0,0,1) (k = 1); (1,0,0) has child (3,0,0),
+    // whose low bits are (1,0,0) (k = 4).
+    let levels: Vec<Vec<u8>> = js_sys::Array::from(&get(&decoded, "levels"))
+        .iter()
+        .map(|l| l.dyn_into::<Uint8Array>().unwrap().to_vec())
+        .collect();
+    assert_eq!(levels, vec![vec![0b0001_0001], vec![0b0000_0010, 0b0001_0000]]);
+    assert!(!message(decode_octree(&bytes[..bytes.len() - 1])).is_empty());
+    assert!(!message(decode_octree(b"NXOT")).is_empty());
+    assert!(message(encode_octree(&input, 0)).contains("depth"));
+}
+
+#[wasm_bindgen_test]
+fn topology_decodes_space_like_edges_and_faces() {
+    // Edge embeddings [s, t] (ce = 2): vertices 0..2 are space-like to each
+    // other (d = ds^2 > 0); vertex 3 is time-like to all (t = 10).
+    let edge = [0., 0., 1., 0., 2., 0., 0.5, 10.];
+    // Face embeddings [s1, s2, t1, t2] (cf = 4): a non-degenerate spatial
+    // triangle, so As^2 = (2 * area)^2 > 0 and At^2 = 0.
+    let face = [0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 3., 3., 0., 0.];
+    let t = decode_topology(&edge, 2, &face, 4).unwrap();
+    assert_eq!(u32s(&t, "edges"), [0, 1, 0, 2, 1, 2]);
+    assert_eq!(u32s(&t, "faces"), [0, 1, 2]);
+    assert!(!message(decode_topology(&edge, 3, &face, 4)).is_empty());
+    assert!(!message(decode_topology(&edge, 2, &face[..12], 4)).is_empty());
+    assert!(!message(decode_topology(&[f32::NAN, 0.], 2, &[0.; 4], 4)).is_empty());
+}
+
+#[wasm_bindgen_test]
+fn orientation_faces_a_closed_mesh_outward() {
+    // The tetrahedron with two faces flipped.
+    let flipped = [0, 1, 2, 0, 1, 3, 0, 2, 3, 1, 2, 3];
+    let oriented = orient_faces(&TETRA_POSITIONS, &flipped).unwrap();
+    let info = mesh_info(&TETRA_POSITIONS, &oriented).unwrap();
+    assert_eq!(get(&info, "consistentlyOriented"), JsValue::TRUE);
+    assert_eq!(get(&info, "watertight"), JsValue::TRUE);
+    assert_eq!(get(&info, "faces").as_f64(), Some(4.0));
+    assert_eq!(get(&info, "edges").as_f64(), Some(6.0));
+    // Outward: the face on z = 0 (vertices 0, 1, 2) runs clockwise seen
+    // from +z, as TETRA_INDICES has it.
+    let base = oriented.chunks(3).find(|f| !f.contains(&3)).unwrap();
+    let rotations = [[0, 2, 1], [2, 1, 0], [1, 0, 2]];
+    assert!(rotations.contains(&[base[0], base[1], base[2]]), "{base:?}");
+}
+
+#[wasm_bindgen_test]
+fn metrics_of_known_shapes() {
+    let c = chamfer_distance(&[0., 0., 0.], &[3., 4., 0., 0., 0., 1.]).unwrap();
+    // a -> b: 1; b -> a: 5 and 1, mean 3; CD = (1 + 3) / 2, HD = 5.
+    assert_eq!(get(&c, "chamfer").as_f64(), Some(2.0));
+    assert_eq!(get(&c, "hausdorff").as_f64(), Some(5.0));
+    let opts = js_sys::Object::new();
+    Reflect::set(&opts, &"samples".into(), &2000.into()).unwrap();
+    let r = evaluate_meshes(
+        &TETRA_POSITIONS,
+        &TETRA_INDICES,
+        &TETRA_POSITIONS,
+        &TETRA_INDICES,
+        opts.clone().into(),
+    )
+    .unwrap();
+    // A mesh against itself scores only sampling noise.
+    assert!(get(&r, "cd").as_f64().unwrap() < 0.05);
+    assert!(get(&r, "nc").as_f64().unwrap() > 0.0);
+    Reflect::set(&opts, &"samples".into(), &(-1).into()).unwrap();
+    let m = message(evaluate_meshes(
+        &TETRA_POSITIONS,
+        &TETRA_INDICES,
+        &TETRA_POSITIONS,
+        &TETRA_INDICES,
+        opts.into(),
+    ));
+    assert!(m.contains("option samples"), "{m}");
+}
+
+#[wasm_bindgen_test]
+#[should_panic(expected = "boom")]
+fn a_panic_reaches_the_hook() {
+    test_panic("boom");
+}
+
+// --- the shipped bundle, models/topology-tiny -----------------------------
+
+macro_rules! bundle_file {
+    ($name:literal) => {
+        (
+            $name,
+            include_bytes!(concat!("../../models/topology-tiny/", $name)).as_slice(),
+        )
+    };
+}
+
+fn bundle_files() -> Vec<(&'static str, &'static [u8])> {
+    vec![
+        bundle_file!("manifest.json"),
+        bundle_file!("topology_encoder.onnx"),
+        bundle_file!("topology_decoder.onnx"),
+        bundle_file!("topology_denoiser.onnx"),
+    ]
+}
+
+fn npz(bytes: &[u8]) -> BTreeMap<String, Vec<f32>> {
+    let mut archive = npyz::npz::NpzArchive::new(Cursor::new(bytes)).unwrap();
+    let names: Vec<String> = archive.array_names().map(str::to_string).collect();
+    names
+        .into_iter()
+        .map(|n| {
+            let npy = archive.by_name(&n).unwrap().unwrap();
+            let values = match npy.dtype() {
+                npyz::DType::Plain(t) if t.to_string().ends_with("f4") => {
+                    npy.into_vec::<f32>().unwrap()
+                }
+                npyz::DType::Plain(t) if t.to_string().ends_with("i8") => {
+                    npy.into_vec::<i64>().unwrap().into_iter().map(|x| x as f32).collect()
+                }
+                npyz::DType::Plain(t) if t.to_string().ends_with("i4") => {
+                    npy.into_vec::<i32>().unwrap().into_iter().map(|x| x as f32).collect()
+                }
+                npyz::DType::Plain(t) if t.to_string().ends_with("f8") => {
+                    npy.into_vec::<f64>().unwrap().into_iter().map(|x| x as f32).collect()
+                }
+                other => panic!("{n}: dtype {other:?}"),
+            };
+            (n, values)
+        })
+        .collect()
+}
+
+/// Within 1e-4 * (1 + |reference|), the engine tests' tolerance.
+fn assert_close(got: &[f32], want: &[f32], what: &str) {
+    assert_eq!(got.len(), want.len(), "{what}");
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert!((g - w).abs() <= 1e-4 * (1.0 + w.abs()), "{what}[{i}] = {g}, PyTorch {w}");
+    }
+}
+
+fn load_bundle() -> ModelBundle {
+    let files = Map::new();
+    for (name, bytes) in bundle_files() {
+        files.set(&name.into(), &Uint8Array::from(bytes).into());
+    }
+    ModelBundle::from_files(&files.into()).unwrap()
+}
+
+#[wasm_bindgen_test]
+fn the_shipped_topology_bundle_matches_pytorch_and_round_trips() {
+    let bundle = load_bundle();
+    assert_eq!(bundle.name(), "topology-tiny");
+    let models = TopologyModels::from_bundle(&bundle).unwrap();
+    let (ce, cf) = (models.edge_width(), models.face_width());
+
+    // The encoder, graph inputs included, against PyTorch.
+    let enc = npz(include_bytes!("../../models/topology-tiny/topology_encoder.io.npz"));
+    // The faces are the three non-zero columns of each `face_from_vertex`
+    // row (the graph inputs do not depend on the winding).
+    let v = enc["positions"].len() / 3;
+    let faces: Vec<u32> = enc["face_from_vertex"]
+        .chunks(v)
+        .flat_map(|row| (0..v as u32).filter(|&i| row[i as usize] != 0.0))
+        .collect();
+    assert_eq!(faces.len(), enc["face_centroids"].len());
+    let mean = models.encode(&enc["positions"], &faces).unwrap();
+    assert_close(&mean, &enc["mean"], "encoder mean");
+
+    // The decoder against PyTorch.
+    let dec = npz(include_bytes!("../../models/topology-tiny/topology_decoder.io.npz"));
+    let out = models.decode(&dec["latents"], &dec["positions"]).unwrap();
+    let (edge, face) = (f32s(&out, "edge"), f32s(&out, "face"));
+    let emb = &dec["embeddings"];
+    let want_edge: Vec<f32> = emb.chunks(ce + cf).flat_map(|r| r[..ce].to_vec()).collect();
+    let want_face: Vec<f32> = emb.chunks(ce + cf).flat_map(|r| r[ce..].to_vec()).collect();
+    assert_close(&edge, &want_edge, "edge embeddings");
+    assert_close(&face, &want_face, "face embeddings");
+
+    // The round trip of the encoder's reference mesh: encode, decode, read
+    // off the edges, and score them against the mesh's own edges. The
+    // shipped autoencoder recovers most of them (README: edge F1 0.79 on
+    // val); an untrained or mis-wired model scores near 0.
+    let out = models.decode(&mean, &enc["positions"]).unwrap();
+    let t = decode_topology(&f32s(&out, "edge"), ce, &f32s(&out, "face"), cf).unwrap();
+    let decoded_edges: Vec<[u32; 2]> = u32s(&t, "edges").chunks(2).map(|e| [e[0], e[1]]).collect();
+    let mut truth: Vec<[u32; 2]> = faces
+        .chunks(3)
+        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]])
+        .map(|[a, b]| [a.min(b), a.max(b)])
+        .collect();
+    truth.sort_unstable();
+    truth.dedup();
+    let hits = decoded_edges.iter().filter(|e| truth.binary_search(e).is_ok()).count();
+    let f1 = 2.0 * hits as f64 / (decoded_edges.len() + truth.len()) as f64;
+    assert!(f1 > 0.5, "edge F1 {f1}");
+
+    // Generation of latents runs and is reproducible.
+    let a = models.generate_latents(&enc["positions"], Some(2), 3.0).unwrap();
+    let b = models.generate_latents(&enc["positions"], Some(2), 3.0).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(a.len(), enc["positions"].len() / 3 * models.latent());
+    assert!(a.iter().all(|x| x.is_finite()));
+}
+
+#[wasm_bindgen_test]
+fn a_broken_bundle_is_an_error_naming_the_file() {
+    let files = Map::new();
+    for (name, bytes) in bundle_files() {
+        let mut bytes = bytes.to_vec();
+        if name == "topology_decoder.onnx" {
+            bytes[1000] ^= 1;
+        }
+        files.set(&name.into(), &Uint8Array::from(bytes.as_slice()).into());
+    }
+    let m = message(ModelBundle::from_files(&files.clone().into()));
+    assert!(m.contains("sha256 mismatch for topology_decoder.onnx"), "{m}");
+    files.delete(&"manifest.json".into());
+    let m = message(ModelBundle::from_files(&files.into()));
+    assert!(m.contains("manifest.json"), "{m}");
+    let m = message(ModelBundle::from_files(&JsValue::from(3)));
+    assert!(m.contains("Map or an object"), "{m}");
+    let obj = js_sys::Object::new();
+    Reflect::set(&obj, &"manifest.json".into(), &"text".into()).unwrap();
+    let m = message(ModelBundle::from_files(&obj.into()));
+    assert!(m.contains("bundle file manifest.json must be a Uint8Array"), "{m}");
+}

@@ -1,0 +1,150 @@
+// nexus-web/worker: the main-thread client of the Web Worker entry
+// (worker.js). Generation runs in the worker, with progress events and
+// cancellation; the page never blocks.
+//
+// Cancellation: where the page is cross-origin isolated (SharedArrayBuffer
+// exists), abort() sets a shared flag that the worker reads at every
+// progress step, and the worker stays loaded. Elsewhere abort() terminates
+// the worker, and the next request starts a new one (loading the wasm and
+// the bundle again). A wasm panic also replaces the worker.
+
+/** The error of an aborted request (`name` is "AbortError"). */
+export class AbortError extends Error {
+  constructor(message = 'nexus: generation was cancelled') {
+    super(message);
+    this.name = 'AbortError';
+  }
+}
+
+const canShare = () => typeof SharedArrayBuffer !== 'undefined' && globalThis.crossOriginIsolated === true;
+
+/**
+ * Starts a worker. Options:
+ * - `bundle`: URL of a bundle folder, or a Map of file name to bytes;
+ * - `wasm`: where the worker loads the wasm from (URL, bytes or
+ *   WebAssembly.Module); default: next to the package's files;
+ * - `workerUrl`: the worker script (default: this package's worker.js).
+ */
+export function createWorker(options = {}) {
+  return new NexusWorker(options);
+}
+
+export class NexusWorker {
+  constructor(options = {}) {
+    this.options = options;
+    this.nextId = 1;
+    this.pending = new Map();
+    this.worker = null;
+    this.ready = this.start();
+  }
+
+  start() {
+    const url = this.options.workerUrl ?? new URL('./worker.js', import.meta.url);
+    this.worker = new Worker(url, { type: 'module' });
+    this.worker.onmessage = (e) => this.receive(e.data);
+    this.worker.onerror = (e) => {
+      const error = new Error(`nexus worker failed: ${e.message ?? 'script error'}`);
+      for (const p of this.pending.values()) p.reject(error);
+      this.pending.clear();
+      e.preventDefault?.();
+    };
+    const bundle = this.options.bundle instanceof URL ? this.options.bundle.href : this.options.bundle;
+    const wasm = this.options.wasm instanceof URL ? this.options.wasm.href : this.options.wasm;
+    return this.request({ type: 'init', wasm, bundle }).then((r) => {
+      this.manifest = r.manifest;
+      return this;
+    });
+  }
+
+  receive(msg) {
+    const p = this.pending.get(msg.id);
+    if (!p) return;
+    if (msg.type === 'progress') {
+      p.onProgress?.(msg.progress);
+      return;
+    }
+    this.pending.delete(msg.id);
+    if (msg.type === 'error') {
+      const error = new Error(msg.message);
+      error.name = msg.name;
+      if (msg.name === 'NexusPanicError') this.restart();
+      p.reject(error);
+    } else {
+      p.resolve(msg.type === 'ready' ? msg : msg.value);
+    }
+  }
+
+  request(msg, onProgress, transfer = []) {
+    const id = this.nextId++;
+    return new Promise((resolve, reject) => {
+      this.pending.set(id, { resolve, reject, onProgress });
+      this.worker.postMessage({ ...msg, id }, transfer);
+    });
+  }
+
+  /** Ends the worker and starts a fresh one (used after abort and panics). */
+  restart() {
+    this.worker.terminate();
+    const error = new AbortError('nexus: the worker was restarted');
+    for (const p of this.pending.values()) p.reject(error);
+    this.pending.clear();
+    this.ready = this.start();
+  }
+
+  async call(method, ...args) {
+    await this.ready;
+    return this.request({ type: 'call', method, args });
+  }
+
+  readMesh(data, format) {
+    return this.call('readMesh', data, format);
+  }
+
+  writeMesh(mesh, format) {
+    return this.call('writeMesh', mesh, format);
+  }
+
+  sampleSurface(mesh, count, seed) {
+    return this.call('sampleSurface', mesh, count, seed);
+  }
+
+  meshInfo(mesh) {
+    return this.call('meshInfo', mesh);
+  }
+
+  /**
+   * Generates a mesh from points and normals (flat Float32Arrays).
+   * `options`: the generation options (faces, seed, vertexSteps,
+   * topologySteps, sampler, depth), plus `onProgress(progress)` and an
+   * AbortSignal `signal`.
+   */
+  async generate(points, normals, options = {}) {
+    const { onProgress, signal, ...generateOptions } = options;
+    await this.ready;
+    if (signal?.aborted) throw new AbortError();
+    const cancel = canShare() ? new SharedArrayBuffer(4) : null;
+    const done = this.request({ type: 'generate', points, normals, options: generateOptions, cancel }, onProgress);
+    const onAbort = () => {
+      if (cancel) {
+        Atomics.store(new Int32Array(cancel), 0, 1);
+      } else {
+        this.restart();
+      }
+    };
+    signal?.addEventListener('abort', onAbort, { once: true });
+    try {
+      return await done;
+    } catch (e) {
+      if (signal?.aborted) throw new AbortError();
+      throw e;
+    } finally {
+      signal?.removeEventListener('abort', onAbort);
+    }
+  }
+
+  terminate() {
+    this.worker.terminate();
+    for (const p of this.pending.values()) p.reject(new AbortError('nexus: the worker was terminated'));
+    this.pending.clear();
+  }
+}

@@ -1,0 +1,128 @@
+// Types of nexus-web (the main-thread API).
+
+/** A triangle mesh or a point cloud: flat typed arrays. */
+export interface Mesh {
+  /** [x0, y0, z0, x1, ...] */
+  positions: Float32Array;
+  /** Triangles [a0, b0, c0, a1, ...]; empty for a point cloud. */
+  indices: Uint32Array;
+  /** One normal per vertex, when the file has them. */
+  normals?: Float32Array | null;
+}
+
+export type MeshFormat = 'obj' | 'ply' | 'stl' | 'gltf' | 'glb';
+
+/** Where the wasm comes from. */
+export type WasmSource = string | URL | Response | BufferSource | WebAssembly.Module;
+
+export interface InitOptions {
+  /** Default: `defaultWasmUrl`, the .wasm next to the package's files. */
+  wasm?: WasmSource;
+}
+
+export const defaultWasmUrl: URL;
+
+/** Instantiates the wasm once; later calls return the same promise. */
+export function init(options?: InitOptions): Promise<void>;
+
+/** Resolves once the synchronous functions can be called (loads the default wasm unless init() ran first). */
+export const ready: PromiseLike<void>;
+
+/** A panic inside the wasm (a bug). The instance is unusable afterwards. */
+export class NexusPanicError extends Error {}
+
+export function version(): string;
+
+export function readMesh(data: Uint8Array | ArrayBuffer, format?: MeshFormat | string): Mesh & { format: MeshFormat };
+export function writeMesh(mesh: Mesh, format?: 'glb' | 'obj' | 'ply'): Uint8Array;
+
+export function normalize(positions: Float32Array | ArrayLike<number>): {
+  positions: Float32Array;
+  centre: Float32Array;
+  scale: number;
+};
+
+export interface PointCloud {
+  points: Float32Array;
+  normals: Float32Array;
+}
+
+export function sampleSurface(mesh: Mesh, count: number, seed?: number): PointCloud;
+export function farthestPointSampling(positions: Float32Array, count: number, start?: number): Uint32Array;
+
+export function encodeOctree(positions: Float32Array, depth?: number): Uint8Array;
+export function decodeOctree(data: Uint8Array | ArrayBuffer): {
+  depth: number;
+  /** Cell centres in Morton order. */
+  positions: Float32Array;
+  /** Occupancy bytes of levels 0 .. depth - 1. */
+  levels: Uint8Array[];
+};
+
+export function decodeTopology(
+  edge: Float32Array,
+  edgeWidth: number,
+  face: Float32Array,
+  faceWidth: number,
+): { edges: Uint32Array; faces: Uint32Array };
+
+export function orientFaces(mesh: Mesh): Uint32Array;
+
+export interface MeshInfo {
+  vertices: number;
+  faces: number;
+  edges: number;
+  components: number;
+  isolatedVertices: number;
+  boundaryEdges: number;
+  nonManifoldEdges: number;
+  manifold: boolean;
+  watertight: boolean;
+  consistentlyOriented: boolean;
+}
+export function meshInfo(mesh: Mesh): MeshInfo;
+
+export function chamferDistance(a: Float32Array, b: Float32Array): { chamfer: number; hausdorff: number };
+export function evaluateMeshes(
+  pred: Mesh,
+  truth: Mesh,
+  options?: { samples?: number; seed?: number },
+): { cd: number; hd: number; ecd: number; nc: number };
+
+/** Bytes of a URL (fetch; the file system for file: URLs under node). */
+export function fetchBytes(url: string | URL): Promise<Uint8Array>;
+
+/** manifest.json and every file it lists, from a bundle folder URL. */
+export function loadBundleFiles(
+  baseUrl: string | URL,
+  fetchBytes: (url: URL) => Promise<Uint8Array>,
+): Promise<Map<string, Uint8Array>>;
+
+export type BundleFiles = Map<string, Uint8Array | ArrayBuffer> | Record<string, Uint8Array | ArrayBuffer>;
+
+/** A bundle from a folder URL or from its files; the sha256 of each model is checked. */
+export function loadBundle(source: string | URL | BundleFiles): Promise<Bundle>;
+
+export class Bundle {
+  readonly name: string;
+  /** The parsed manifest.json. */
+  readonly manifest: any;
+  hasModel(name: string): boolean;
+  free(): void;
+}
+
+export class TopologyModels {
+  constructor(bundle: Bundle);
+  readonly latent: number;
+  readonly edgeWidth: number;
+  readonly faceWidth: number;
+  readonly depth: number;
+  /** Posterior means [V, latent] of a mesh (positions: quantized cell centres). */
+  encode(mesh: Mesh): Float32Array;
+  decode(latents: Float32Array, positions: Float32Array): { edge: Float32Array; face: Float32Array };
+  generateLatents(positions: Float32Array, options?: { steps?: number; seed?: number }): Float32Array;
+  free(): void;
+}
+
+/** @internal For tests of the panic path. */
+export function __testPanic(message: string): never;

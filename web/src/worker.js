@@ -1,0 +1,87 @@
+// The Web Worker entry of nexus-web (a module worker). It runs the
+// main-thread API here, so that generation never blocks the page. Talk to
+// it through `nexus-web/worker` (client.js); the protocol is:
+//   -> { type: 'init', id, wasm?, bundle? }        <- { type: 'ready', id, manifest }
+//   -> { type: 'call', id, method, args }          <- { type: 'result', id, value }
+//   -> { type: 'generate', id, points, normals, options, cancel? }
+//                                                  <- { type: 'progress', id, progress } ...
+//                                                  <- { type: 'result', id, value }
+//   any request can end in                         <- { type: 'error', id, message, name }
+// `cancel` is an optional SharedArrayBuffer holding one Int32: the client
+// sets it to 1 to stop the generation at its next progress step.
+import * as nexus from './index.js';
+
+let bundle = null;
+let pipeline = null;
+
+const methods = {
+  readMesh: (data, format) => nexus.readMesh(data, format),
+  writeMesh: (mesh, format) => nexus.writeMesh(mesh, format),
+  sampleSurface: (mesh, count, seed) => nexus.sampleSurface(mesh, count, seed),
+  normalize: (positions) => nexus.normalize(positions),
+  meshInfo: (mesh) => nexus.meshInfo(mesh),
+  orientFaces: (mesh) => nexus.orientFaces(mesh),
+  evaluateMeshes: (pred, truth, options) => nexus.evaluateMeshes(pred, truth, options),
+  version: () => nexus.version(),
+  __testPanic: (message) => nexus.__testPanic(message),
+};
+
+// Shared memory (the cancel flag) is never transferred.
+const SharedArrayBufferOrNone = typeof SharedArrayBuffer === 'undefined' ? class {} : SharedArrayBuffer;
+
+/** The ArrayBuffers of typed arrays in a result, to transfer them. */
+function transferables(value, out = []) {
+  if (ArrayBuffer.isView(value)) {
+    if (!(value.buffer instanceof SharedArrayBufferOrNone) && !out.includes(value.buffer)) out.push(value.buffer);
+  } else if (value instanceof ArrayBuffer) {
+    out.push(value);
+  } else if (value && typeof value === 'object') {
+    for (const v of Object.values(value)) transferables(v, out);
+  }
+  return out;
+}
+
+async function handle(msg) {
+  switch (msg.type) {
+    case 'init': {
+      await nexus.init({ wasm: msg.wasm });
+      if (msg.bundle) {
+        bundle = await nexus.loadBundle(msg.bundle);
+        pipeline = nexus.Pipeline ? new nexus.Pipeline(bundle) : null;
+      }
+      return { type: 'ready', id: msg.id, manifest: bundle?.manifest ?? null };
+    }
+    case 'call': {
+      await nexus.init();
+      const f = methods[msg.method];
+      if (!f) throw new Error(`nexus worker: unknown method ${msg.method}`);
+      return { type: 'result', id: msg.id, value: f(...msg.args) };
+    }
+    case 'generate': {
+      if (!pipeline) throw new Error('nexus worker: no model bundle was loaded (pass `bundle` to createWorker)');
+      const flag = msg.cancel ? new Int32Array(msg.cancel) : null;
+      const value = pipeline.generate({ points: msg.points, normals: msg.normals }, msg.options, (progress) => {
+        self.postMessage({ type: 'progress', id: msg.id, progress });
+        return !(flag && Atomics.load(flag, 0) === 1);
+      });
+      return { type: 'result', id: msg.id, value };
+    }
+    default:
+      throw new Error(`nexus worker: unknown message type ${msg.type}`);
+  }
+}
+
+self.onmessage = async (event) => {
+  const msg = event.data;
+  try {
+    const reply = await handle(msg);
+    self.postMessage(reply, transferables(reply.value));
+  } catch (e) {
+    self.postMessage({
+      type: 'error',
+      id: msg.id,
+      name: e?.name ?? 'Error',
+      message: e?.message ?? String(e),
+    });
+  }
+};

@@ -1,0 +1,160 @@
+// Node tests of the package API, against the real wasm in dist/ (built by
+// scripts/build-wasm.sh) and the real shipped bundle. Expected values come
+// from the files themselves (tests/fixtures/README.md) or by hand.
+import { test } from 'node:test';
+import assert from 'node:assert/strict';
+import { readFile } from 'node:fs/promises';
+
+import * as nexus from '../src/index.js';
+import { toBufferGeometry, toPointsGeometry } from '../src/three.js';
+
+const repo = new URL('../../', import.meta.url);
+const rock = await readFile(new URL('tests/fixtures/rock.ply', repo));
+const topologyBundle = new URL('models/topology-tiny/', repo);
+
+await nexus.ready;
+
+test('version is the package version', async () => {
+  const pkg = JSON.parse(await readFile(new URL('../package.json', import.meta.url), 'utf8'));
+  assert.equal(nexus.version(), pkg.version);
+});
+
+test('reads the fixture mesh: 19 vertices, 34 faces', () => {
+  const mesh = nexus.readMesh(rock, 'ply');
+  assert.equal(mesh.format, 'ply');
+  assert.ok(mesh.positions instanceof Float32Array);
+  assert.ok(mesh.indices instanceof Uint32Array);
+  assert.equal(mesh.positions.length, 19 * 3);
+  assert.equal(mesh.indices.length, 34 * 3);
+  const info = nexus.meshInfo(mesh);
+  assert.equal(info.watertight, true);
+  // The format is recognised without a hint, and from an ArrayBuffer too.
+  const sniffed = nexus.readMesh(rock.buffer.slice(rock.byteOffset, rock.byteOffset + rock.byteLength));
+  assert.deepEqual(sniffed.positions, mesh.positions);
+});
+
+test('GLB and OBJ written are read back the same', () => {
+  const mesh = nexus.readMesh(rock, 'ply');
+  for (const format of ['glb', 'obj']) {
+    const bytes = nexus.writeMesh(mesh, format);
+    assert.ok(bytes instanceof Uint8Array);
+    const back = nexus.readMesh(bytes, format);
+    assert.deepEqual(back.positions, mesh.positions, format);
+    assert.deepEqual(back.indices, mesh.indices, format);
+  }
+});
+
+test('malformed input throws an Error with a clear message', () => {
+  assert.throws(() => nexus.readMesh(new TextEncoder().encode('garbage')), {
+    name: 'Error',
+    message: /unrecognised mesh file/,
+  });
+  assert.throws(() => nexus.readMesh(rock.subarray(0, rock.length - 40), 'ply'), Error);
+  assert.throws(() => nexus.readMesh(new TextEncoder().encode('v 0 0 0\nf 1 2 3\n'), 'obj'), Error);
+  assert.throws(() => nexus.writeMesh({ positions: new Float32Array(4), indices: new Uint32Array() }), {
+    message: /positions has 4 values/,
+  });
+  assert.throws(() => nexus.sampleSurface(nexus.readMesh(rock, 'ply'), 10, -1), { message: /seed/ });
+  assert.throws(() => nexus.decodeOctree(new Uint8Array([1, 2, 3])), Error);
+});
+
+test('surface samples are seeded and lie within the mesh bounds', () => {
+  const mesh = nexus.readMesh(rock, 'ply');
+  const a = nexus.sampleSurface(mesh, 2048, 1);
+  const b = nexus.sampleSurface(mesh, 2048, 1);
+  const c = nexus.sampleSurface(mesh, 2048, 2);
+  assert.deepEqual(a.points, b.points);
+  assert.notDeepEqual(a.points, c.points);
+  assert.equal(a.normals.length, 2048 * 3);
+  for (let axis = 0; axis < 3; axis++) {
+    let lo = Infinity;
+    let hi = -Infinity;
+    for (let i = axis; i < mesh.positions.length; i += 3) {
+      lo = Math.min(lo, mesh.positions[i]);
+      hi = Math.max(hi, mesh.positions[i]);
+    }
+    for (let i = axis; i < a.points.length; i += 3) {
+      assert.ok(a.points[i] >= lo - 1e-5 && a.points[i] <= hi + 1e-5);
+    }
+  }
+  for (let i = 0; i < a.normals.length; i += 3) {
+    const n = Math.hypot(a.normals[i], a.normals[i + 1], a.normals[i + 2]);
+    assert.ok(Math.abs(n - 1) < 1e-5);
+  }
+});
+
+test('the octree codec round-trips normalized vertices', () => {
+  const mesh = nexus.readMesh(rock, 'ply');
+  const { positions } = nexus.normalize(mesh.positions);
+  const depth = 6;
+  const decoded = nexus.decodeOctree(nexus.encodeOctree(positions, depth));
+  assert.equal(decoded.depth, depth);
+  assert.equal(decoded.levels.length, depth);
+  // Every input vertex lies in the cell of one decoded centre (half a cell away at most).
+  const half = 1 / 2 ** depth;
+  for (let i = 0; i < positions.length; i += 3) {
+    let found = false;
+    for (let j = 0; j < decoded.positions.length && !found; j += 3) {
+      found = [0, 1, 2].every((k) => Math.abs(positions[i + k] - decoded.positions[j + k]) <= half + 1e-6);
+    }
+    assert.ok(found, `vertex ${i / 3}`);
+  }
+});
+
+test('metrics of a mesh against itself are small', () => {
+  const mesh = nexus.readMesh(rock, 'ply');
+  const r = nexus.evaluateMeshes(mesh, mesh, { samples: 5000, seed: 3 });
+  assert.ok(r.cd > 0 && r.cd < 0.05, `cd ${r.cd}`);
+  assert.ok(r.nc >= 0 && r.nc <= 2);
+  const c = nexus.chamferDistance(new Float32Array([0, 0, 0]), new Float32Array([3, 4, 0]));
+  assert.equal(c.chamfer, 5);
+});
+
+test('orientFaces undoes flipped faces', () => {
+  const mesh = nexus.readMesh(rock, 'ply');
+  const flipped = Uint32Array.from(mesh.indices);
+  for (let f = 0; f < flipped.length; f += 6) [flipped[f + 1], flipped[f + 2]] = [flipped[f + 2], flipped[f + 1]];
+  assert.equal(nexus.meshInfo({ positions: mesh.positions, indices: flipped }).consistentlyOriented, false);
+  const oriented = nexus.orientFaces({ positions: mesh.positions, indices: flipped });
+  assert.equal(nexus.meshInfo({ positions: mesh.positions, indices: oriented }).consistentlyOriented, true);
+});
+
+test('the shipped topology bundle loads from a URL and runs', async () => {
+  const bundle = await nexus.loadBundle(topologyBundle);
+  assert.equal(bundle.name, 'topology-tiny');
+  assert.equal(bundle.manifest.name, 'topology-tiny');
+  const models = new nexus.TopologyModels(bundle);
+  const mesh = nexus.readMesh(rock, 'ply');
+  const { positions } = nexus.normalize(mesh.positions);
+  const latents = models.encode({ positions, indices: mesh.indices });
+  assert.equal(latents.length, 19 * models.latent);
+  const { edge, face } = models.decode(latents, positions);
+  assert.equal(edge.length, 19 * models.edgeWidth);
+  const topology = nexus.decodeTopology(edge, models.edgeWidth, face, models.faceWidth);
+  assert.ok(topology.edges.length > 0);
+  assert.ok(topology.edges.every((i) => i < 19));
+  const generated = models.generateLatents(positions, { steps: 2, seed: 5 });
+  assert.deepEqual(generated, models.generateLatents(positions, { steps: 2, seed: 5 }));
+});
+
+test('a corrupted bundle file is an error naming it', async () => {
+  const files = await nexus.loadBundleFiles(topologyBundle, nexus.fetchBytes);
+  const bad = new Map(files);
+  const decoder = Uint8Array.from(files.get('topology_decoder.onnx'));
+  decoder[500] ^= 0xff;
+  bad.set('topology_decoder.onnx', decoder);
+  await assert.rejects(nexus.loadBundle(bad), { message: /sha256 mismatch for topology_decoder\.onnx/ });
+  await assert.rejects(nexus.loadBundle(new URL('models/no-such-bundle/', repo)), /no-such-bundle/);
+});
+
+test('three.js geometry of a mesh and of points', () => {
+  const mesh = nexus.readMesh(rock, 'ply');
+  const g = toBufferGeometry(mesh);
+  assert.equal(g.getAttribute('position').count, 19);
+  assert.equal(g.index.count, 34 * 3);
+  assert.equal(g.getAttribute('normal').count, 19);
+  const flat = toBufferGeometry(mesh, { flat: true });
+  assert.equal(flat.getAttribute('position').count, 34 * 3);
+  const cloud = nexus.sampleSurface(mesh, 100, 0);
+  assert.equal(toPointsGeometry(cloud.points, cloud.normals).getAttribute('position').count, 100);
+});
