@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The whole test suite: formatting, lints (warnings are errors), all Rust
 # tests, the Python training tests, the no_std proof for nexus-core, golden
-# vectors up to date, and the fuzz targets still compiling. CI (.ci/run) runs exactly this; so can you.
+# vectors up to date, the fuzz targets still compiling, and the browser
+# tests (tools/test-web.sh). CI (.ci/run) runs exactly this; so can you.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -46,5 +47,8 @@ fi
 
 step "fuzz targets compile"
 cargo check --manifest-path fuzz/Cargo.toml --bins
+
+step "the browser: wasm crate, npm package and demo (tools/test-web.sh)"
+bash tools/test-web.sh
 
 step "all checks passed"

@@ -3,11 +3,14 @@
 
 use std::collections::BTreeMap;
 
-use js_sys::{Map, Object};
-use nexus_engine::Bundle;
+use js_sys::{Array, Function, Map, Object, Reflect};
+use nexus_engine::topology::parse_sampler;
+use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress};
 use wasm_bindgen::prelude::*;
 
-use crate::convert::{bytes, object, points, seed, triangles};
+use crate::convert::{
+    bytes, flat_f32, flat_u32, integer, object, points, seed, string, triangles, MAX_SEED,
+};
 
 /// A checked model bundle: `manifest.json` and the single-file ONNX models
 /// it lists, with their sha256 checked.
@@ -158,5 +161,118 @@ impl TopologyModels {
             self.models.flow.sampler,
             seed(seed_value)?,
         )?)
+    }
+}
+
+/// The whole generation on a bundle with the vertex models: points with
+/// normals in, an oriented triangle mesh (in the frame of the points) out.
+#[wasm_bindgen]
+pub struct Pipeline {
+    pipeline: nexus_engine::Pipeline,
+}
+
+/// The most flow steps an option may ask for.
+const MAX_STEPS: f64 = 10_000.0;
+
+fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
+    let sampler = string(options, "sampler")?
+        .map(|name| parse_sampler(&name))
+        .transpose()?;
+    Ok(GenerateOptions {
+        faces: integer(options, "faces", f64::from(u32::MAX))?.map(|x| x as u32),
+        seed: integer(options, "seed", MAX_SEED)?.map_or(0, |x| x as u64),
+        vertex_steps: integer(options, "vertexSteps", MAX_STEPS)?.map(|x| x as usize),
+        topology_steps: integer(options, "topologySteps", MAX_STEPS)?.map(|x| x as usize),
+        sampler,
+        depth: integer(options, "depth", f64::from(u8::MAX))?.map(|x| x as u8),
+    })
+}
+
+fn progress_object(p: &Progress) -> JsValue {
+    object(&[
+        ("stage", p.stage.as_str().into()),
+        ("level", p.level.map_or(JsValue::NULL, JsValue::from)),
+        ("step", JsValue::from_f64(p.step as f64)),
+        ("steps", JsValue::from_f64(p.steps as f64)),
+    ])
+}
+
+#[wasm_bindgen]
+impl Pipeline {
+    /// Loads the condition encoder, the vertex denoiser and the topology
+    /// models of `bundle`.
+    #[wasm_bindgen(js_name = fromBundle)]
+    pub fn from_bundle(bundle: &ModelBundle) -> Result<Pipeline, JsError> {
+        Ok(Pipeline {
+            pipeline: nexus_engine::Pipeline::from_bundle(&bundle.bundle)?,
+        })
+    }
+
+    /// Generates a mesh. `options`: `{ faces, seed, vertexSteps,
+    /// topologySteps, sampler ("euler", "heun" or "dpm-solver-2"), depth }`,
+    /// each optional. `progress({ stage, level, step, steps })` is called
+    /// before every model evaluation; returning `false` cancels (the error
+    /// is then named `AbortError`), and an exception it throws ends the
+    /// generation with that exception.
+    ///
+    /// Returns `{ positions, indices, verticesPerLevel, stageSeconds: {
+    /// condition, vertices, topology, decode, orient }, levelSeconds }`.
+    pub fn generate(
+        &self,
+        points_flat: &[f32],
+        normals_flat: &[f32],
+        options: JsValue,
+        progress: Option<Function>,
+    ) -> Result<JsValue, JsValue> {
+        let cloud = points(points_flat, "points")?;
+        let normals = points(normals_flat, "normals")?;
+        let options = generate_options(&options)?;
+        let mut thrown: Option<JsValue> = None;
+        let mut callback = |p: &Progress| -> bool {
+            let Some(f) = &progress else { return true };
+            match f.call1(&JsValue::NULL, &progress_object(p)) {
+                Ok(answer) => answer != JsValue::FALSE,
+                Err(e) => {
+                    thrown = Some(e);
+                    false
+                }
+            }
+        };
+        let generated = match self
+            .pipeline
+            .generate(&cloud, &normals, &options, &mut callback)
+        {
+            Ok(g) => g,
+            Err(EngineError::Cancelled) => {
+                if let Some(e) = thrown {
+                    return Err(e);
+                }
+                let e = js_sys::Error::new("generation cancelled");
+                e.set_name("AbortError");
+                return Err(e.into());
+            }
+            Err(e) => return Err(JsError::from(e).into()),
+        };
+        let stage_seconds = Object::new();
+        for (stage, seconds) in &generated.stage_seconds {
+            // Setting a property on a fresh plain object cannot fail.
+            let _ = Reflect::set(&stage_seconds, &stage.as_str().into(), &(*seconds).into());
+        }
+        let numbers = |xs: &mut dyn Iterator<Item = f64>| -> JsValue {
+            xs.map(JsValue::from_f64).collect::<Array>().into()
+        };
+        Ok(object(&[
+            ("positions", flat_f32(&generated.mesh.positions).into()),
+            ("indices", flat_u32(&generated.mesh.faces).into()),
+            (
+                "verticesPerLevel",
+                numbers(&mut generated.vertices_per_level.iter().map(|&n| n as f64)),
+            ),
+            ("stageSeconds", stage_seconds.into()),
+            (
+                "levelSeconds",
+                numbers(&mut generated.level_seconds.iter().copied()),
+            ),
+        ]))
     }
 }

@@ -1,7 +1,7 @@
 //! Normalization, sampling, orientation and metrics of `nexus-core`.
 
-use nexus_core::metrics::{chamfer_distance as chamfer, evaluate_meshes, EvalOptions};
 use nexus_core::mesh::{mesh_info, Normalization};
+use nexus_core::metrics::{chamfer_distance as chamfer, evaluate_meshes, EvalOptions};
 use nexus_core::sample::{farthest_point_sampling as fps, sample_surface as sample};
 use nexus_core::{Mesh, Rng};
 use wasm_bindgen::prelude::*;
@@ -132,8 +132,8 @@ pub fn evaluate(
     options: JsValue,
 ) -> Result<JsValue, JsError> {
     let defaults = EvalOptions::default();
-    let samples = integer(&options, "samples", MAX_SAMPLES as f64)?
-        .map_or(defaults.samples, |x| x as usize);
+    let samples =
+        integer(&options, "samples", MAX_SAMPLES as f64)?.map_or(defaults.samples, |x| x as usize);
     check_samples(samples)?;
     let seed =
         integer(&options, "seed", crate::convert::MAX_SEED)?.map_or(defaults.seed, |x| x as u64);

@@ -29,7 +29,7 @@ mod octree;
 mod panic;
 mod topology;
 
-pub use engine::{ModelBundle, TopologyModels};
+pub use engine::{ModelBundle, Pipeline, TopologyModels};
 pub use panic::{take_panic_message, test_panic};
 
 use wasm_bindgen::prelude::*;

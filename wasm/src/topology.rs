@@ -16,7 +16,13 @@ pub fn decode_topology(
     face: &[f32],
     face_width: usize,
 ) -> Result<JsValue, JsError> {
-    let t = decode(edge, edge_width, face, face_width, &DecodeOptions::default())?;
+    let t = decode(
+        edge,
+        edge_width,
+        face,
+        face_width,
+        &DecodeOptions::default(),
+    )?;
     Ok(object(&[
         ("edges", flat_u32(&t.edges).into()),
         ("faces", flat_u32(&t.faces).into()),

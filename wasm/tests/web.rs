@@ -64,9 +64,15 @@ fn glb_and_obj_round_trip() {
 fn bad_files_are_js_errors_with_clear_messages() {
     let m = message(read_mesh(b"this is not a mesh", None));
     assert!(m.contains("unrecognised mesh file"), "{m}");
-    let m = message(read_mesh(b"v 0 0 0\nv 1 0 0\nf 1 2 7\n", Some("obj".into())));
+    let m = message(read_mesh(
+        b"v 0 0 0\nv 1 0 0\nf 1 2 7\n",
+        Some("obj".into()),
+    ));
     assert!(m.contains('7') || m.contains("index"), "{m}");
-    let m = message(read_mesh(b"ply\nformat ascii 1.0\nelement vertex 3\n", None));
+    let m = message(read_mesh(
+        b"ply\nformat ascii 1.0\nelement vertex 3\n",
+        None,
+    ));
     assert!(!m.is_empty());
     let m = message(read_mesh(b"glTF\x02\x00\x00\x00", None));
     assert!(!m.is_empty());
@@ -102,7 +108,10 @@ fn samples_lie_on_the_surface_with_its_normal() {
 
 fn s_points(seed: f64) -> Vec<f32> {
     let square = [0., 0., 0., 1., 0., 0., 1., 1., 0.];
-    f32s(&sample_surface(&square, &[0, 1, 2], 20, seed).unwrap(), "points")
+    f32s(
+        &sample_surface(&square, &[0, 1, 2], 20, seed).unwrap(),
+        "points",
+    )
 }
 
 #[wasm_bindgen_test]
@@ -135,7 +144,10 @@ fn octree_round_trips_cell_centres_in_morton_order() {
         .iter()
         .map(|l| l.dyn_into::<Uint8Array>().unwrap().to_vec())
         .collect();
-    assert_eq!(levels, vec![vec![0b0001_0001], vec![0b0000_0010, 0b0001_0000]]);
+    assert_eq!(
+        levels,
+        vec![vec![0b0001_0001], vec![0b0000_0010, 0b0001_0000]]
+    );
     assert!(!message(decode_octree(&bytes[..bytes.len() - 1])).is_empty());
     assert!(!message(decode_octree(b"NXOT")).is_empty());
     assert!(message(encode_octree(&input, 0)).contains("depth"));
@@ -148,7 +160,9 @@ fn topology_decodes_space_like_edges_and_faces() {
     let edge = [0., 0., 1., 0., 2., 0., 0.5, 10.];
     // Face embeddings [s1, s2, t1, t2] (cf = 4): a non-degenerate spatial
     // triangle, so As^2 = (2 * area)^2 > 0 and At^2 = 0.
-    let face = [0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 3., 3., 0., 0.];
+    let face = [
+        0., 0., 0., 0., 1., 0., 0., 0., 0., 1., 0., 0., 3., 3., 0., 0.,
+    ];
     let t = decode_topology(&edge, 2, &face, 4).unwrap();
     assert_eq!(u32s(&t, "edges"), [0, 1, 0, 2, 1, 2]);
     assert_eq!(u32s(&t, "faces"), [0, 1, 2]);
@@ -241,15 +255,24 @@ fn npz(bytes: &[u8]) -> BTreeMap<String, Vec<f32>> {
                 npyz::DType::Plain(t) if t.to_string().ends_with("f4") => {
                     npy.into_vec::<f32>().unwrap()
                 }
-                npyz::DType::Plain(t) if t.to_string().ends_with("i8") => {
-                    npy.into_vec::<i64>().unwrap().into_iter().map(|x| x as f32).collect()
-                }
-                npyz::DType::Plain(t) if t.to_string().ends_with("i4") => {
-                    npy.into_vec::<i32>().unwrap().into_iter().map(|x| x as f32).collect()
-                }
-                npyz::DType::Plain(t) if t.to_string().ends_with("f8") => {
-                    npy.into_vec::<f64>().unwrap().into_iter().map(|x| x as f32).collect()
-                }
+                npyz::DType::Plain(t) if t.to_string().ends_with("i8") => npy
+                    .into_vec::<i64>()
+                    .unwrap()
+                    .into_iter()
+                    .map(|x| x as f32)
+                    .collect(),
+                npyz::DType::Plain(t) if t.to_string().ends_with("i4") => npy
+                    .into_vec::<i32>()
+                    .unwrap()
+                    .into_iter()
+                    .map(|x| x as f32)
+                    .collect(),
+                npyz::DType::Plain(t) if t.to_string().ends_with("f8") => npy
+                    .into_vec::<f64>()
+                    .unwrap()
+                    .into_iter()
+                    .map(|x| x as f32)
+                    .collect(),
                 other => panic!("{n}: dtype {other:?}"),
             };
             (n, values)
@@ -261,7 +284,10 @@ fn npz(bytes: &[u8]) -> BTreeMap<String, Vec<f32>> {
 fn assert_close(got: &[f32], want: &[f32], what: &str) {
     assert_eq!(got.len(), want.len(), "{what}");
     for (i, (g, w)) in got.iter().zip(want).enumerate() {
-        assert!((g - w).abs() <= 1e-4 * (1.0 + w.abs()), "{what}[{i}] = {g}, PyTorch {w}");
+        assert!(
+            (g - w).abs() <= 1e-4 * (1.0 + w.abs()),
+            "{what}[{i}] = {g}, PyTorch {w}"
+        );
     }
 }
 
@@ -281,7 +307,9 @@ fn the_shipped_topology_bundle_matches_pytorch_and_round_trips() {
     let (ce, cf) = (models.edge_width(), models.face_width());
 
     // The encoder, graph inputs included, against PyTorch.
-    let enc = npz(include_bytes!("../../models/topology-tiny/topology_encoder.io.npz"));
+    let enc = npz(include_bytes!(
+        "../../models/topology-tiny/topology_encoder.io.npz"
+    ));
     // The faces are the three non-zero columns of each `face_from_vertex`
     // row (the graph inputs do not depend on the winding).
     let v = enc["positions"].len() / 3;
@@ -294,7 +322,9 @@ fn the_shipped_topology_bundle_matches_pytorch_and_round_trips() {
     assert_close(&mean, &enc["mean"], "encoder mean");
 
     // The decoder against PyTorch.
-    let dec = npz(include_bytes!("../../models/topology-tiny/topology_decoder.io.npz"));
+    let dec = npz(include_bytes!(
+        "../../models/topology-tiny/topology_decoder.io.npz"
+    ));
     let out = models.decode(&dec["latents"], &dec["positions"]).unwrap();
     let (edge, face) = (f32s(&out, "edge"), f32s(&out, "face"));
     let emb = &dec["embeddings"];
@@ -317,13 +347,20 @@ fn the_shipped_topology_bundle_matches_pytorch_and_round_trips() {
         .collect();
     truth.sort_unstable();
     truth.dedup();
-    let hits = decoded_edges.iter().filter(|e| truth.binary_search(e).is_ok()).count();
+    let hits = decoded_edges
+        .iter()
+        .filter(|e| truth.binary_search(e).is_ok())
+        .count();
     let f1 = 2.0 * hits as f64 / (decoded_edges.len() + truth.len()) as f64;
     assert!(f1 > 0.5, "edge F1 {f1}");
 
     // Generation of latents runs and is reproducible.
-    let a = models.generate_latents(&enc["positions"], Some(2), 3.0).unwrap();
-    let b = models.generate_latents(&enc["positions"], Some(2), 3.0).unwrap();
+    let a = models
+        .generate_latents(&enc["positions"], Some(2), 3.0)
+        .unwrap();
+    let b = models
+        .generate_latents(&enc["positions"], Some(2), 3.0)
+        .unwrap();
     assert_eq!(a, b);
     assert_eq!(a.len(), enc["positions"].len() / 3 * models.latent());
     assert!(a.iter().all(|x| x.is_finite()));
@@ -340,7 +377,10 @@ fn a_broken_bundle_is_an_error_naming_the_file() {
         files.set(&name.into(), &Uint8Array::from(bytes.as_slice()).into());
     }
     let m = message(ModelBundle::from_files(&files.clone().into()));
-    assert!(m.contains("sha256 mismatch for topology_decoder.onnx"), "{m}");
+    assert!(
+        m.contains("sha256 mismatch for topology_decoder.onnx"),
+        "{m}"
+    );
     files.delete(&"manifest.json".into());
     let m = message(ModelBundle::from_files(&files.into()));
     assert!(m.contains("manifest.json"), "{m}");
@@ -349,5 +389,8 @@ fn a_broken_bundle_is_an_error_naming_the_file() {
     let obj = js_sys::Object::new();
     Reflect::set(&obj, &"manifest.json".into(), &"text".into()).unwrap();
     let m = message(ModelBundle::from_files(&obj.into()));
-    assert!(m.contains("bundle file manifest.json must be a Uint8Array"), "{m}");
+    assert!(
+        m.contains("bundle file manifest.json must be a Uint8Array"),
+        "{m}"
+    );
 }

@@ -6,7 +6,7 @@
 # version of the wasm-bindgen in Cargo.lock (tools/test-web.sh installs it).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
-export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/nexus/target-wasm}"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/nexus/target}"
 # The workspace's release profile keeps line tables for native profiling;
 # the wasm does not need them (wasm-bindgen strips them anyway).
 export CARGO_PROFILE_RELEASE_DEBUG="${CARGO_PROFILE_RELEASE_DEBUG:-0}"

@@ -124,5 +124,49 @@ export class TopologyModels {
   free(): void;
 }
 
+export type Stage = 'condition' | 'vertices' | 'topology' | 'decode' | 'orient';
+
+export interface Progress {
+  stage: Stage;
+  /** The octree level, in the vertex stage. */
+  level: number | null;
+  step: number;
+  steps: number;
+}
+
+export interface GenerateOptions {
+  /** Face budget, 1 to 20000 (default 1000). */
+  faces?: number;
+  seed?: number;
+  /** Flow steps per octree level (default: the bundle's). */
+  vertexSteps?: number;
+  /** Flow steps of the topology latents (default: the bundle's). */
+  topologySteps?: number;
+  sampler?: 'euler' | 'heun' | 'dpm-solver-2';
+  /** Stop the octree at this level (coarser vertices). */
+  depth?: number;
+}
+
+export interface Generated {
+  /** In the frame of the input points. */
+  positions: Float32Array;
+  indices: Uint32Array;
+  /** Occupied octree nodes after each level. */
+  verticesPerLevel: number[];
+  stageSeconds: Record<Stage, number>;
+  levelSeconds: number[];
+}
+
+export class Pipeline {
+  constructor(bundle: Bundle);
+  /** Blocks until done; `onProgress` may return false to cancel (an AbortError). */
+  generate(
+    input: { points: Float32Array; normals: Float32Array },
+    options?: GenerateOptions,
+    onProgress?: (progress: Progress) => boolean | void,
+  ): Generated;
+  free(): void;
+}
+
 /** @internal For tests of the panic path. */
 export function __testPanic(message: string): never;

@@ -251,6 +251,30 @@ export class TopologyModels {
   }
 }
 
+/**
+ * The whole generation on a bundle with the vertex models. `generate`
+ * blocks until the mesh is done: call it in a worker (`nexus-web/worker`)
+ * on a page.
+ */
+export class Pipeline {
+  constructor(bundle) {
+    this.inner = call('Pipeline', () => raw.Pipeline.fromBundle(bundle.inner));
+  }
+
+  /**
+   * `input`: { points, normals } (flat Float32Arrays, any frame).
+   * `options`: { faces, seed, vertexSteps, topologySteps, sampler, depth }.
+   * `onProgress({ stage, level, step, steps })` may return false to cancel.
+   */
+  generate(input, options = {}, onProgress) {
+    return call('generate', () => this.inner.generate(f32(input.points), f32(input.normals), options, onProgress));
+  }
+
+  free() {
+    this.inner.free();
+  }
+}
+
 /** For tests of the panic path only: panics inside the wasm. */
 export function __testPanic(message) {
   return call('__testPanic', () => raw.__testPanic(message));

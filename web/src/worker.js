@@ -47,7 +47,8 @@ async function handle(msg) {
       await nexus.init({ wasm: msg.wasm });
       if (msg.bundle) {
         bundle = await nexus.loadBundle(msg.bundle);
-        pipeline = nexus.Pipeline ? new nexus.Pipeline(bundle) : null;
+        // A topology-only bundle loads too; generate then says what is missing.
+        pipeline = bundle.hasModel('condition_encoder') ? new nexus.Pipeline(bundle) : null;
       }
       return { type: 'ready', id: msg.id, manifest: bundle?.manifest ?? null };
     }
@@ -58,7 +59,8 @@ async function handle(msg) {
       return { type: 'result', id: msg.id, value: f(...msg.args) };
     }
     case 'generate': {
-      if (!pipeline) throw new Error('nexus worker: no model bundle was loaded (pass `bundle` to createWorker)');
+      if (!bundle) throw new Error('nexus worker: no model bundle was loaded (pass `bundle` to createWorker)');
+      if (!pipeline) throw new Error(`nexus worker: the bundle ${bundle.name} has no vertex models (condition_encoder)`);
       const flag = msg.cancel ? new Int32Array(msg.cancel) : null;
       const value = pipeline.generate({ points: msg.points, normals: msg.normals }, msg.options, (progress) => {
         self.postMessage({ type: 'progress', id: msg.id, progress });

@@ -1,0 +1,97 @@
+// End-to-end test of the demo in Debian's Chromium, driven by
+// playwright-core (no browser download): serve the repository on
+// localhost, load the sample, generate, and check that a mesh with faces
+// was rendered (the face count shown, a screenshot that is not blank);
+// then check that a malformed file shows an error, not a dead page.
+// Usage: node web/e2e/demo.e2e.js  (CHROMIUM overrides /usr/bin/chromium;
+// E2E_SCREENSHOT=path keeps the screenshot).
+import assert from 'node:assert/strict';
+import { writeFile } from 'node:fs/promises';
+import { chromium } from 'playwright-core';
+
+import { serve } from '../scripts/serve.js';
+import { decodePng } from './png.js';
+
+const BACKGROUND = [0x1b, 0x1d, 0x21];
+const GENERATE_TIMEOUT_MS = 300_000;
+
+/** The share of pixels away from the background, and the number of distinct colours. */
+function inspect(png) {
+  const { width, height, channels, pixels } = png;
+  let foreground = 0;
+  const colours = new Set();
+  for (let i = 0; i < width * height; i++) {
+    const [r, g, b] = pixels.subarray(i * channels, i * channels + 3);
+    colours.add((r << 16) | (g << 8) | b);
+    if (Math.abs(r - BACKGROUND[0]) + Math.abs(g - BACKGROUND[1]) + Math.abs(b - BACKGROUND[2]) > 30) foreground++;
+  }
+  return { foreground: foreground / (width * height), colours: colours.size };
+}
+
+const { server, url } = await serve(0);
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium',
+  args: [
+    '--no-sandbox',
+    '--disable-gpu',
+    '--disable-background-networking',
+    '--disable-component-update',
+    '--disable-sync',
+    // WebGL without a GPU: Chromium's software renderer.
+    '--enable-unsafe-swiftshader',
+  ],
+});
+const failures = [];
+try {
+  const page = await browser.newPage({ viewport: { width: 1200, height: 800 } });
+  page.on('pageerror', (e) => failures.push(`page error: ${e.message}`));
+  page.on('console', (m) => {
+    if (m.type() === 'error') failures.push(`console error: ${m.text()}`);
+  });
+  await page.goto(`${url}/web/demo/${process.env.E2E_QUERY ?? ''}`);
+
+  // Load the built-in sample; Generate is enabled once the models are loaded too.
+  await page.getByTestId('sample').click();
+  await page.waitForSelector('[data-testid=generate]:not([disabled])', { timeout: 120_000 });
+  await page.getByTestId('faces').fill('300');
+  await page.getByTestId('seed').fill('1');
+  await page.getByTestId('generate').click();
+  await page.waitForFunction(
+    () => document.querySelector('[data-testid=face-count]').textContent !== '' ||
+      !document.querySelector('[data-testid=error]').hidden,
+    null,
+    { timeout: GENERATE_TIMEOUT_MS },
+  );
+  const error = await page.getByTestId('error');
+  assert.equal(await error.isHidden(), true, `the demo showed an error: ${await error.textContent()}`);
+  const faces = Number(await page.getByTestId('face-count').textContent());
+  assert.ok(Number.isInteger(faces) && faces > 0, `face count ${faces}`);
+  const progress = await page.getByTestId('progress').evaluate((p) => p.value);
+  assert.equal(progress, 1);
+
+  // Let a few frames render, then look at the pixels of the view.
+  await page.waitForTimeout(500);
+  const shot = await page.getByTestId('view').screenshot();
+  if (process.env.E2E_SCREENSHOT) await writeFile(process.env.E2E_SCREENSHOT, shot);
+  const { foreground, colours } = inspect(decodePng(shot));
+  assert.ok(foreground > 0.02, `only ${(foreground * 100).toFixed(2)}% of the view is not background`);
+  assert.ok(colours > 20, `only ${colours} colours: no shading`);
+  console.log(`generated ${faces} faces; ${(foreground * 100).toFixed(1)}% of the view drawn, ${colours} colours`);
+
+  // A malformed file: a visible message, and the page still works.
+  await page.getByTestId('file-input').setInputFiles({
+    name: 'broken.obj',
+    mimeType: 'text/plain',
+    buffer: Buffer.from('v 0 0 0\nv 1 0 0\nf 1 2 9\n'),
+  });
+  await page.waitForSelector('[data-testid=error]:not([hidden])', { timeout: 30_000 });
+  const message = await page.getByTestId('error').textContent();
+  assert.match(message, /Could not open broken\.obj: .+/);
+  console.log(`malformed file: "${message}"`);
+  assert.equal(await page.getByTestId('face-count').textContent(), String(faces), 'the last result stays');
+  assert.deepEqual(failures, []);
+  console.log('e2e: ok');
+} finally {
+  await browser.close();
+  server.close();
+}
