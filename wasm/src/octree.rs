@@ -12,7 +12,9 @@ use crate::convert::{array, flat_f32, object, points};
 /// border cells) at `depth` and encodes their octree as the binary
 /// container (`NXOT`). Duplicate cells merge.
 #[wasm_bindgen(js_name = encodeOctree)]
-pub fn encode_octree(positions: &[f32], depth: u8) -> Result<Vec<u8>, JsError> {
+pub fn encode_octree(positions: &[f32], depth: u32) -> Result<Vec<u8>, JsError> {
+    // A u32 parameter, so that 257 is an error rather than depth 1.
+    let depth = u8::try_from(depth).unwrap_or(u8::MAX);
     check_depth(depth)?;
     let pts = points(positions, "positions")?;
     check_finite(&pts)?;

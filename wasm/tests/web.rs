@@ -394,3 +394,167 @@ fn a_broken_bundle_is_an_error_naming_the_file() {
         "{m}"
     );
 }
+
+// --- generation on the shipped bundle, models/nexus-tiny -------------------
+
+macro_rules! tiny_file {
+    ($name:literal) => {
+        (
+            $name,
+            include_bytes!(concat!("../../models/nexus-tiny/", $name)).as_slice(),
+        )
+    };
+}
+
+fn generation_pipeline() -> Pipeline {
+    let files = Map::new();
+    for (name, bytes) in [
+        tiny_file!("manifest.json"),
+        tiny_file!("condition_encoder.onnx"),
+        tiny_file!("vertex_denoiser.onnx"),
+        tiny_file!("topology_decoder.onnx"),
+        tiny_file!("topology_denoiser.onnx"),
+    ] {
+        files.set(&name.into(), &Uint8Array::from(bytes).into());
+    }
+    Pipeline::from_bundle(&ModelBundle::from_files(&files.into()).unwrap()).unwrap()
+}
+
+/// 2048 points with normals on the CC0 rock (tests/fixtures), normalized.
+fn rock_cloud() -> (Vec<f32>, Vec<f32>, Vec<f32>, Vec<u32>) {
+    let rock = read_mesh(
+        include_bytes!("../../tests/fixtures/rock.ply"),
+        Some("ply".into()),
+    )
+    .unwrap();
+    let positions = f32s(&normalize(&f32s(&rock, "positions")).unwrap(), "positions");
+    let indices = u32s(&rock, "indices");
+    let s = sample_surface(&positions, &indices, 2048, 1.0).unwrap();
+    (f32s(&s, "points"), f32s(&s, "normals"), positions, indices)
+}
+
+fn options(fields: &[(&str, JsValue)]) -> JsValue {
+    let o = js_sys::Object::new();
+    for (k, v) in fields {
+        Reflect::set(&o, &(*k).into(), v).unwrap();
+    }
+    o.into()
+}
+
+fn error_message(e: JsValue) -> (String, String) {
+    (
+        get(&e, "name").as_string().unwrap_or_default(),
+        get(&e, "message").as_string().unwrap_or_default(),
+    )
+}
+
+#[wasm_bindgen_test]
+fn the_shipped_bundle_generates_a_mesh_near_its_input() {
+    let pipeline = generation_pipeline();
+    let (points, normals, positions, indices) = rock_cloud();
+    // The rock's own face count as the budget, as the engine test does.
+    let faces = (indices.len() / 3) as u32;
+    let count = js_sys::Function::new_with_args(
+        "p",
+        "globalThis.nexusStages = (globalThis.nexusStages || []).concat([p.stage]); return true",
+    );
+    let r = pipeline
+        .generate(
+            &points,
+            &normals,
+            options(&[("faces", faces.into())]),
+            Some(count),
+        )
+        .unwrap();
+    let (p, f) = (f32s(&r, "positions"), u32s(&r, "indices"));
+    assert!(!f.is_empty() && f.len() % 3 == 0);
+    assert!(f.iter().all(|&i| (i as usize) < p.len() / 3));
+    // The same seed gives the same mesh.
+    let again = pipeline
+        .generate(&points, &normals, options(&[("faces", faces.into())]), None)
+        .unwrap();
+    assert_eq!(f32s(&again, "positions"), p);
+    assert_eq!(u32s(&again, "indices"), f);
+    // Every stage reported progress, in order.
+    let seen: Vec<String> = js_sys::Array::from(&get(&js_sys::global().into(), "nexusStages"))
+        .iter()
+        .map(|s| s.as_string().unwrap())
+        .collect();
+    let mut stages = seen.clone();
+    stages.dedup();
+    assert_eq!(
+        stages,
+        ["condition", "vertices", "topology", "decode", "orient"]
+    );
+    let timed: Vec<String> = js_sys::Object::keys(get(&r, "stageSeconds").unchecked_ref())
+        .iter()
+        .map(|s| s.as_string().unwrap())
+        .collect();
+    assert_eq!(timed, stages);
+    // Near the input: the engine tests' bound on this rock (CD in the
+    // normalized frame, DESIGN.md protocol).
+    let opts = options(&[("samples", 5000.into())]);
+    let eval = evaluate_meshes(&p, &f, &positions, &indices, opts).unwrap();
+    let cd = get(&eval, "cd").as_f64().unwrap();
+    assert!(cd < 0.1, "CD {cd}");
+}
+
+#[wasm_bindgen_test]
+fn generation_cancels_and_rejects_bad_input_with_errors() {
+    let pipeline = generation_pipeline();
+    let (points, normals, _, _) = rock_cloud();
+    let quick = || {
+        options(&[
+            ("depth", 5.into()),
+            ("vertexSteps", 1.into()),
+            ("topologySteps", 1.into()),
+        ])
+    };
+    let stop = js_sys::Function::new_with_args("p", "return p.stage !== 'vertices'");
+    let e = pipeline
+        .generate(&points, &normals, quick(), Some(stop))
+        .unwrap_err();
+    assert_eq!(
+        error_message(e),
+        ("AbortError".into(), "generation cancelled".into())
+    );
+    let throw = js_sys::Function::new_with_args("p", "throw new RangeError('stopped by the page')");
+    let e = pipeline
+        .generate(&points, &normals, quick(), Some(throw))
+        .unwrap_err();
+    assert_eq!(
+        error_message(e),
+        ("RangeError".into(), "stopped by the page".into())
+    );
+    for (opts, want) in [
+        (options(&[("faces", 0.into())]), "face budget"),
+        (
+            options(&[("faces", 1.5.into())]),
+            "option faces must be an integer",
+        ),
+        (options(&[("seed", (-1).into())]), "option seed"),
+        (options(&[("sampler", "rk4".into())]), "unknown sampler"),
+        (options(&[("depth", 30.into())]), "depth"),
+        (JsValue::from(7), "options must be an object"),
+    ] {
+        let e = pipeline
+            .generate(&points, &normals, opts, None)
+            .unwrap_err();
+        let (_, m) = error_message(e);
+        assert!(m.contains(want), "{m} (wanted {want})");
+    }
+    let e = pipeline
+        .generate(&points[..30], &normals[..30], quick(), None)
+        .unwrap_err();
+    assert!(!error_message(e).1.is_empty());
+    let mut nan = points.clone();
+    nan[4] = f32::NAN;
+    let e = pipeline
+        .generate(&nan, &normals, quick(), None)
+        .unwrap_err();
+    assert!(!error_message(e).1.is_empty());
+    let e = pipeline
+        .generate(&points, &normals[..3], quick(), None)
+        .unwrap_err();
+    assert!(error_message(e).1.contains("normals"));
+}

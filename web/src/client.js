@@ -48,8 +48,11 @@ export class NexusWorker {
       this.pending.clear();
       e.preventDefault?.();
     };
-    const bundle = this.options.bundle instanceof URL ? this.options.bundle.href : this.options.bundle;
-    const wasm = this.options.wasm instanceof URL ? this.options.wasm.href : this.options.wasm;
+    // URLs go to the worker absolute: relative ones are the page's, not the worker script's.
+    const absolute = (u) =>
+      u instanceof URL || typeof u === 'string' ? new URL(String(u), globalThis.location?.href).href : u;
+    const bundle = absolute(this.options.bundle);
+    const wasm = absolute(this.options.wasm);
     return this.request({ type: 'init', wasm, bundle }).then((r) => {
       this.manifest = r.manifest;
       return this;

@@ -158,3 +158,35 @@ test('three.js geometry of a mesh and of points', () => {
   const cloud = nexus.sampleSurface(mesh, 100, 0);
   assert.equal(toPointsGeometry(cloud.points, cloud.normals).getAttribute('position').count, 100);
 });
+
+test('the shipped generation bundle makes a mesh, reports progress and cancels', async () => {
+  const pipeline = new nexus.Pipeline(await nexus.loadBundle(new URL('models/nexus-tiny/', repo)));
+  const mesh = nexus.readMesh(rock, 'ply');
+  const cloud = nexus.sampleSurface(mesh, 2048, 1);
+  const input = { points: cloud.points, normals: cloud.normals };
+  const quick = { faces: 34, depth: 6, vertexSteps: 1, topologySteps: 1, seed: 2 };
+  const seen = [];
+  const r = pipeline.generate(input, quick, (p) => {
+    seen.push(p);
+  });
+  assert.ok(r.indices.length > 0 && r.indices.length % 3 === 0);
+  assert.ok(r.indices.every((i) => i < r.positions.length / 3));
+  assert.equal(r.verticesPerLevel.length, 6);
+  assert.deepEqual(Object.keys(r.stageSeconds), ['condition', 'vertices', 'topology', 'decode', 'orient']);
+  assert.deepEqual([...new Set(seen.map((p) => p.stage))], Object.keys(r.stageSeconds));
+  assert.ok(seen.filter((p) => p.stage === 'vertices').every((p) => p.level >= 1 && p.level <= 6));
+  // In the frame of the input: inside its bounding box, grown by a cell or so.
+  const bounds = (a, k) => [Math.min(...a.filter((_, i) => i % 3 === k)), Math.max(...a.filter((_, i) => i % 3 === k))];
+  for (let k = 0; k < 3; k++) {
+    const [lo, hi] = bounds(Array.from(mesh.positions), k);
+    const [glo, ghi] = bounds(Array.from(r.positions), k);
+    const slack = (hi - lo) * 0.1;
+    assert.ok(glo >= lo - slack && ghi <= hi + slack, `axis ${k}: [${glo}, ${ghi}] vs [${lo}, ${hi}]`);
+  }
+  assert.throws(() => pipeline.generate(input, quick, (p) => p.stage !== 'topology'), {
+    name: 'AbortError',
+    message: 'generation cancelled',
+  });
+  assert.throws(() => pipeline.generate(input, { faces: 0 }), { message: /face budget/ });
+  assert.throws(() => pipeline.generate({ points: new Float32Array(9), normals: new Float32Array(9) }, quick), Error);
+});
