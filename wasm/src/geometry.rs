@@ -1,7 +1,7 @@
 //! Normalization, sampling, orientation and metrics of `nexus-core`.
 
-use nexus_core::mesh::{mesh_info, Normalization};
-use nexus_core::metrics::{chamfer_distance as chamfer, evaluate_meshes, EvalOptions};
+use nexus_core::mesh::{mesh_info as info, Normalization};
+use nexus_core::metrics::{chamfer_distance as chamfer, evaluate_meshes as evaluate, EvalOptions};
 use nexus_core::sample::{farthest_point_sampling as fps, sample_surface as sample};
 use nexus_core::{Mesh, Rng};
 use wasm_bindgen::prelude::*;
@@ -92,8 +92,8 @@ pub fn orient_faces(positions: &[f32], indices: &[u32]) -> Result<Vec<u32>, JsEr
 /// faces, edges, components, isolatedVertices, boundaryEdges,
 /// nonManifoldEdges, manifold, watertight, consistentlyOriented }`.
 #[wasm_bindgen(js_name = meshInfo)]
-pub fn info(positions: &[f32], indices: &[u32]) -> Result<JsValue, JsError> {
-    let i = mesh_info(&mesh(positions, indices, "mesh")?);
+pub fn mesh_info(positions: &[f32], indices: &[u32]) -> Result<JsValue, JsError> {
+    let i = info(&mesh(positions, indices, "mesh")?);
     let n = |x: usize| JsValue::from_f64(x as f64);
     Ok(object(&[
         ("vertices", n(i.vertices)),
@@ -124,7 +124,7 @@ pub fn chamfer_distance(a: &[f32], b: &[f32]) -> Result<JsValue, JsError> {
 /// normalized on its own: `{ cd, hd, ecd, nc }`. `options`: `{ samples
 /// (default 50000), seed (default 0) }`.
 #[wasm_bindgen(js_name = evaluateMeshes)]
-pub fn evaluate(
+pub fn evaluate_meshes(
     pred_positions: &[f32],
     pred_indices: &[u32],
     truth_positions: &[f32],
@@ -137,7 +137,7 @@ pub fn evaluate(
     check_samples(samples)?;
     let seed =
         integer(&options, "seed", crate::convert::MAX_SEED)?.map_or(defaults.seed, |x| x as u64);
-    let r = evaluate_meshes(
+    let r = evaluate(
         &mesh(pred_positions, pred_indices, "predicted")?,
         &mesh(truth_positions, truth_indices, "truth")?,
         &EvalOptions { samples, seed },

@@ -30,7 +30,14 @@ mod panic;
 mod topology;
 
 pub use engine::{ModelBundle, Pipeline, TopologyModels};
+pub use files::{read_mesh, write_mesh};
+pub use geometry::{
+    chamfer_distance, evaluate_meshes, farthest_point_sampling, mesh_info, normalize, orient_faces,
+    sample_surface, MAX_SAMPLES,
+};
+pub use octree::{decode_octree, encode_octree};
 pub use panic::{take_panic_message, test_panic};
+pub use topology::decode_topology;
 
 use wasm_bindgen::prelude::*;
 

@@ -68,7 +68,8 @@ fn bad_files_are_js_errors_with_clear_messages() {
         b"v 0 0 0\nv 1 0 0\nf 1 2 7\n",
         Some("obj".into()),
     ));
-    assert!(m.contains('7') || m.contains("index"), "{m}");
+    // OBJ indices are 1-based: 7 is vertex 6 of 0..2.
+    assert!(m.contains("refers to vertex 6"), "{m}");
     let m = message(read_mesh(
         b"ply\nformat ascii 1.0\nelement vertex 3\n",
         None,
@@ -244,39 +245,68 @@ fn bundle_files() -> Vec<(&'static str, &'static [u8])> {
     ]
 }
 
-fn npz(bytes: &[u8]) -> BTreeMap<String, Vec<f32>> {
+/// The arrays of an npz file as (shape, values as f32).
+fn npz_arrays(bytes: &[u8]) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
     let mut archive = npyz::npz::NpzArchive::new(Cursor::new(bytes)).unwrap();
     let names: Vec<String> = archive.array_names().map(str::to_string).collect();
     names
         .into_iter()
         .map(|n| {
             let npy = archive.by_name(&n).unwrap().unwrap();
-            let values = match npy.dtype() {
-                npyz::DType::Plain(t) if t.to_string().ends_with("f4") => {
-                    npy.into_vec::<f32>().unwrap()
-                }
-                npyz::DType::Plain(t) if t.to_string().ends_with("i8") => npy
-                    .into_vec::<i64>()
-                    .unwrap()
-                    .into_iter()
-                    .map(|x| x as f32)
-                    .collect(),
-                npyz::DType::Plain(t) if t.to_string().ends_with("i4") => npy
-                    .into_vec::<i32>()
-                    .unwrap()
-                    .into_iter()
-                    .map(|x| x as f32)
-                    .collect(),
-                npyz::DType::Plain(t) if t.to_string().ends_with("f8") => npy
+            let shape = npy.shape().iter().map(|&d| d as usize).collect();
+            let npyz::DType::Plain(t) = npy.dtype() else {
+                panic!("{n}: dtype {:?}", npy.dtype())
+            };
+            let t = t.to_string();
+            let values = match &t[t.len() - 2..] {
+                "f4" => npy.into_vec::<f32>().unwrap(),
+                "f8" => npy
                     .into_vec::<f64>()
                     .unwrap()
                     .into_iter()
                     .map(|x| x as f32)
                     .collect(),
-                other => panic!("{n}: dtype {other:?}"),
+                "i4" => npy
+                    .into_vec::<i32>()
+                    .unwrap()
+                    .into_iter()
+                    .map(|x| x as f32)
+                    .collect(),
+                "i8" => npy
+                    .into_vec::<i64>()
+                    .unwrap()
+                    .into_iter()
+                    .map(|x| x as f32)
+                    .collect(),
+                other => panic!("{n}: dtype {other}"),
             };
-            (n, values)
+            (n, (shape, values))
         })
+        .collect()
+}
+
+/// The int64 arrays of an npz file, as they are.
+fn npz_ints(bytes: &[u8]) -> BTreeMap<String, Vec<i64>> {
+    let mut archive = npyz::npz::NpzArchive::new(Cursor::new(bytes)).unwrap();
+    let names: Vec<String> = archive.array_names().map(str::to_string).collect();
+    names
+        .into_iter()
+        .filter_map(|n| {
+            let npy = archive.by_name(&n).unwrap().unwrap();
+            let npyz::DType::Plain(t) = npy.dtype() else {
+                return None;
+            };
+            t.to_string()
+                .ends_with("i8")
+                .then(|| (n, npy.into_vec::<i64>().unwrap()))
+        })
+        .collect()
+}
+
+fn npz(bytes: &[u8]) -> BTreeMap<String, Vec<f32>> {
+    npz_arrays(bytes)
+        .into_iter()
+        .map(|(n, (_, v))| (n, v))
         .collect()
 }
 
@@ -410,6 +440,7 @@ fn generation_pipeline() -> Pipeline {
     let files = Map::new();
     for (name, bytes) in [
         tiny_file!("manifest.json"),
+        tiny_file!("topology_encoder.onnx"),
         tiny_file!("condition_encoder.onnx"),
         tiny_file!("vertex_denoiser.onnx"),
         tiny_file!("topology_decoder.onnx"),
@@ -486,7 +517,8 @@ fn the_shipped_bundle_generates_a_mesh_near_its_input() {
         stages,
         ["condition", "vertices", "topology", "decode", "orient"]
     );
-    let timed: Vec<String> = js_sys::Object::keys(get(&r, "stageSeconds").unchecked_ref())
+    let stage_seconds: js_sys::Object = get(&r, "stageSeconds").unchecked_into();
+    let timed: Vec<String> = js_sys::Object::keys(&stage_seconds)
         .iter()
         .map(|s| s.as_string().unwrap())
         .collect();
@@ -557,4 +589,61 @@ fn generation_cancels_and_rejects_bad_input_with_errors() {
         .generate(&points, &normals[..3], quick(), None)
         .unwrap_err();
     assert!(error_message(e).1.contains("normals"));
+}
+
+/// Every model of the shipped generation bundle, run by tract compiled to
+/// wasm (+simd128), against the PyTorch outputs stored beside it.
+#[wasm_bindgen_test]
+fn every_shipped_model_matches_pytorch_in_wasm() {
+    use nexus_engine::model::Tensor;
+    let files: BTreeMap<String, Vec<u8>> = [
+        tiny_file!("manifest.json"),
+        tiny_file!("topology_encoder.onnx"),
+        tiny_file!("condition_encoder.onnx"),
+        tiny_file!("vertex_denoiser.onnx"),
+        tiny_file!("topology_decoder.onnx"),
+        tiny_file!("topology_denoiser.onnx"),
+    ]
+    .into_iter()
+    .map(|(n, b)| (n.to_string(), b.to_vec()))
+    .collect();
+    let bundle = nexus_engine::Bundle::from_files(files).unwrap();
+    let references = [
+        tiny_file!("topology_encoder.io.npz"),
+        tiny_file!("condition_encoder.io.npz"),
+        tiny_file!("vertex_denoiser.io.npz"),
+        tiny_file!("topology_decoder.io.npz"),
+        tiny_file!("topology_denoiser.io.npz"),
+    ];
+    for (file, bytes) in references {
+        let name = file.trim_end_matches(".io.npz");
+        let io = npz_arrays(bytes);
+        let model = bundle.model(name).unwrap();
+        let ints = npz_ints(bytes);
+        let inputs = model
+            .inputs()
+            .iter()
+            .map(|s| {
+                let (shape, data) = &io[&s.name];
+                // Integer inputs (the vertex denoiser's depth) stay integers.
+                let tensor = match ints.get(&s.name) {
+                    Some(v) => Tensor::from_shape(shape, v).unwrap(),
+                    None => Tensor::from_shape(shape, data).unwrap(),
+                };
+                (s.name.as_str(), tensor)
+            })
+            .collect();
+        let out = model.run(inputs).unwrap();
+        for (spec, t) in model.outputs().iter().zip(&out) {
+            let (shape, want) = &io[&spec.name];
+            assert_eq!(t.shape(), shape.as_slice(), "{name} {}", spec.name);
+            let got: Vec<f32> = t
+                .to_plain_array_view::<f32>()
+                .unwrap()
+                .iter()
+                .copied()
+                .collect();
+            assert_close(&got, want, &format!("{name} {}", spec.name));
+        }
+    }
 }
