@@ -12,6 +12,7 @@ const points = Number(q.get('points') ?? 2048);
 const faces = Number(q.get('faces') ?? 1000);
 const seed = Number(q.get('seed') ?? 0);
 const runs = Number(q.get('runs') ?? 3);
+const depth = q.get('depth') ? Number(q.get('depth')) : undefined;
 const out = document.getElementById('out');
 
 async function main() {
@@ -26,7 +27,7 @@ async function main() {
   const normalized = { positions: nexus.normalize(mesh.positions).positions, indices: mesh.indices };
   const cloud = nexus.sampleSurface(normalized, points, seed);
   const input = { points: cloud.points, normals: cloud.normals };
-  const options = { faces, seed };
+  const options = { faces, seed, depth };
   const samples = [];
   let result;
   for (let r = 0; r <= runs; r++) {
@@ -41,6 +42,7 @@ async function main() {
     points,
     faces,
     seed,
+    depth,
     runs,
     wasmSeconds,
     loadSeconds,

@@ -5,7 +5,7 @@
 // ratio, and the package sizes (wasm raw and gzipped, the bundle gzipped).
 //
 // Usage: node web/bench/run.js [--mesh PATH] [--points N] [--faces F]
-//        [--seed S] [--runs R] [--bundle DIR]
+//        [--seed S] [--depth D] [--runs R] [--bundle DIR]
 // NEXUS_BIN names the native binary (default: cargo build --release -p nexus-cli).
 import { execFileSync } from 'node:child_process';
 import { readFile, readdir, mkdtemp } from 'node:fs/promises';
@@ -26,6 +26,7 @@ const { values: args } = parseArgs({
     faces: { type: 'string', default: '1000' },
     seed: { type: 'string', default: '0' },
     runs: { type: 'string', default: '3' },
+    depth: { type: 'string' },
     bundle: { type: 'string', default: 'models/nexus-tiny' },
   },
 });
@@ -47,6 +48,7 @@ async function browserRun() {
       faces: args.faces,
       seed: args.seed,
       runs: args.runs,
+      ...(args.depth ? { depth: args.depth } : {}),
     });
     await page.goto(`${url}/web/bench/?${q}`);
     await page.waitForFunction(() => window.benchResult !== undefined, null, { timeout: 1_800_000, polling: 1000 });
@@ -75,6 +77,7 @@ async function nativeRun() {
     const stdout = execFileSync(bin, [
       'generate', resolve(repo, args.mesh), '--json', '-o', join(dir, 'out.glb'),
       '--points', args.points, '--faces', args.faces, '--seed', args.seed, '--bundle', resolve(repo, args.bundle),
+      ...(args.depth ? ['--depth', args.depth] : []),
     ], { encoding: 'utf8' });
     report = JSON.parse(stdout);
     const total = Object.values(report.stage_s).reduce((a, b) => a + b, 0);
@@ -107,7 +110,7 @@ const rows = STAGES.map((stage) => {
 });
 console.log(JSON.stringify({ args, browser, native, size, rows }, null, 2));
 console.log(`\n${browser.userAgent}`);
-console.log(`input ${args.mesh}, ${args.points} points, face budget ${args.faces}, seed ${args.seed}, median of ${args.runs} runs after a warm-up`);
+console.log(`input ${args.mesh}, ${args.points} points, face budget ${args.faces}, seed ${args.seed}, depth ${args.depth ?? 'default'}, median of ${args.runs} runs after a warm-up`);
 console.log(`faces: wasm ${browser.generatedFaces}, native ${native.generatedFaces}`);
 console.log('| stage | wasm (s) | native (s) | wasm / native |\n|---|---|---|---|');
 for (const r of rows) console.log(`| ${r.stage} | ${r.wasm.toFixed(3)} | ${r.native.toFixed(3)} | ${r.ratio.toFixed(2)} |`);

@@ -19,6 +19,7 @@ const ui = {
   faces: $('faces'),
   facesValue: $('faces-value'),
   seed: $('seed'),
+  depth: $('depth'),
   generate: $('generate'),
   cancel: $('cancel'),
   progress: $('progress'),
@@ -46,7 +47,6 @@ scene.background = new THREE.Color(0x1b1d21);
 const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 100);
 camera.position.set(2.2, 1.6, 2.8);
 const controls = new OrbitControls(camera, renderer.domElement);
-controls.enableDamping = true;
 scene.add(new THREE.HemisphereLight(0xffffff, 0x404050, 1.6));
 const sun = new THREE.DirectionalLight(0xffffff, 1.8);
 sun.position.set(3, 5, 4);
@@ -64,12 +64,24 @@ function resize() {
   camera.aspect = w / Math.max(h, 1);
   camera.updateProjectionMatrix();
 }
-window.addEventListener('resize', resize);
-resize();
-renderer.setAnimationLoop(() => {
-  controls.update();
-  renderer.render(scene, camera);
+// Frames are drawn on demand (a change of view or of the scene), so an idle
+// page costs nothing, even with a large mesh and software WebGL.
+let frameQueued = false;
+function render() {
+  if (frameQueued) return;
+  frameQueued = true;
+  requestAnimationFrame(() => {
+    frameQueued = false;
+    renderer.render(scene, camera);
+  });
+}
+controls.addEventListener('change', render);
+window.addEventListener('resize', () => {
+  resize();
+  render();
 });
+resize();
+render();
 
 function frame(geometry) {
   geometry.computeBoundingSphere();
@@ -80,6 +92,8 @@ function frame(geometry) {
   camera.near = radius / 100;
   camera.far = radius * 100;
   camera.updateProjectionMatrix();
+  controls.update();
+  render();
 }
 
 function dispose(object) {
@@ -126,9 +140,11 @@ function showMesh(mesh) {
 
 ui.showPoints.addEventListener('change', () => {
   if (pointsObject) pointsObject.visible = ui.showPoints.checked;
+  render();
 });
 ui.showWireframe.addEventListener('change', () => {
   if (wireObject) wireObject.visible = ui.showWireframe.checked;
+  render();
 });
 
 // --- state and messages -----------------------------------------------------
@@ -158,6 +174,11 @@ function updateButtons() {
 nexus.ready.then(
   (w) => {
     modelsReady = true;
+    const depth = w.manifest?.dims?.depth;
+    if (depth) {
+      ui.depth.max = String(depth);
+      if (Number(ui.depth.value) > depth) ui.depth.value = String(depth);
+    }
     ui.status.textContent = `Models: ${w.manifest?.name ?? 'loaded'}`;
     updateButtons();
   },
@@ -228,7 +249,11 @@ ui.view.addEventListener('drop', async (e) => {
 
 function onProgress(p) {
   const stage = Math.max(0, STAGES.indexOf(p.stage));
-  const within = p.steps > 0 ? p.step / p.steps : 0;
+  let within = p.steps > 0 ? p.step / p.steps : 0;
+  if (p.stage === 'vertices' && p.level) {
+    // The vertex stage runs once per octree level.
+    within = (p.level - 1 + within) / Math.max(1, Number(ui.depth.value) || 1);
+  }
   ui.progress.value = (stage + within) / STAGES.length;
   const level = p.level !== undefined && p.level !== null ? ` level ${p.level}` : '';
   ui.status.textContent = `${p.stage}${level}: ${p.step} / ${p.steps}`;
@@ -263,6 +288,7 @@ ui.generate.addEventListener('click', async () => {
     const r = await nexus.generate(input.points, input.normals, {
       faces: Number(ui.faces.value),
       seed: Number(ui.seed.value) || 0,
+      depth: Number(ui.depth.value) || undefined,
       onProgress,
       signal: running.signal,
     });

@@ -45,6 +45,7 @@ const failures = [];
 try {
   const page = await browser.newPage({ viewport: { width: 1200, height: 800 } });
   page.on('pageerror', (e) => failures.push(`page error: ${e.message}`));
+  page.on('crash', () => failures.push('the page crashed'));
   page.on('console', (m) => {
     if (m.type() === 'error') failures.push(`console error: ${m.text()}`);
   });
@@ -55,6 +56,8 @@ try {
   await page.waitForSelector('[data-testid=generate]:not([disabled])', { timeout: 120_000 });
   await page.getByTestId('faces').fill('300');
   await page.getByTestId('seed').fill('1');
+  // A coarse octree keeps the run short on a 2-core CI machine.
+  await page.getByTestId('depth').fill('6');
   await page.getByTestId('generate').click();
   await page.waitForFunction(
     () => document.querySelector('[data-testid=face-count]').textContent !== '' ||
@@ -62,21 +65,40 @@ try {
     null,
     { timeout: GENERATE_TIMEOUT_MS },
   );
-  const error = await page.getByTestId('error');
-  assert.equal(await error.isHidden(), true, `the demo showed an error: ${await error.textContent()}`);
-  const faces = Number(await page.getByTestId('face-count').textContent());
+  const shown = await page.evaluate(() => {
+    const e = document.querySelector('[data-testid=error]');
+    return e.hidden ? null : e.textContent;
+  });
+  assert.equal(shown, null, `the demo showed an error: ${shown}`);
+  const text = (id) => page.evaluate((id) => document.querySelector(`[data-testid=${id}]`).textContent, id);
+  const faces = Number(await text('face-count'));
   assert.ok(Number.isInteger(faces) && faces > 0, `face count ${faces}`);
   const progress = await page.getByTestId('progress').evaluate((p) => p.value);
   assert.equal(progress, 1);
 
   // Let a few frames render, then look at the pixels of the view.
   await page.waitForTimeout(500);
-  const shot = await page.getByTestId('view').screenshot();
+  // A page screenshot clipped to the view (an element screenshot waits for
+  // animation frames to settle, which software WebGL makes slow).
+  const box = await page.getByTestId('view').boundingBox();
+  const shot = await page.screenshot({ clip: box, timeout: 120_000 });
   if (process.env.E2E_SCREENSHOT) await writeFile(process.env.E2E_SCREENSHOT, shot);
   const { foreground, colours } = inspect(decodePng(shot));
   assert.ok(foreground > 0.02, `only ${(foreground * 100).toFixed(2)}% of the view is not background`);
   assert.ok(colours > 20, `only ${colours} colours: no shading`);
   console.log(`generated ${faces} faces; ${(foreground * 100).toFixed(1)}% of the view drawn, ${colours} colours`);
+
+  // Cancellation: start again, cancel at once; the page says so and
+  // can generate again.
+  await page.getByTestId('seed').fill('2');
+  await page.getByTestId('generate').click();
+  await page.getByTestId('cancel').click();
+  await page.waitForFunction(() => document.querySelector('[data-testid=status]').textContent === 'Cancelled', null, {
+    timeout: 120_000,
+  });
+  await page.waitForSelector('[data-testid=generate]:not([disabled])', { timeout: 120_000 });
+  assert.equal(await text('face-count'), String(faces), 'the last result stays');
+  console.log('cancel: ok');
 
   // A malformed file: a visible message, and the page still works.
   await page.getByTestId('file-input').setInputFiles({
@@ -85,10 +107,10 @@ try {
     buffer: Buffer.from('v 0 0 0\nv 1 0 0\nf 1 2 9\n'),
   });
   await page.waitForSelector('[data-testid=error]:not([hidden])', { timeout: 30_000 });
-  const message = await page.getByTestId('error').textContent();
+  const message = await text('error');
   assert.match(message, /Could not open broken\.obj: .+/);
   console.log(`malformed file: "${message}"`);
-  assert.equal(await page.getByTestId('face-count').textContent(), String(faces), 'the last result stays');
+  assert.equal(await text('face-count'), String(faces), 'the last result stays');
   assert.deepEqual(failures, []);
   console.log('e2e: ok');
 } finally {

@@ -11,6 +11,8 @@ export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/nexus/target}"
 # the wasm does not need them (wasm-bindgen strips them anyway).
 export CARGO_PROFILE_RELEASE_DEBUG="${CARGO_PROFILE_RELEASE_DEBUG:-0}"
 cargo build --release --target wasm32-unknown-unknown -p nexus-wasm
+# Function names are 2 MB of the wasm and matter only to stack traces.
 wasm-bindgen --target web --out-dir web/dist --out-name nexus_wasm \
+    --remove-name-section --remove-producers-section \
     "$CARGO_TARGET_DIR/wasm32-unknown-unknown/release/nexus_wasm.wasm"
 ls -l web/dist/nexus_wasm_bg.wasm

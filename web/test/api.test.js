@@ -175,13 +175,16 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   assert.deepEqual(Object.keys(r.stageSeconds), ['condition', 'vertices', 'topology', 'decode', 'orient']);
   assert.deepEqual([...new Set(seen.map((p) => p.stage))], Object.keys(r.stageSeconds));
   assert.ok(seen.filter((p) => p.stage === 'vertices').every((p) => p.level >= 1 && p.level <= 6));
-  // In the frame of the input: inside its bounding box, grown by a cell or so.
-  const bounds = (a, k) => [Math.min(...a.filter((_, i) => i % 3 === k)), Math.max(...a.filter((_, i) => i % 3 === k))];
-  for (let k = 0; k < 3; k++) {
-    const [lo, hi] = bounds(Array.from(mesh.positions), k);
-    const [glo, ghi] = bounds(Array.from(r.positions), k);
-    const slack = (hi - lo) * 0.1;
-    assert.ok(glo >= lo - slack && ghi <= hi + slack, `axis ${k}: [${glo}, ${ghi}] vs [${lo}, ${hi}]`);
+  // In the frame of the input: inside the cube that normalization maps to
+  // [-1, 1]^3 (the bounding box's centre, half its longest side).
+  const axes = [0, 1, 2].map((k) => {
+    const xs = Array.from(mesh.positions).filter((_, i) => i % 3 === k);
+    return [Math.min(...xs), Math.max(...xs)];
+  });
+  const half = Math.max(...axes.map(([lo, hi]) => hi - lo)) / 2;
+  for (let i = 0; i < r.positions.length; i++) {
+    const [lo, hi] = axes[i % 3];
+    assert.ok(Math.abs(r.positions[i] - (lo + hi) / 2) <= half * 1.001, `coordinate ${i}: ${r.positions[i]}`);
   }
   assert.throws(() => pipeline.generate(input, quick, (p) => p.stage !== 'topology'), {
     name: 'AbortError',

@@ -15,7 +15,7 @@ test('a wasm panic becomes a NexusPanicError with its message', () => {
   try {
     assert.throws(() => nexus.__testPanic('boom from the test'), {
       name: 'NexusPanicError',
-      message: /internal error \(wasm panic\): .*boom from the test/,
+      message: /internal error \(wasm panic\): .*boom from the test/s,
     });
   } finally {
     console.error = original;
