@@ -56,7 +56,8 @@ step "wasm-pack test --node (the wasm crate, with the shipped bundle)"
 wasm-pack test --mode no-install --node --release wasm
 
 step "wasm-pack test --headless --chrome"
-wasm-pack test --mode no-install --headless --chrome --release wasm
+# The same suite in the browser (it has no run_in_browser, so that node runs it too).
+WASM_BINDGEN_USE_BROWSER=1 wasm-pack test --mode no-install --headless --chrome --release wasm
 
 step "node tests of the npm package"
 (cd web && node --test test/)

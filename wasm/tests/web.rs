@@ -297,9 +297,16 @@ fn npz_arrays(zip: &[u8]) -> BTreeMap<String, Npy> {
             method == 0 && flags & 8 == 0,
             "only stored entries with sizes"
         );
-        let size = le32(zip, at + 18);
         let (name_len, extra_len) = (le16(zip, at + 26), le16(zip, at + 28));
         let name = std::str::from_utf8(&zip[at + 30..at + 30 + name_len]).unwrap();
+        let extra = &zip[at + 30 + name_len..at + 30 + name_len + extra_len];
+        let mut size = le32(zip, at + 18);
+        if size == 0xffff_ffff {
+            // numpy writes zip64 entries: the size is in the zip64 extra field
+            // (id 1: uncompressed size, then compressed size, as u64).
+            assert_eq!(le16(extra, 0), 1, "zip64 extra field");
+            size = u64::from_le_bytes(extra[12..20].try_into().unwrap()) as usize;
+        }
         let start = at + 30 + name_len + extra_len;
         let npy = &zip[start..start + size];
         assert_eq!(&npy[..6], b"\x93NUMPY");
