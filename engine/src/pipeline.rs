@@ -20,7 +20,7 @@
 //! Limits (each an `Err`, never an allocation failure): input points in
 //! `MIN_POINTS..=MAX_POINTS`, face budget in `1..=MAX_FACE_BUDGET`, occupied
 //! nodes per octree level at most [`MAX_LEVEL_TOKENS`](crate::vertex::MAX_LEVEL_TOKENS), vertices at most
-//! [`MAX_VERTICES`], edges and faces within core's `DecodeOptions` caps.
+//! [`MAX_VERTICES`], faces at most [`face_cap`] of the budget.
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler};
 use nexus_core::mesh::{check_finite, dequantize_point, Bounds, Normalization};
@@ -46,6 +46,13 @@ pub const MAX_FACE_BUDGET: u32 = 20_000;
 
 /// The face budget when none is asked for.
 pub const DEFAULT_FACE_BUDGET: u32 = 1000;
+
+/// Most faces decoded for a budget: far past it the latents are not a mesh
+/// the user asked for, and clique enumeration on a dense edge graph would
+/// take minutes and gigabytes (a browser tab would hang).
+pub fn face_cap(budget: u32) -> usize {
+    16 * budget as usize + 4096
+}
 
 /// Salt of the second random stream (topology noise, point subset).
 const TOPOLOGY_STREAM: u64 = 0x746f_706f_6c6f_6779;
@@ -223,14 +230,12 @@ impl Pipeline {
         report(progress, one_step(Stage::Decode))?;
         let (edge, face) = self.topology.decode(&latents, &positions)?;
         let dims = &self.topology.dims;
-        let topology = decode_topology(
-            &edge,
-            dims.edge_width,
-            &face,
-            dims.face_width,
-            &DecodeOptions::default(),
-        )
-        .map_err(|e| EngineError::Decode(e.to_string()))?;
+        let limits = DecodeOptions {
+            max_faces: face_cap(faces),
+            ..DecodeOptions::default()
+        };
+        let topology = decode_topology(&edge, dims.edge_width, &face, dims.face_width, &limits)
+            .map_err(|e| EngineError::Decode(e.to_string()))?;
         lap(Stage::Decode, &mut stage_seconds);
 
         report(progress, one_step(Stage::Orient))?;
