@@ -155,16 +155,17 @@ def load_autoencoder(path, device) -> tuple[TopologyAutoencoder, dict]:
     return model.to(device).eval(), ck
 
 
-def train(args) -> dict:
-    out = Path(args.out)
-    run = Run(out)
-    ckpt_path = out / "ckpt.pt"
+def start_run(args, from_dict, get_config):
+    """The run folder, the checkpoint to resume (or None) and the config: the checkpoint's when
+    resuming, else the named size with `--set` overrides; `--steps`, seeds and threads applied."""
+    run = Run(Path(args.out))
+    ckpt_path = Path(args.out) / "ckpt.pt"
     resume = None
     if args.resume and ckpt_path.exists():
         resume = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        cfg = C.from_dict(resume["config"])
+        cfg = from_dict(resume["config"])
     else:
-        cfg = C.get_config(args.config)
+        cfg = get_config(args.config)
         apply_overrides(cfg, args.set or [])
     if args.steps is not None:
         cfg.train.steps = args.steps
@@ -173,6 +174,28 @@ def train(args) -> dict:
     np.random.seed(t.seed + run.rank)
     if run.device.type == "cpu":
         torch.set_num_threads(t.threads)
+    return run, resume, cfg
+
+
+def make_optimizer(model, t, run: Run, resume, find_unused: bool = False):
+    """AdamW, restored with the model from `resume`; the (DDP-wrapped under torchrun) net, step, seconds."""
+    opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
+    step, seconds = 0, 0.0
+    if resume is not None:
+        model.load_state_dict(resume["model"])
+        opt.load_state_dict(resume["optimizer"])
+        step, seconds = resume["step"], resume["seconds"]
+    net = model
+    if run.distributed:
+        net = torch.nn.parallel.DistributedDataParallel(
+            model, device_ids=[run.device.index] if run.device.type == "cuda" else None,
+            find_unused_parameters=find_unused)
+    return opt, net, step, seconds
+
+
+def train(args) -> dict:
+    run, resume, cfg = start_run(args, C.from_dict, C.get_config)
+    t = cfg.train
 
     train_ds = MeshDataset(args.data, "train", t.max_vertices, limit=args.limit)
     val_ds = MeshDataset(args.data, args.val_split, t.val_max_vertices, limit=t.val_meshes)
@@ -205,18 +228,8 @@ def train(args) -> dict:
             allx = torch.cat([m["x0"] for m in train_ds.meshes])
             latent_scale = float(allx.std())
 
-    opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
-    step, seconds = 0, 0.0
-    if resume is not None:
-        model.load_state_dict(resume["model"])
-        opt.load_state_dict(resume["optimizer"])
-        step, seconds = resume["step"], resume["seconds"]
-    net = model
-    if run.distributed:
-        # the Euclidean thresholds get no gradient under the spacetime interval
-        net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[run.device.index] if run.device.type == "cuda" else None,
-            find_unused_parameters=args.stage == "autoencoder")
+    # the Euclidean thresholds get no gradient under the spacetime interval
+    opt, net, step, seconds = make_optimizer(model, t, run, resume, find_unused=args.stage == "autoencoder")
 
     collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
                           random_negatives=t.random_negatives, triplets=args.stage == "autoencoder")

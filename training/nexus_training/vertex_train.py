@@ -18,15 +18,13 @@ from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 
-import numpy as np
 import torch
 
 from . import config as C
 from .data import MeshDataset, dataset_info, to_device
 from .models.vertex import VertexModel
-from .train import Run, apply_overrides, hardware, lr_at, make_loader
+from .train import hardware, lr_at, make_loader, make_optimizer, start_run
 from .vertex_data import VertexCollate, collate_samples, validation_samples
 
 
@@ -115,23 +113,8 @@ def validate(model: VertexModel, samples: list[dict], steps: int, device, seed: 
 
 
 def train(args) -> dict:
-    out = Path(args.out)
-    run = Run(out)
-    ckpt_path = out / "ckpt.pt"
-    resume = None
-    if args.resume and ckpt_path.exists():
-        resume = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        cfg = C.vertex_from_dict(resume["config"])
-    else:
-        cfg = C.get_vertex_config(args.config)
-        apply_overrides(cfg, args.set or [])
-    if args.steps is not None:
-        cfg.train.steps = args.steps
+    run, resume, cfg = start_run(args, C.vertex_from_dict, C.get_vertex_config)
     t = cfg.train
-    torch.manual_seed(t.seed + run.rank)
-    np.random.seed(t.seed + run.rank)
-    if run.device.type == "cpu":
-        torch.set_num_threads(t.threads)
 
     teacher, teacher_ck = None, None
     if args.stage == "student":
@@ -150,16 +133,7 @@ def train(args) -> dict:
     model = VertexModel(v).to(run.device)
     if teacher is not None and resume is None:
         model.load_state_dict(teacher.state_dict())
-    opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
-    step, seconds = 0, 0.0
-    if resume is not None:
-        model.load_state_dict(resume["model"])
-        opt.load_state_dict(resume["optimizer"])
-        step, seconds = resume["step"], resume["seconds"]
-    net = model
-    if run.distributed:
-        net = torch.nn.parallel.DistributedDataParallel(
-            model, device_ids=[run.device.index] if run.device.type == "cuda" else None)
+    opt, net, step, seconds = make_optimizer(model, t, run, resume)
 
     collate = VertexCollate(v, t, seed=t.seed * 7919 + run.rank + step)
     val_samples = validation_samples(val_ds.meshes, v, t.max_tokens, seed=t.seed)
