@@ -129,9 +129,14 @@ fn check_two_sizes(name: &str) -> [BTreeMap<String, Array>; 2] {
 }
 
 fn dim(name: &str) -> usize {
-    let v = &bundle().manifest().dims.extra[name];
-    v.as_u64()
-        .unwrap_or_else(|| panic!("dims.{name} = {v}, not a count")) as usize
+    let dims = &bundle().manifest().dims;
+    match name {
+        "points" => dims.points,
+        "condition_tokens" => dims.condition_tokens,
+        "condition_width" => dims.condition_width,
+        _ => None,
+    }
+    .unwrap_or_else(|| panic!("the bundle has no dims.{name}"))
 }
 
 #[test]
@@ -212,18 +217,20 @@ fn denoiser_references_hold_parent_centres_in_morton_order() {
     }
 }
 
+/// One bundle serves the whole generation: both stages, one depth.
 #[test]
-fn the_topology_models_are_those_of_topology_tiny() {
-    let topo = Bundle::from_dir(&bundle_dir().join("../topology-tiny")).unwrap();
+fn the_bundle_has_every_model_of_both_stages() {
     let ours = bundle().manifest();
-    for (name, entry) in &topo.manifest().models {
-        assert_eq!(ours.models[name].sha256, entry.sha256, "{name}");
-    }
-    assert_eq!(ours.dims.depth, topo.manifest().dims.depth);
-    assert_eq!(ours.dims.latent, topo.manifest().dims.latent);
-    for name in [CONDITION_ENCODER, VERTEX_DENOISER] {
+    for name in [
+        CONDITION_ENCODER,
+        VERTEX_DENOISER,
+        "topology_encoder",
+        "topology_decoder",
+        "topology_denoiser",
+    ] {
         assert!(ours.models.contains_key(name), "{name} missing");
     }
+    nexus_engine::Pipeline::from_bundle(bundle()).unwrap();
 }
 
 #[test]
