@@ -173,6 +173,15 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
         shutil.rmtree(out)
     out.mkdir(parents=True)
     topo = json.loads((topology / "manifest.json").read_text())
+    # The source may be a topology export or a whole generation bundle: take its topology part only.
+    topo["models"] = {k: v for k, v in topo["models"].items() if k.startswith("topology_")}
+    topo["training"] = topo["training"].get("topology", topo["training"])
+    topo["checks"] = {k: v for k, v in topo.get("checks", {}).items() if k.startswith("topology_")}
+    topo["metrics"] = {k: v for k, v in topo["metrics"].items() if k != "vertex"}
+    for k in ("points", "condition_tokens", "condition_width", "vertex_width", "vertex_layers", "vertex_heads",
+              "condition_encoder_layers"):
+        topo["dims"].pop(k, None)
+    topo["sampler"].pop("vertex", None)
     for entry in topo["models"].values():
         for f in (entry["file"], entry.get("io")):
             if f:
@@ -233,7 +242,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--checkpoint", required=True, help="vertex checkpoint (student or teacher)")
     ap.add_argument("--data", required=True, help="shards; the reference mesh comes from the val split")
-    ap.add_argument("--topology", required=True, help="topology bundle folder to take the topology models from")
+    ap.add_argument("--topology", required=True,
+                    help="bundle folder to take the topology models from (a topology export or a generation bundle)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--eval", action="append", default=[],
                     help="JSON written by `nexus_training.vertex_eval`, stored as metrics.vertex (repeat to merge)")

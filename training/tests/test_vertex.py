@@ -173,10 +173,14 @@ def test_teacher_and_student_train_resume_and_export(shards, tmp_path):
     assert rows[-1]["event"] == "done" and rows[-1]["val"]["steps"] == C.VertexTrainConfig().student_steps
 
     out = tmp_path / "bundle"
-    man = assemble_bundle(tmp_path / "s" / "ckpt.pt", REPO / "models" / "topology-tiny", out, shards)
-    topo = json.loads((REPO / "models" / "topology-tiny" / "manifest.json").read_text())
-    assert set(man["models"]) == set(topo["models"]) | {"condition_encoder", "vertex_denoiser"}
-    for name, entry in topo["models"].items():
+    # The shipped bundle as the source: only its topology models are taken.
+    man = assemble_bundle(tmp_path / "s" / "ckpt.pt", REPO / "models" / "nexus-tiny", out, shards)
+    shipped = json.loads((REPO / "models" / "nexus-tiny" / "manifest.json").read_text())
+    topo = {k: v for k, v in shipped["models"].items() if k.startswith("topology_")}
+    assert len(topo) == 3
+    assert set(man["models"]) == set(topo) | {"condition_encoder", "vertex_denoiser"}
+    assert man["training"]["topology"] == shipped["training"]["topology"]
+    for name, entry in topo.items():
         assert man["models"][name]["sha256"] == entry["sha256"] and (out / entry["file"]).is_file()
     assert man["dims"]["points"] == 16 and man["dims"]["condition_tokens"] == 8 and man["dims"]["depth"] == 9
     assert man["sampler"]["vertex"]["steps"] == C.VertexTrainConfig().student_steps
