@@ -322,18 +322,24 @@ def flow_loss(net, batch, latent_scale: float):
     return loss, {"loss": loss.item()}
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--stage", choices=["autoencoder", "denoiser"], required=True)
-    ap.add_argument("--config", default="tiny", choices=sorted(C.SIZES))
+def run_arguments(doc: str, stages: list[str], sizes, set_example: str) -> argparse.ArgumentParser:
+    """The options every training script shares; each adds its own checkpoint input."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--stage", choices=stages, required=True)
+    ap.add_argument("--config", default="tiny", choices=sorted(sizes))
     ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
     ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
     ap.add_argument("--steps", type=int, help="override train.steps")
     ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
-    ap.add_argument("--autoencoder", help="frozen autoencoder checkpoint (denoiser stage)")
-    ap.add_argument("--set", action="append", help="override, e.g. --set autoencoder.interval=euclidean")
+    ap.add_argument("--set", action="append", help=f"override, e.g. --set {set_example}")
     ap.add_argument("--limit", type=int, help="use only the first N train meshes (debugging, overfitting)")
     ap.add_argument("--val-split", default="val", help="split used for validation")
+    return ap
+
+
+def main(argv=None):
+    ap = run_arguments(__doc__, ["autoencoder", "denoiser"], C.SIZES, "autoencoder.interval=euclidean")
+    ap.add_argument("--autoencoder", help="frozen autoencoder checkpoint (denoiser stage)")
     train(ap.parse_args(argv))
 
 

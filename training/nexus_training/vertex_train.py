@@ -16,7 +16,6 @@ group, JSONL log, checkpoints, `--resume`, SIGINT) is `train.Run`, as for the to
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import torch
@@ -24,7 +23,7 @@ import torch
 from . import config as C
 from .data import MeshDataset, dataset_info, to_device
 from .models.vertex import VertexModel
-from .train import hardware, lr_at, make_loader, make_optimizer, start_run
+from .train import hardware, lr_at, make_loader, make_optimizer, run_arguments, start_run
 from .vertex_data import VertexCollate, collate_samples, validation_samples
 
 
@@ -201,17 +200,8 @@ def train(args) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--stage", choices=["teacher", "student"], required=True)
-    ap.add_argument("--config", default="tiny", choices=sorted(C.VERTEX_SIZES))
-    ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
-    ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
-    ap.add_argument("--steps", type=int, help="override train.steps")
-    ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
+    ap = run_arguments(__doc__, ["teacher", "student"], C.VERTEX_SIZES, "train.batch_size=4")
     ap.add_argument("--teacher", help="trained teacher checkpoint (student stage)")
-    ap.add_argument("--set", action="append", help="override, e.g. --set train.batch_size=4")
-    ap.add_argument("--limit", type=int, help="use only the first N train meshes (debugging, overfitting)")
-    ap.add_argument("--val-split", default="val", help="split used for validation")
     train(ap.parse_args(argv))
 
 
