@@ -193,6 +193,15 @@ def make_optimizer(model, t, run: Run, resume, find_unused: bool = False):
     return opt, net, step, seconds
 
 
+def optimizer_step(opt, model, loss, grad_clip: float) -> float:
+    """Backward, global-norm clip and one optimizer step; the gradient norm before clipping."""
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    gn = torch.nn.utils.clip_grad_norm_(model.parameters(), grad_clip)
+    opt.step()
+    return float(gn)
+
+
 def train(args) -> dict:
     run, resume, cfg = start_run(args, C.from_dict, C.get_config)
     t = cfg.train
@@ -269,10 +278,7 @@ def train(args) -> dict:
                     loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight)
                 else:
                     loss, parts = flow_loss(net, batch, latent_scale)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                gn = torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
-                opt.step()
+                gn = optimizer_step(opt, model, loss, t.grad_clip)
                 step += 1
                 now = time.time()
                 seconds += now - t0

@@ -23,7 +23,7 @@ import torch
 from . import config as C
 from .data import MeshDataset, dataset_info, to_device
 from .models.vertex import VertexModel
-from .train import hardware, lr_at, make_loader, make_optimizer, run_arguments, start_run
+from .train import hardware, lr_at, make_loader, make_optimizer, optimizer_step, run_arguments, start_run
 from .vertex_data import VertexCollate, collate_samples, validation_samples
 
 
@@ -168,10 +168,7 @@ def train(args) -> dict:
                     e, x0 = teacher_pairs(teacher, batch, t.teacher_steps)
                     tt = sample_t(B, run.device, grid=t.student_steps)
                 loss = flow_loss(net, batch, x0, e, tt)
-                opt.zero_grad(set_to_none=True)
-                loss.backward()
-                gn = torch.nn.utils.clip_grad_norm_(model.parameters(), t.grad_clip)
-                opt.step()
+                gn = optimizer_step(opt, model, loss, t.grad_clip)
                 step += 1
                 now = time.time()
                 seconds += now - t0
