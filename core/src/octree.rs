@@ -30,6 +30,7 @@ use alloc::vec::Vec;
 use core::fmt;
 
 use crate::mesh::{check_depth, dequantize_point, MeshError, MAX_DEPTH};
+use crate::metrics::KdTree;
 
 /// The container's magic bytes.
 pub const MAGIC: [u8; 4] = *b"NXOT";
@@ -481,6 +482,30 @@ pub fn node_centre(q: [u32; 3], level: u8) -> [f32; 3] {
     dequantize_point(q, level)
 }
 
+/// For each node of level `level - 1` and each child bit `k`, the distance
+/// from the child's centre at `level` to the nearest point of `tree`, in
+/// units of the child's cell side `2 / 2^level`; row-major `[N, 8]`.
+///
+/// This is the vertex denoiser's `near` input: a direct, local view of the
+/// point cloud at every level (Python: `geometry.child_distances`). The
+/// squared distance is taken in f64 and rounded to f32 once.
+pub fn child_distances(parents: &[[u32; 3]], level: u8, tree: &KdTree) -> Vec<f32> {
+    let scale = f64::from(1u32 << level.min(31)) / 2.0;
+    let mut out = Vec::with_capacity(parents.len() * 8);
+    for &q in parents {
+        for k in 0..8u32 {
+            let child = [
+                2 * q[0] + (k >> 2 & 1),
+                2 * q[1] + (k >> 1 & 1),
+                2 * q[2] + (k & 1),
+            ];
+            let (_, d2) = tree.nearest(node_centre(child, level));
+            out.push((crate::math::sqrt64(d2) * scale) as f32);
+        }
+    }
+    out
+}
+
 /// Reads analog child bits `[N, 8]` back to occupancy bytes (threshold 0).
 /// Every parent keeps at least one child: if no value is positive, the
 /// child with the largest value is set (the first on ties; NaN counts as
@@ -527,6 +552,27 @@ mod tests {
     use super::*;
     use alloc::vec;
     use proptest::prelude::*;
+
+    #[test]
+    fn child_distances_are_in_child_cells_and_in_bit_order() {
+        // the root's children are the octants: centres at +-0.5, side 1
+        let tree = KdTree::new(&[[0.5, 0.5, 0.5]]).unwrap();
+        let d = child_distances(&[[0, 0, 0]], 1, &tree);
+        assert_eq!(d.len(), 8);
+        assert_eq!(d[7], 0.0);
+        assert!((d[0] - 3f32.sqrt()).abs() < 1e-6);
+        assert!((d[4] - 2f32.sqrt()).abs() < 1e-6); // bit 4 = +x: differs in y and z
+                                                    // level 3 children of node (1, 2, 3) of level 2: side 0.25
+        let p = [0.1f32, -0.2, 0.7];
+        let tree = KdTree::new(&[p]).unwrap();
+        let d = child_distances(&[[1, 2, 3]], 3, &tree);
+        for (k, &got) in d.iter().enumerate() {
+            let k = k as u32;
+            let c = node_centre([2 + (k >> 2 & 1), 4 + (k >> 1 & 1), 6 + (k & 1)], 3);
+            let want = (0..3).map(|a| (c[a] - p[a]).powi(2)).sum::<f32>().sqrt() / 0.25;
+            assert!((got - want).abs() < 1e-5, "bit {k}: {got} vs {want}");
+        }
+    }
 
     #[test]
     fn morton_order_puts_x_in_the_high_bit() {

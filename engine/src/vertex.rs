@@ -14,7 +14,8 @@
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, VelocityField};
 use nexus_core::mesh::check_finite;
-use nexus_core::octree::{child_cells, node_centre, occupancy_from_analog};
+use nexus_core::metrics::KdTree;
+use nexus_core::octree::{child_cells, child_distances, node_centre, occupancy_from_analog};
 use nexus_core::sample::farthest_point_sampling;
 use nexus_core::Rng;
 use tract_onnx::prelude::{tensor1, Tensor};
@@ -46,9 +47,14 @@ pub struct VertexModels {
     pub flow: FlowOptions,
 }
 
-/// The condition tokens `[M, C]` of one point cloud.
+/// The condition of one point cloud: its tokens `[M, C]` for the
+/// cross-attention, and a k-d tree of its points for the denoiser's `near`
+/// input (each child's distance to the nearest point, in child cells).
 #[derive(Debug, Clone)]
-pub struct Condition(Tensor);
+pub struct Condition {
+    tokens: Tensor,
+    points: KdTree,
+}
 
 /// The vertices grown by [`VertexModels::grow`].
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -88,6 +94,7 @@ fn contract(model: &str, width: usize) -> (Vec<Io>, Vec<Io>) {
                     ("t", vec![x(1)]),
                     ("level", vec![x(1)]),
                     ("parents", vec![sym("N"), x(3)]),
+                    ("near", bits.clone()),
                     ("condition", condition),
                     ("faces", vec![x(1)]),
                 ],
@@ -175,12 +182,15 @@ impl VertexModels {
             ("points", matrix("points", points.len(), 6, &all)?),
             ("queries", matrix("queries", queries.len(), 6, &chosen)?),
         ])?;
-        Ok(Condition(out.into_iter().next().ok_or_else(|| {
-            EngineError::OutputType {
+        let tokens = out
+            .into_iter()
+            .next()
+            .ok_or_else(|| EngineError::OutputType {
                 model: CONDITION_ENCODER.to_string(),
                 tensor: "condition".to_string(),
-            }
-        })?))
+            })?;
+        let points = KdTree::new(points).map_err(|e| EngineError::Points(e.to_string()))?;
+        Ok(Condition { tokens, points })
     }
 
     /// Grows the octree from the root to `options.level`, reporting every
@@ -219,11 +229,13 @@ impl VertexModels {
                 .iter()
                 .flat_map(|&q| node_centre(q, level - 1))
                 .collect();
+            let near = child_distances(&nodes, level, &condition.points);
             let field = LevelField {
                 model: &self.denoiser,
                 parents: matrix("parents", nodes.len(), 3, &centres)?,
+                near: matrix("near", nodes.len(), 8, &near)?,
                 level: tensor1(&[i64::from(level)]),
-                condition: condition.0.clone(),
+                condition: condition.tokens.clone(),
                 faces: faces.clone(),
                 tokens: nodes.len(),
             };
@@ -256,6 +268,7 @@ impl VertexModels {
 struct LevelField<'a> {
     model: &'a OnnxModel,
     parents: Tensor,
+    near: Tensor,
     level: Tensor,
     condition: Tensor,
     faces: Tensor,
@@ -271,6 +284,7 @@ impl VelocityField for LevelField<'_> {
             ("t", tensor1(&[t])),
             ("level", self.level.clone()),
             ("parents", self.parents.clone()),
+            ("near", self.near.clone()),
             ("condition", self.condition.clone()),
             ("faces", self.faces.clone()),
         ])?;

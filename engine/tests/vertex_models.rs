@@ -167,6 +167,7 @@ fn vertex_denoiser_matches_pytorch_at_two_levels() {
         assert!((1..=depth).contains(&level[0]), "level {}", level[0]);
         let n = io["bits"].shape()[0];
         assert_eq!(io["parents"].shape(), [n, 3]);
+        assert_eq!(io["near"].shape(), [n, 8]);
         assert_eq!(io["velocity"].shape(), [n, 8]);
         assert_eq!(
             io["condition"].shape(),
@@ -180,40 +181,68 @@ fn vertex_denoiser_matches_pytorch_at_two_levels() {
     );
 }
 
-/// The parents of a reference file are node centres of level d-1 in the
-/// common frame: `((q + 0.5) / 2^(d-1)) * 2 - 1` for integer q, in Morton
-/// order (strictly increasing codes).
+/// The level a denoiser reference file creates, and its parents as integer
+/// nodes of level d-1, read back from the centres
+/// `((q + 0.5) / 2^(d-1)) * 2 - 1` (each must be such a centre).
+fn parent_nodes(io: &BTreeMap<String, Array>) -> (u8, Vec<[u32; 3]>) {
+    let Array::I64(_, level) = &io["level"] else {
+        panic!("level is not int64")
+    };
+    let cells = f64::from(1u32 << (level[0] - 1));
+    let nodes = io["parents"]
+        .f32s()
+        .chunks(3)
+        .map(|p| {
+            std::array::from_fn(|a| {
+                let q = (f64::from(p[a]) + 1.0) / 2.0 * cells - 0.5;
+                assert!((q - q.round()).abs() < 1e-4, "{} is not a centre", p[a]);
+                q.round() as u32
+            })
+        })
+        .collect();
+    (level[0] as u8, nodes)
+}
+
+/// The parents of a reference file are in Morton order (strictly
+/// increasing codes).
 #[test]
 fn denoiser_references_hold_parent_centres_in_morton_order() {
     for suffix in ["io", "io2"] {
         let io = read_npz(&bundle_dir().join(format!("{VERTEX_DENOISER}.{suffix}.npz")));
-        let Array::I64(_, level) = &io["level"] else {
-            panic!("level is not int64")
-        };
-        let cells = f64::from(1u32 << (level[0] - 1));
-        let codes: Vec<u64> = io["parents"]
-            .f32s()
-            .chunks(3)
-            .map(|p| {
-                let q: Vec<u64> = p
-                    .iter()
-                    .map(|&x| {
-                        let q = (f64::from(x) + 1.0) / 2.0 * cells - 0.5;
-                        assert!((q - q.round()).abs() < 1e-4, "{x} is not a centre");
-                        q.round() as u64
-                    })
-                    .collect();
-                (0..16).fold(0u64, |code, bit| {
-                    code | (q[0] >> bit & 1) << (3 * bit + 2)
-                        | (q[1] >> bit & 1) << (3 * bit + 1)
-                        | (q[2] >> bit & 1) << (3 * bit)
-                })
-            })
+        let codes: Vec<u64> = parent_nodes(&io)
+            .1
+            .iter()
+            .map(|&q| nexus_core::octree::morton_encode(q))
             .collect();
         assert!(
             codes.windows(2).all(|w| w[0] < w[1]),
             "{suffix}: not in Morton order"
         );
+    }
+}
+
+/// The `near` input the engine computes (core `child_distances`) is the one
+/// PyTorch was given (`geometry.child_distances`), from the same points.
+#[test]
+fn near_input_matches_python() {
+    for suffix in ["io", "io2"] {
+        let io = read_npz(&bundle_dir().join(format!("{VERTEX_DENOISER}.{suffix}.npz")));
+        let (level, nodes) = parent_nodes(&io);
+        let points: Vec<[f32; 3]> = io["near_points"]
+            .f32s()
+            .chunks(3)
+            .map(|p| [p[0], p[1], p[2]])
+            .collect();
+        let tree = nexus_core::metrics::KdTree::new(&points).unwrap();
+        let got = nexus_core::octree::child_distances(&nodes, level, &tree);
+        let want = io["near"].f32s();
+        assert_eq!(got.len(), want.len());
+        for (i, (g, w)) in got.iter().zip(want).enumerate() {
+            assert!(
+                (g - w).abs() <= 1e-5 * (1.0 + w.abs()),
+                "{suffix} near[{i}]: {g} vs {w}"
+            );
+        }
     }
 }
 

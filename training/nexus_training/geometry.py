@@ -134,6 +134,25 @@ def child_cells(parents: np.ndarray, occupancy: np.ndarray) -> np.ndarray:
     return 2 * p[n] + offs
 
 
+def child_distances(parents: np.ndarray, level: int, points: np.ndarray, chunk: int = 2048) -> np.ndarray:
+    """For each node of level-1 (`parents` [N,3]) and each child bit k, the distance from the child's centre
+    at `level` to the nearest of `points` [P,3], in units of the child's cell side 2 / 2^level; [N,8] float32.
+
+    The vertex denoiser's local input `near`, like core `octree::child_distances`: distances in float64 from
+    the float32 centres and points, rounded to float32 once.
+    """
+    kids = child_cells(parents, np.full(len(parents), 0xFF, np.uint8))  # bit order within each parent
+    centres = cell_centres(kids, level).astype(np.float64)
+    pts = np.asarray(points, np.float32).astype(np.float64)
+    p2 = (pts ** 2).sum(1)
+    best = np.empty(len(centres), np.float64)
+    for i in range(0, len(centres), chunk):
+        c = centres[i:i + chunk]
+        d2 = (c ** 2).sum(1)[:, None] + p2[None] - 2.0 * c @ pts.T  # float64: no cancellation at these scales
+        best[i:i + chunk] = np.maximum(d2.min(1), 0.0)
+    return (np.sqrt(best) * (2.0 ** level / 2.0)).astype(np.float32).reshape(len(parents), 8)
+
+
 def farthest_point_sampling(points: np.ndarray, count: int, start: int = 0) -> np.ndarray:
     """Indices of `count` points by FPS, like `nexus_core::sample::farthest_point_sampling`.
 

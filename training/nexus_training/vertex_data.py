@@ -2,7 +2,9 @@
 
 A sample for creating level d (1..D) holds the occupied nodes of level d-1 in Morton order
 (`geometry.level_tokens`, the same as core `Octree::level_tokens`), their centres in the common
-frame, the target analog bits 2b-1, P surface points with normals and the M FPS queries
+frame, the target analog bits 2b-1, each child's distance to the nearest of the P points in child
+cells (`geometry.child_distances`, the denoiser's `near` input), P surface points with normals and
+the M FPS queries
 (`geometry.farthest_point_sampling`, start 0, like the Rust side), and the mesh's own face count.
 """
 
@@ -11,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .geometry import farthest_point_sampling, level_tokens, morton_encode, node_centres
+from .geometry import child_distances, farthest_point_sampling, level_tokens, morton_encode, node_centres
 
 
 def level_token_counts(cells: np.ndarray, depth: int) -> np.ndarray:
@@ -50,19 +52,22 @@ def make_sample(mesh: dict, level: int, cfg, max_tokens: int, rng: np.random.Gen
         parents, occ = parents[start:start + max_tokens], occ[start:start + max_tokens]
     pts, qs = condition_inputs(mesh["points"], cfg.points, cfg.condition_tokens, rng)
     return {"bits": bits_of(occ), "parents": node_centres(parents, level - 1), "parent_cells": parents,
-            "level": level, "points": pts, "queries": qs, "faces": float(len(mesh["faces"])), "id": mesh["id"]}
+            "near": child_distances(parents, level, pts[:, :3]), "level": level, "points": pts, "queries": qs,
+            "faces": float(len(mesh["faces"])), "id": mesh["id"]}
 
 
 def collate_samples(samples: list[dict]) -> dict:
-    """Pads the token axis: bits (B,N,8), parents (B,N,3), token_mask (B,N); points (B,P,6), queries (B,M,6)."""
+    """Pads the token axis: bits, near (B,N,8), parents (B,N,3), token_mask (B,N); points (B,P,6), queries (B,M,6)."""
     B, N = len(samples), max(len(s["bits"]) for s in samples)
     bits = np.zeros((B, N, 8), np.float32)
+    near = np.zeros((B, N, 8), np.float32)
     parents = np.zeros((B, N, 3), np.float32)
     mask = np.zeros((B, N), bool)
     for b, s in enumerate(samples):
         n = len(s["bits"])
-        bits[b, :n], parents[b, :n], mask[b, :n] = s["bits"], s["parents"], True
-    return {"bits": torch.from_numpy(bits), "parents": torch.from_numpy(parents), "token_mask": torch.from_numpy(mask),
+        bits[b, :n], near[b, :n], parents[b, :n], mask[b, :n] = s["bits"], s["near"], s["parents"], True
+    return {"bits": torch.from_numpy(bits), "near": torch.from_numpy(near), "parents": torch.from_numpy(parents),
+            "token_mask": torch.from_numpy(mask),
             "level": torch.tensor([s["level"] for s in samples], dtype=torch.int64),
             "faces": torch.tensor([s["faces"] for s in samples], dtype=torch.float32),
             "points": torch.from_numpy(np.stack([s["points"] for s in samples])),

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 
 from .data import MeshDataset
-from .geometry import morton_encode, quantize_points
+from .geometry import child_distances, morton_encode, quantize_points
 from .train import bucket_of
 from .vertex_data import collate_samples, condition_inputs, validation_samples
 from .vertex_sample import generate_cells, vertex_metrics
@@ -67,11 +67,14 @@ def condition_sensitivity(model, meshes: list[dict], t: float = 0.9, batch: int 
             if len(chunk) < 2:
                 continue
             b = collate_samples(chunk)
+            # the previous mesh's points, queries and the `near` distances to them
+            other = collate_samples([s | {"points": o["points"], "queries": o["queries"],
+                                          "near": child_distances(s["parent_cells"], s["level"], o["points"][:, :3])}
+                                     for s, o in zip(chunk, chunk[-1:] + chunk[:-1])])
             g = torch.Generator().manual_seed(i)
             e = torch.randn(b["bits"].shape, generator=g)
             tt = torch.full((len(chunk),), t)
-            for key in sums:
-                bb = b if key == "own" else b | {"points": b["points"].roll(1, 0), "queries": b["queries"].roll(1, 0)}
+            for key, bb in (("own", b), ("shuffled", other)):
                 sums[key] += float(flow_loss(model, bb, b["bits"], e, tt)) * len(chunk)
             count += len(chunk)
         out[name] = {k: v / max(count, 1) for k, v in sums.items()} | {"samples": count}

@@ -4,7 +4,8 @@
         --topology /work/runs/topology-tiny --out ../models/nexus-tiny [--eval eval.json]
 
 Contract: `condition_encoder` points [P,6], queries [M,6] -> condition [M,C]; `vertex_denoiser`
-bits [N,8], t [1], level [1] int64, parents [N,3], condition [M,C], faces [1] -> velocity [N,8].
+bits [N,8], t [1], level [1] int64, parents [N,3], near [N,8], condition [M,C], faces [1] -> velocity [N,8]
+(`near`: `geometry.child_distances` of the parents to the encoder's points, in child cells).
 No batch axis, float32 (level int64), opset 17, legacy exporter, single file, dynamic P, M, N.
 Each model gets `<name>.io.npz` (and `<name>.io2.npz` at other sizes) from a val mesh, checked with
 the onnx reference evaluator and onnxruntime when installed. The bundle holds the topology models
@@ -27,7 +28,7 @@ from torch import nn
 
 from .data import MeshDataset
 from .export import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, OPSET, sha256
-from .geometry import level_tokens, node_centres
+from .geometry import child_distances, level_tokens, node_centres
 from .vertex_data import bits_of, condition_inputs
 from .vertex_train import load_vertex
 
@@ -49,15 +50,16 @@ class VertexDenoiserExport(nn.Module):
         super().__init__()
         self.denoiser = denoiser
 
-    def forward(self, bits, t, level, parents, condition, faces):
-        return self.denoiser(bits[None], t, level, parents[None], condition[None], faces)[0]  # (N,8)
+    def forward(self, bits, t, level, parents, near, condition, faces):
+        return self.denoiser(bits[None], t, level, parents[None], near[None], condition[None], faces)[0]  # (N,8)
 
 
 SPECS = {
     ENCODER: (["points", "queries"], ["condition"],
               {"points": {0: "P"}, "queries": {0: "M"}, "condition": {0: "M"}}),
-    DENOISER: (["bits", "t", "level", "parents", "condition", "faces"], ["velocity"],
-               {"bits": {0: "N"}, "parents": {0: "N"}, "condition": {0: "M"}, "velocity": {0: "N"}}),
+    DENOISER: (["bits", "t", "level", "parents", "near", "condition", "faces"], ["velocity"],
+               {"bits": {0: "N"}, "parents": {0: "N"}, "near": {0: "N"}, "condition": {0: "M"},
+                "velocity": {0: "N"}}),
 }
 
 
@@ -80,7 +82,7 @@ def export_model(module: nn.Module, name: str, inputs: list[dict], out: Path) ->
     onnx.save_model(proto, str(path), save_as_external_data=False)
     ios = []
     for i, inp in enumerate(inputs):
-        arrays = {k: inp[k] for k in in_names} | {out_names[0]: _run(module, name, inp)}
+        arrays = dict(inp) | {out_names[0]: _run(module, name, inp)}  # inputs and any extra arrays
         io_path = out / (f"{name}.io.npz" if i == 0 else f"{name}.io{i + 1}.npz")
         np.savez(io_path, **arrays)
         ios.append(io_path)
@@ -137,7 +139,9 @@ def reference_inputs(model, mesh: dict, cfg, seed: int = 0) -> tuple[list[dict],
         xt = (1 - t) * x0 + t * rng.standard_normal(x0.shape).astype(np.float32)
         dn.append({"bits": xt.astype(np.float32), "t": np.array([t], np.float32),
                    "level": np.array([level], np.int64), "parents": node_centres(parents, level - 1),
-                   "condition": cond, "faces": np.array([len(mesh["faces"])], np.float32)})
+                   "near": child_distances(parents, level, enc[0]["points"][:, :3]),
+                   "condition": cond, "faces": np.array([len(mesh["faces"])], np.float32),
+                   "near_points": enc[0]["points"][:, :3]})  # not an input: lets Rust check `near`
     return enc, dn
 
 

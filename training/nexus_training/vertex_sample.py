@@ -10,18 +10,18 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .geometry import cell_centres, child_cells, node_centres
+from .geometry import cell_centres, child_cells, child_distances, node_centres
 
 
-def euler_bits(denoiser, cond, level: int, parents: torch.Tensor, faces: float, steps: int,
+def euler_bits(denoiser, cond, level: int, parents: torch.Tensor, near: torch.Tensor, faces: float, steps: int,
                generator: torch.Generator | None = None, noise: torch.Tensor | None = None) -> torch.Tensor:
-    """Integrates the velocity from t=1 (noise) to t=0 for one level; parents (N,3) -> analog bits (N,8)."""
+    """Integrates the velocity from t=1 (noise) to t=0 for one level; parents (N,3), near (N,8) -> bits (N,8)."""
     x = noise if noise is not None else torch.randn(len(parents), 8, generator=generator)
     lv = torch.tensor([level], dtype=torch.int64)
     fc = torch.tensor([faces], dtype=torch.float32)
     for i in range(steps):
         t = torch.tensor([1.0 - i / steps])
-        v = denoiser(x[None], t, lv, parents[None], cond, fc)[0]
+        v = denoiser(x[None], t, lv, parents[None], near[None], cond, fc)[0]
         x = x - v / steps
     return x
 
@@ -49,7 +49,8 @@ def generate_cells(model, points: np.ndarray, queries: np.ndarray, faces: float,
     for level in range(1, depth + 1):
         counts.append(len(nodes))
         parents = torch.from_numpy(node_centres(nodes, level - 1))
-        bits = euler_bits(model.denoiser, cond, level, parents, faces, steps, g)
+        near = torch.from_numpy(child_distances(nodes, level, points[:, :3]))
+        bits = euler_bits(model.denoiser, cond, level, parents, near, faces, steps, g)
         nodes = child_cells(nodes, consistent_occupancy(bits))
         if on_level is not None:
             on_level()

@@ -60,7 +60,8 @@ def teacher_pairs(teacher: VertexModel, batch: dict, steps: int) -> tuple[torch.
     B = x.shape[0]
     for i in range(steps):
         t = torch.full((B,), 1.0 - i / steps, device=x.device)
-        v = teacher.denoiser(x, t, batch["level"], batch["parents"], cond, batch["faces"], batch["token_mask"])
+        v = teacher.denoiser(x, t, batch["level"], batch["parents"], batch["near"], cond, batch["faces"],
+                             batch["token_mask"])
         x = x - v / steps
     return e, x
 
@@ -91,7 +92,7 @@ def validate(model: VertexModel, samples: list[dict], steps: int, device, seed: 
         x = torch.randn(x0.shape, generator=g).to(device)
         for k in range(steps):
             tk = torch.full((B,), 1.0 - k / steps, device=device)
-            x = x - model.denoiser(x, tk, b["level"], b["parents"], cond, b["faces"], mask) / steps
+            x = x - model.denoiser(x, tk, b["level"], b["parents"], b["near"], cond, b["faces"], mask) / steps
         on = x > 0
         empty = ~on.any(-1, keepdim=True)
         on = on | (empty & (torch.nn.functional.one_hot(x.argmax(-1), 8) > 0))

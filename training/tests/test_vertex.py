@@ -10,7 +10,8 @@ import torch
 
 from nexus_training import config as C
 from nexus_training.data import MeshDataset
-from nexus_training.geometry import child_cells, farthest_point_sampling, level_tokens, morton_encode, octree_levels
+from nexus_training.geometry import child_cells, child_distances, farthest_point_sampling, level_tokens, morton_encode, \
+    octree_levels
 from nexus_training.models.vertex import VertexModel
 from nexus_training.vertex_data import VertexCollate, bits_of, collate_samples, level_token_counts, make_sample
 from nexus_training.vertex_sample import consistent_occupancy, generate_cells, vertex_metrics
@@ -50,6 +51,21 @@ def test_level_tokens_agree_with_octree_levels_on_random_cells():
     for d in range(1, 10):
         _, occ = level_tokens(cells, 9, d)
         assert occ.tolist() == levels[d - 1] and counts[d - 1] == len(occ)
+
+
+def test_child_distances_by_hand_and_against_brute_force():
+    # level 1: the root's children are the octants, centres +-0.5, side 1; child bit k = 4x + 2y + z
+    d = child_distances(np.zeros((1, 3), np.int64), 1, np.array([[0.5, 0.5, 0.5]], np.float32))
+    assert d[0, 7] == 0 and d[0, 0] == pytest.approx(np.sqrt(3.0)) and d[0, 4] == pytest.approx(np.sqrt(2.0))
+    rng = np.random.default_rng(5)
+    parents = np.unique(rng.integers(0, 16, (40, 3)), axis=0)  # nodes of level 4, children at level 5
+    pts = rng.uniform(-1, 1, (300, 3)).astype(np.float32)
+    got = child_distances(parents, 5, pts, chunk=7)
+    for i, p in enumerate(parents):
+        for k in range(8):
+            c = ((2 * p + [(k >> 2) & 1, (k >> 1) & 1, k & 1]) + 0.5) / 32 * 2 - 1
+            want = min(np.linalg.norm(c - q.astype(np.float64)) for q in pts) / (2 / 32)
+            assert got[i, k] == pytest.approx(want, rel=1e-6)
 
 
 def test_fps_hand_case_and_ties_to_the_lowest_index():
@@ -119,7 +135,7 @@ class OracleDenoiser(torch.nn.Module):
         super().__init__()
         self.cells, self.depth = cells, depth
 
-    def forward(self, bits, t, level, parents, condition, faces, mask=None):
+    def forward(self, bits, t, level, parents, near, condition, faces, mask=None):
         d = int(level[0])
         q = np.rint((parents[0].numpy() + 1) / 2 * 2 ** (d - 1) - 0.5).astype(np.int64)
         true_parents, occ = level_tokens(self.cells, self.depth, d)
@@ -186,7 +202,7 @@ def test_teacher_and_student_train_resume_and_export(shards, tmp_path):
     assert man["sampler"]["vertex"]["steps"] == C.VertexTrainConfig().student_steps
     assert man["training"]["vertex"]["shipped"]["stage"] == "student" and "teacher" in man["training"]["vertex"]
     dn = man["models"]["vertex_denoiser"]
-    assert [i["name"] for i in dn["inputs"]] == ["bits", "t", "level", "parents", "condition", "faces"]
+    assert [i["name"] for i in dn["inputs"]] == ["bits", "t", "level", "parents", "near", "condition", "faces"]
     assert dn["inputs"][0]["shape"] == ["N", 8] and dn["inputs"][2]["dtype"] == "int64"
     assert man["models"]["condition_encoder"]["inputs"][0]["shape"] == ["P", 6]
     for name in ("condition_encoder", "vertex_denoiser"):

@@ -20,6 +20,8 @@ FACES_LOG_SCALE = 2.0
 T_MIN = 1e-3  # velocity = (x_t - x0_hat) / max(t, T_MIN); Euler never evaluates t = 0
 ENCODER_RADIUS = 0.1  # initial radius of the queries' locality bias over the points
 CONDITION_RADIUS = 0.15  # smallest initial radius of the parents' locality bias over the condition tokens
+NEAR_MAX = 16.0  # `near` (child distance to the points, in child cells) is clipped here
+NEAR_SCALES = (4.0, 1.0, 0.25)  # exp(-s * near) features: sharp at the cell, and one and four cells out
 
 
 def locality_bias(a, b, log_gain):
@@ -78,6 +80,12 @@ class ConditionEncoder(nn.Module):
         return torch.cat([self.norm_out(x), queries[..., :3]], dim=-1)
 
 
+def near_features(near: torch.Tensor) -> torch.Tensor:
+    """(…,8) child distances in child cells -> (…,32): exp(-s * d) for each scale and d / NEAR_MAX."""
+    d = near.clamp(0.0, NEAR_MAX)
+    return torch.cat([torch.exp(-s * d) for s in NEAR_SCALES] + [d / NEAR_MAX], dim=-1)
+
+
 def faces_feature(faces: torch.Tensor) -> torch.Tensor:
     """Face budget (B,) -> normalized log (B,)."""
     return (torch.log(faces.float().clamp(min=1.0)) - FACES_LOG_MEAN) / FACES_LOG_SCALE
@@ -90,7 +98,9 @@ class VertexDenoiser(nn.Module):
     where a velocity network would first have to learn to copy the noise through); the output is the
     rectified-flow velocity of that prediction, v = (x_t - x0_hat) / t, so the contract stays "velocity".
 
-    Conditioning: adaLN on time + learned level embedding + face-budget embedding; the parents'
+    Conditioning: adaLN on time + learned level embedding + face-budget embedding; each child's
+    distance to the nearest input point (`near`, in child cells) as a token feature, a local view of
+    the point cloud at every level that the coarse levels can read directly; the parents'
     centres through 3D RoPE (common frame, `rope_coordinates` at depth D) and Fourier features;
     the condition tokens by cross-attention in every block, with 3D RoPE between the parents and the
     condition tokens' positions (their last 3 channels), and a Gaussian locality bias per level
@@ -103,6 +113,7 @@ class VertexDenoiser(nn.Module):
         w = cfg.width
         self.inp = nn.Linear(8, w)
         self.pos = nn.Linear(3 + 6 * cfg.fourier, w)
+        self.near = nn.Linear(8 * (len(NEAR_SCALES) + 1), w)
         self.time = nn.Sequential(nn.Linear(w, w), nn.SiLU(), nn.Linear(w, w))
         self.level = nn.Embedding(cfg.depth + 1, w)  # index d = the level being created (0 unused)
         self.faces = nn.Sequential(nn.Linear(16, w), nn.SiLU(), nn.Linear(w, w))
@@ -120,15 +131,16 @@ class VertexDenoiser(nn.Module):
             nn.init.zeros_(layer.weight)
             nn.init.zeros_(layer.bias)
 
-    def forward(self, bits, t, level, parents, condition, faces, mask=None, cond_mask=None):
-        """bits (B,N,8), t (B,), level (B,) int64, parents (B,N,3), condition (B,M,Cc), faces (B,) -> velocity."""
-        x0 = self.predict_x0(bits, t, level, parents, condition, faces, mask, cond_mask)
+    def forward(self, bits, t, level, parents, near, condition, faces, mask=None, cond_mask=None):
+        """bits (B,N,8), t (B,), level (B,) int64, parents (B,N,3), near (B,N,8), condition (B,M,Cc),
+        faces (B,) -> velocity (B,N,8)."""
+        x0 = self.predict_x0(bits, t, level, parents, near, condition, faces, mask, cond_mask)
         return (bits - x0) / t.clamp(min=T_MIN)[:, None, None]
 
-    def predict_x0(self, bits, t, level, parents, condition, faces, mask=None, cond_mask=None):
+    def predict_x0(self, bits, t, level, parents, near, condition, faces, mask=None, cond_mask=None):
         """The clean analog bits x0_hat (B,N,8)."""
         w = self.cfg.width
-        x = self.inp(bits) + self.pos(fourier_features(parents, self.cfg.fourier))
+        x = self.inp(bits) + self.pos(fourier_features(parents, self.cfg.fourier)) + self.near(near_features(near))
         f = faces_feature(faces)
         freqs = torch.exp((torch.arange(8, dtype=torch.float32, device=f.device) - 3.0) * math.log(2.0))  # 1/8..16
         fe = torch.cat([torch.sin(f[:, None] * freqs), torch.cos(f[:, None] * freqs)], dim=-1)
@@ -156,5 +168,5 @@ class VertexModel(nn.Module):
     def forward(self, batch, bits, t):
         """x0_hat (B,N,8) for the noisy bits at times t (B,)."""
         cond = self.encoder(batch["points"], batch["queries"])
-        return self.denoiser.predict_x0(bits, t, batch["level"], batch["parents"], cond, batch["faces"],
-                                        batch["token_mask"])
+        return self.denoiser.predict_x0(bits, t, batch["level"], batch["parents"], batch["near"], cond,
+                                        batch["faces"], batch["token_mask"])
