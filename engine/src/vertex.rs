@@ -5,7 +5,10 @@
 //! At level `d` the tokens are the occupied nodes of level `d - 1` in Morton
 //! order; each carries 8 analog child bits that are integrated from noise
 //! (t = 1) to data (t = 0) and read back with the keep-one-child rule of
-//! `nexus_core::octree::occupancy_from_analog`. Noise comes from one
+//! `nexus_core::octree::occupancy_from_analog`. Besides the condition
+//! tokens, the denoiser reads `near`: each child's distance to the nearest
+//! condition point in child cells (`nexus_core::octree::child_distances`),
+//! a direct local view of the point cloud. Noise comes from one
 //! `Rng::new(seed)`, level after level, so a seed fixes the vertex set.
 //!
 //! Untrusted input: points and normals must be finite and as many; the
