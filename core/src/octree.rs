@@ -493,12 +493,9 @@ pub fn child_distances(parents: &[[u32; 3]], level: u8, tree: &KdTree) -> Vec<f3
     let scale = f64::from(1u32 << level.min(31)) / 2.0;
     let mut out = Vec::with_capacity(parents.len() * 8);
     for &q in parents {
-        for k in 0..8u32 {
-            let child = [
-                2 * q[0] + (k >> 2 & 1),
-                2 * q[1] + (k >> 1 & 1),
-                2 * q[2] + (k & 1),
-            ];
+        let first_child = morton_encode(q) << 3;
+        for k in 0..8u64 {
+            let child = morton_decode(first_child | k);
             let (_, d2) = tree.nearest(node_centre(child, level));
             out.push((crate::math::sqrt64(d2) * scale) as f32);
         }
@@ -561,8 +558,9 @@ mod tests {
         assert_eq!(d.len(), 8);
         assert_eq!(d[7], 0.0);
         assert!((d[0] - 3f32.sqrt()).abs() < 1e-6);
-        assert!((d[4] - 2f32.sqrt()).abs() < 1e-6); // bit 4 = +x: differs in y and z
-                                                    // level 3 children of node (1, 2, 3) of level 2: side 0.25
+        // bit 4 is +x: it differs from the point in y and z
+        assert!((d[4] - 2f32.sqrt()).abs() < 1e-6);
+        // level 3 children of node (1, 2, 3) of level 2: side 0.25
         let p = [0.1f32, -0.2, 0.7];
         let tree = KdTree::new(&[p]).unwrap();
         let d = child_distances(&[[1, 2, 3]], 3, &tree);

@@ -157,7 +157,8 @@ def load_autoencoder(path, device) -> tuple[TopologyAutoencoder, dict]:
 
 def start_run(args, from_dict, get_config):
     """The run folder, the checkpoint to resume (or None) and the config: the checkpoint's when
-    resuming, else the named size with `--set` overrides; `--steps`, seeds and threads applied."""
+    resuming, else the named size; then the `--set` overrides (so a resumed run can get, say, a
+    longer time limit), `--steps`, seeds and threads."""
     run = Run(Path(args.out))
     ckpt_path = Path(args.out) / "ckpt.pt"
     resume = None
@@ -166,7 +167,7 @@ def start_run(args, from_dict, get_config):
         cfg = from_dict(resume["config"])
     else:
         cfg = get_config(args.config)
-        apply_overrides(cfg, args.set or [])
+    apply_overrides(cfg, args.set or [])
     if args.steps is not None:
         cfg.train.steps = args.steps
     t = cfg.train

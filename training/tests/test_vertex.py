@@ -183,8 +183,10 @@ def test_teacher_and_student_train_resume_and_export(shards, tmp_path):
     torch.manual_seed(0)
     rows = _train(shards, tmp_path / "t", "teacher", 4)
     assert rows[-1]["event"] == "done" and rows[-1]["step"] == 4 and "bit_error" in rows[-1]["val"]
-    rows = _train(shards, tmp_path / "t", "teacher", 6, ["--resume"])
+    rows = _train(shards, tmp_path / "t", "teacher", 6, ["--resume", "--set", "train.max_minutes=30"])
     assert rows[-1]["step"] == 6 and any(r.get("resume") for r in rows if r.get("event") == "start")
+    # --set applies on top of the stored config of a resumed run
+    assert [r for r in rows if r.get("event") == "start"][-1]["config"]["train"]["max_minutes"] == 30
     rows = _train(shards, tmp_path / "s", "student", 2, ["--teacher", str(tmp_path / "t" / "ckpt.pt")])
     assert rows[-1]["event"] == "done" and rows[-1]["val"]["steps"] == C.VertexTrainConfig().student_steps
 
