@@ -160,7 +160,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if len(a.steps) != len(a.checkpoint):
         raise SystemExit("give one --steps list per --checkpoint")
-    cks = [(c, [int(s) for s in st.split(",")]) for c, st in zip(a.checkpoint, a.steps)]
+    cks = [(c, list(dict.fromkeys(int(s) for s in st.split(",")))) for c, st in zip(a.checkpoint, a.steps)]  # no repeats
     budgets = [float(x) for x in a.budgets.split(",") if x]
     res = evaluate(cks, a.data, a.meshes, budgets, a.threads)
     Path(a.out).write_text(json.dumps(res, indent=1) + "\n")
