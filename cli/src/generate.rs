@@ -21,7 +21,7 @@ use nexus_core::{
 use nexus_engine::{
     pipeline::{prepare_points, GenerateOptions},
     topology::parse_sampler,
-    vertex::GrowOptions,
+    vertex::{parse_selection, GrowOptions},
     Bundle, Pipeline, Progress, VertexModels,
 };
 use nexus_formats::MeshData;
@@ -119,6 +119,7 @@ pub struct GenerateArgs<'a> {
     pub steps: Option<usize>,
     pub topology_steps: Option<usize>,
     pub sampler: Option<&'a str>,
+    pub selection: Option<&'a str>,
     pub depth: Option<u8>,
     /// Points sampled from a mesh input (default: the bundle's).
     pub points: Option<usize>,
@@ -140,6 +141,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         vertex_steps: args.steps,
         topology_steps: args.topology_steps,
         sampler: args.sampler.map(parse_sampler).transpose()?,
+        selection: args.selection.map(parse_selection).transpose()?,
         depth: args.depth,
     };
     let evaluations = |steps: Option<usize>, flow: FlowOptions| {
@@ -215,6 +217,7 @@ pub struct VerticesArgs<'a> {
     pub faces: Option<u32>,
     pub seed: u64,
     pub steps: Option<usize>,
+    pub selection: Option<&'a str>,
     pub points: Option<usize>,
     pub json: bool,
     pub bundle: Option<&'a Path>,
@@ -250,6 +253,10 @@ pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
     let faces = args
         .faces
         .unwrap_or(nexus_engine::pipeline::DEFAULT_FACE_BUDGET);
+    let selection = match args.selection {
+        Some(name) => parse_selection(name)?,
+        None => models.selection,
+    };
     let start = Instant::now();
     let condition = models.condition(&prepared.points, &prepared.normals)?;
     let flow = FlowOptions {
@@ -278,6 +285,7 @@ pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
                 faces: faces as f32,
                 level: models.depth,
                 flow,
+                selection,
                 seed: args.seed,
             },
             &mut on_progress,
@@ -295,6 +303,7 @@ pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
     let mut report = Map::new();
     report.insert("vertices".into(), json!(normalized.len()));
     report.insert("vertices_per_level".into(), json!(grown.per_level));
+    report.insert("selection".into(), json!(selection.name()));
     report.insert("level_s".into(), json!(level_s));
     report.insert("total_s".into(), json!(total_s));
     if let Some(truth) = &input.truth {

@@ -54,6 +54,10 @@ enum Command {
         /// euler, heun or dpm-solver-2 (default: the bundle's).
         #[arg(long)]
         sampler: Option<String>,
+        /// Children kept per octree level: threshold (bits above 0) or
+        /// expected (the model's expected count); default: the bundle's.
+        #[arg(long)]
+        selection: Option<String>,
         /// Stop the octree at this level (default: the bundle's depth).
         #[arg(long)]
         depth: Option<u8>,
@@ -82,6 +86,10 @@ enum Command {
         /// Flow steps per level (default: the bundle's).
         #[arg(long)]
         steps: Option<usize>,
+        /// Children kept per octree level: threshold (bits above 0) or
+        /// expected (the model's expected count); default: the bundle's.
+        #[arg(long)]
+        selection: Option<String>,
         /// Points sampled from a mesh input (default: the bundle's).
         #[arg(long)]
         points: Option<usize>,
@@ -217,6 +225,7 @@ fn run(cli: Cli) -> Result<()> {
             steps,
             topology_steps,
             sampler,
+            selection,
             depth,
             points,
             json,
@@ -229,6 +238,7 @@ fn run(cli: Cli) -> Result<()> {
             steps,
             topology_steps,
             sampler: sampler.as_deref(),
+            selection: selection.as_deref(),
             depth,
             points,
             json,
@@ -240,6 +250,7 @@ fn run(cli: Cli) -> Result<()> {
             faces,
             seed,
             steps,
+            selection,
             points,
             json,
             bundle,
@@ -249,6 +260,7 @@ fn run(cli: Cli) -> Result<()> {
             faces,
             seed,
             steps,
+            selection: selection.as_deref(),
             points,
             json,
             bundle: bundle.as_deref(),

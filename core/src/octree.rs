@@ -512,22 +512,114 @@ pub fn occupancy_from_analog(values: &[f32]) -> Vec<u8> {
     values
         .chunks_exact(8)
         .map(|row| {
-            let byte = row
-                .iter()
-                .enumerate()
-                .fold(0u8, |b, (k, &v)| if v > 0.0 { b | 1 << k } else { b });
-            if byte != 0 {
-                return byte;
+            match row.iter().enumerate().fold(
+                0u8,
+                |b, (k, &v)| {
+                    if v > 0.0 {
+                        b | 1 << k
+                    } else {
+                        b
+                    }
+                },
+            ) {
+                0 => 1 << largest(row),
+                byte => byte,
             }
-            let mut best = 0;
-            for k in 1..8 {
-                if row[k] > row[best] || row[best].is_nan() && !row[k].is_nan() {
-                    best = k;
-                }
-            }
-            1 << best
         })
         .collect()
+}
+
+/// Reads analog child bits `[N, 8]` back to occupancy bytes keeping the
+/// model's expected child count, at most `max_nodes`: with
+/// `p = clamp((v + 1) / 2, 0, 1)` and `K = min(round(sum p), max_nodes)`,
+/// every parent keeps its largest child (as in [`occupancy_from_analog`]),
+/// then the `K - N` largest other values are added (the lower index on
+/// ties, NaN never), so `max(N, K)` children in all.
+///
+/// Why: one Euler step returns about `E[bits] = 2p - 1`, so threshold 0
+/// keeps only the children with `p > 1/2` and undershoots wherever the model
+/// is unsure, while the expected count overshoots as errors compound over
+/// the levels. A level never needs more nodes than the vertices asked for,
+/// so `max_nodes` (the face budget's vertices) caps it. Python:
+/// `vertex_sample.budget_mask`.
+pub fn occupancy_expected_count(values: &[f32], max_nodes: usize) -> Vec<u8> {
+    debug_assert!(values.len() % 8 == 0);
+    let parents = values.len() / 8;
+    let expected: f64 = values
+        .iter()
+        .filter(|v| !v.is_nan())
+        .map(|&v| f64::from(((v + 1.0) / 2.0).clamp(0.0, 1.0)))
+        .sum();
+    let keep = (libm::floor(expected + 0.5) as usize).min(max_nodes);
+    let mut bytes: Vec<u8> = values
+        .chunks_exact(8)
+        .map(|row| 1 << largest(row))
+        .collect();
+    let mut rest: Vec<usize> = (0..values.len())
+        .filter(|&i| bytes[i / 8] & 1 << (i % 8) == 0 && !values[i].is_nan())
+        .collect();
+    // stable: equal values keep index order
+    rest.sort_by(|&a, &b| {
+        values[b]
+            .partial_cmp(&values[a])
+            .unwrap_or(core::cmp::Ordering::Equal)
+    });
+    for &i in rest.iter().take(keep.saturating_sub(parents)) {
+        bytes[i / 8] |= 1 << (i % 8);
+    }
+    bytes
+}
+
+/// The index of a row's largest value: the first on ties, NaN smallest.
+fn largest(row: &[f32]) -> usize {
+    let mut best = 0;
+    for k in 1..row.len() {
+        if row[k] > row[best] || row[best].is_nan() && !row[k].is_nan() {
+            best = k;
+        }
+    }
+    best
+}
+
+/// How analog child bits become occupancy: the bundle's
+/// `sampler.vertex.selection` (`"threshold"` or `"budget"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Selection {
+    /// Bits above 0: [`occupancy_from_analog`].
+    #[default]
+    Threshold,
+    /// The expected count of the likeliest children, at most the budget's
+    /// vertices per level: [`occupancy_expected_count`].
+    Budget,
+}
+
+impl Selection {
+    /// The manifest name of each selection.
+    pub const NAMES: [&'static str; 2] = ["threshold", "budget"];
+
+    pub fn from_name(name: &str) -> Option<Selection> {
+        match name {
+            "threshold" => Some(Selection::Threshold),
+            "budget" => Some(Selection::Budget),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Selection::Threshold => "threshold",
+            Selection::Budget => "budget",
+        }
+    }
+
+    /// Occupancy bytes of analog child bits `[N, 8]`; `max_nodes` is the
+    /// budget's vertex count (unused by [`Selection::Threshold`]).
+    pub fn occupancy(self, values: &[f32], max_nodes: usize) -> Vec<u8> {
+        match self {
+            Selection::Threshold => occupancy_from_analog(values),
+            Selection::Budget => occupancy_expected_count(values, max_nodes),
+        }
+    }
 }
 
 /// The integer coordinates of the children of `parents` given their
@@ -639,6 +731,43 @@ mod tests {
         assert_eq!(occupancy_from_analog(&[f32::NAN; 8]), vec![1]);
     }
 
+    #[test]
+    fn expected_count_keeps_the_likeliest() {
+        // p = 1/2 on the first row: 4 expected children, the largest of each
+        // row first, then the first two others of the first row on ties
+        let mut v = vec![0.0f32; 8];
+        v.extend([-1.0f32; 8]);
+        assert_eq!(occupancy_expected_count(&v, usize::MAX), vec![0b0111, 1]);
+        assert_eq!(occupancy_expected_count(&v, 3), vec![0b0011, 1]);
+        assert_eq!(occupancy_expected_count(&v, 0), vec![1, 1]);
+        assert_eq!(occupancy_from_analog(&v), vec![1, 1]);
+        // p = 0.3 on the first row: 2.4 -> 2, one child per parent
+        let mut v = vec![-0.4f32; 8];
+        v.extend([-1.0f32; 8]);
+        assert_eq!(occupancy_expected_count(&v, usize::MAX), vec![1, 1]);
+        // 2.35 expected: one per parent, each its largest; NaN adds nothing
+        let mut v = vec![-1.0f32; 16];
+        v[2] = 0.2;
+        v[8 + 7] = 0.9;
+        v[8 + 1] = 0.6;
+        v[5] = f32::NAN;
+        assert_eq!(
+            occupancy_expected_count(&v, usize::MAX),
+            vec![1 << 2, 1 << 7]
+        );
+        // 3.2 expected: the third child is the largest of the rest
+        v[4] = 0.7;
+        assert_eq!(
+            occupancy_expected_count(&v, usize::MAX),
+            vec![1 << 4, 1 << 7 | 1 << 1]
+        );
+        assert_eq!(occupancy_expected_count(&[f32::NAN; 8], 9), vec![1]);
+        for name in Selection::NAMES {
+            assert_eq!(Selection::from_name(name).map(Selection::name), Some(name));
+        }
+        assert_eq!(Selection::from_name("median"), None);
+    }
+
     fn sample_octree() -> Octree {
         encode_octree(&[[1, 2, 3], [7, 7, 7], [0, 0, 1], [4, 0, 6]], 3).unwrap()
     }
@@ -746,6 +875,7 @@ mod tests {
                 let t = o.level_tokens(level).unwrap();
                 prop_assert_eq!(&t.parents, &nodes);
                 prop_assert_eq!(occupancy_from_analog(&t.analog_bits()), t.occupancy.clone());
+                prop_assert_eq!(occupancy_expected_count(&t.analog_bits(), usize::MAX), t.occupancy.clone());
                 nodes = child_cells(&t.parents, &t.occupancy);
             }
             prop_assert_eq!(nodes, decoded);

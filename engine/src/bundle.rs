@@ -140,6 +140,9 @@ pub struct SamplerEntry {
 pub struct StageSampler {
     pub steps: usize,
     pub sampler: String,
+    /// How the vertex stage reads child bits (`"threshold"` when absent).
+    #[serde(default)]
+    pub selection: Option<String>,
 }
 
 /// A checked bundle: its manifest and the bytes of every listed file.

@@ -79,6 +79,8 @@ pub enum EngineError {
     },
     /// The sampler name in the manifest is unknown.
     UnknownSampler { name: String },
+    /// The child selection name is unknown.
+    UnknownSelection { name: String },
     /// The flow sampler failed (zero steps, non-finite noise or velocity).
     Flow(FlowError),
     /// The progress callback asked to stop.
@@ -169,6 +171,10 @@ impl fmt::Display for EngineError {
             EngineError::UnknownSampler { name } => write!(
                 f,
                 "unknown sampler {name:?} (expected euler, heun or dpm-solver-2)"
+            ),
+            EngineError::UnknownSelection { name } => write!(
+                f,
+                "unknown child selection {name:?} (expected threshold or expected)"
             ),
             EngineError::Flow(e) => write!(f, "flow sampling: {e}"),
             EngineError::Cancelled => f.write_str("cancelled"),

@@ -24,6 +24,7 @@
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler};
 use nexus_core::mesh::{check_finite, dequantize_point, Bounds, Normalization};
+use nexus_core::octree::Selection;
 use nexus_core::orient::orient_faces;
 use nexus_core::topology::{decode_topology, DecodeOptions};
 use nexus_core::{Mesh, Rng};
@@ -69,6 +70,8 @@ pub struct GenerateOptions {
     pub topology_steps: Option<usize>,
     /// Sampler of both flows.
     pub sampler: Option<Sampler>,
+    /// How child bits become octree nodes.
+    pub selection: Option<Selection>,
     /// Stop the octree at this level (coarser vertices); at most the bundle's depth.
     pub depth: Option<u8>,
 }
@@ -185,6 +188,7 @@ impl Pipeline {
                 faces: faces as f32,
                 level,
                 flow: vertex_flow,
+                selection: options.selection.unwrap_or(self.vertex.selection),
                 seed: options.seed,
             },
             &mut timed,

@@ -4,8 +4,9 @@
 //!
 //! At level `d` the tokens are the occupied nodes of level `d - 1` in Morton
 //! order; each carries 8 analog child bits that are integrated from noise
-//! (t = 1) to data (t = 0) and read back with the keep-one-child rule of
-//! `nexus_core::octree::occupancy_from_analog`. Besides the condition
+//! (t = 1) to data (t = 0) and read back by a [`Selection`] (bits above 0,
+//! or the expected count of the likeliest children) with the keep-one-child
+//! rule of `nexus_core::octree`. Besides the condition
 //! tokens, the denoiser reads `near`: each child's distance to the nearest
 //! condition point in child cells (`nexus_core::octree::child_distances`),
 //! a direct local view of the point cloud. Noise comes from one
@@ -18,7 +19,7 @@
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, VelocityField};
 use nexus_core::mesh::check_finite;
 use nexus_core::metrics::KdTree;
-use nexus_core::octree::{child_cells, child_distances, node_centre, occupancy_from_analog};
+use nexus_core::octree::{child_cells, child_distances, node_centre, Selection};
 use nexus_core::sample::farthest_point_sampling;
 use nexus_core::Rng;
 use tract_onnx::prelude::{tensor1, Tensor};
@@ -48,6 +49,8 @@ pub struct VertexModels {
     pub tokens: usize,
     /// The bundle's vertex sampling defaults (steps per level).
     pub flow: FlowOptions,
+    /// The bundle's default child selection.
+    pub selection: Selection,
 }
 
 /// The condition of one point cloud: its tokens `[M, C]` for the
@@ -78,6 +81,7 @@ pub struct GrowOptions {
     /// Stop at this level (at most the model's depth).
     pub level: u8,
     pub flow: FlowOptions,
+    pub selection: Selection,
     pub seed: u64,
 }
 
@@ -107,6 +111,19 @@ fn contract(model: &str, width: usize) -> (Vec<Io>, Vec<Io>) {
     }
 }
 
+/// The vertex count of a face budget (F = 2V on a closed mesh), at least 1:
+/// the most nodes a level keeps under [`Selection::Budget`].
+pub fn budget_vertices(faces: f32) -> usize {
+    (faces as usize / 2).max(1)
+}
+
+/// A selection by its manifest name.
+pub fn parse_selection(name: &str) -> Result<Selection, EngineError> {
+    Selection::from_name(name).ok_or_else(|| EngineError::UnknownSelection {
+        name: name.to_string(),
+    })
+}
+
 fn missing_dim(name: &str) -> EngineError {
     EngineError::InvalidDims {
         message: format!("the bundle has vertex models but no dims.{name}"),
@@ -128,17 +145,21 @@ impl VertexModels {
             let (inputs, outputs) = contract(name, width);
             bundle.checked_model(name, inputs, outputs)
         };
-        let flow = match bundle
+        let stage = bundle
             .manifest()
             .sampler
             .as_ref()
-            .and_then(|s| s.vertex.as_ref())
-        {
+            .and_then(|s| s.vertex.as_ref());
+        let flow = match stage {
             Some(s) => FlowOptions {
                 steps: s.steps,
                 sampler: parse_sampler(&s.sampler)?,
             },
             None => FlowOptions::default(),
+        };
+        let selection = match stage.and_then(|s| s.selection.as_deref()) {
+            Some(name) => parse_selection(name)?,
+            None => Selection::Threshold,
         };
         Ok(VertexModels {
             encoder: load(CONDITION_ENCODER)?,
@@ -147,6 +168,7 @@ impl VertexModels {
             points,
             tokens,
             flow,
+            selection,
         })
     }
 
@@ -256,7 +278,10 @@ impl VertexModels {
                 FlowSampleError::Flow(e) => EngineError::Flow(e),
                 FlowSampleError::Field(e) => e,
             })?;
-            nodes = child_cells(&nodes, &occupancy_from_analog(&x));
+            let occupancy = options
+                .selection
+                .occupancy(&x, budget_vertices(options.faces));
+            nodes = child_cells(&nodes, &occupancy);
             per_level.push(nodes.len());
         }
         Ok(Grown {

@@ -319,8 +319,12 @@ fn wrong_shapes_are_errors_not_panics() {
 }
 
 fn bundle_files() -> BTreeMap<String, Vec<u8>> {
+    files_of(&bundle_dir())
+}
+
+fn files_of(dir: &Path) -> BTreeMap<String, Vec<u8>> {
     let mut files = BTreeMap::new();
-    for entry in std::fs::read_dir(bundle_dir()).unwrap() {
+    for entry in std::fs::read_dir(dir).unwrap() {
         let path = entry.unwrap().path();
         let name = path.file_name().unwrap().to_str().unwrap().to_string();
         files.insert(name, std::fs::read(&path).unwrap());
@@ -399,6 +403,21 @@ fn truncated_onnx_is_an_onnx_error_naming_the_model() {
     );
     let line = e.to_string();
     assert!(!line.contains('\n') && line.contains(DECODER), "{line}");
+}
+
+#[test]
+fn an_unknown_child_selection_is_refused() {
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+    let mut files = files_of(&shipped);
+    edit_manifest(&mut files, |m| {
+        m["sampler"]["vertex"]["selection"] = "median".into();
+    });
+    let bundle = Bundle::from_files(files).unwrap();
+    let e = nexus_engine::VertexModels::from_bundle(&bundle).unwrap_err();
+    assert!(
+        matches!(&e, EngineError::UnknownSelection { name } if name == "median"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -10,9 +10,11 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use nexus_core::metrics::{evaluate_meshes, EvalOptions};
+use nexus_core::octree::Selection;
 use nexus_core::sample::sample_surface;
 use nexus_core::{Mesh, Rng};
 use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_POINTS};
+use nexus_engine::vertex::{budget_vertices, GrowOptions};
 use nexus_engine::{Bundle, EngineError, Pipeline, Progress, Stage};
 
 /// CD (normalized frame, DESIGN.md protocol) the rock must come within. The
@@ -122,6 +124,40 @@ fn a_real_val_mesh_gives_a_valid_mesh_near_it() {
             Stage::Orient
         ]
     );
+}
+
+#[test]
+fn the_budget_selection_lands_on_the_face_budget() {
+    let (p, n) = cloud(&rock(), 2048);
+    let vertex = &pipeline().vertex;
+    let condition = vertex.condition(&p, &n).unwrap();
+    for faces in [300u32, 1200] {
+        let grown = vertex
+            .grow(
+                &condition,
+                &GrowOptions {
+                    faces: faces as f32,
+                    level: vertex.depth,
+                    flow: vertex.flow,
+                    selection: Selection::Budget,
+                    seed: 0,
+                },
+                &mut |_| true,
+            )
+            .unwrap();
+        let target = budget_vertices(faces as f32);
+        let levels = &grown.per_level;
+        // no level past the budget unless its parents already were (one child each)
+        for pair in levels.windows(2) {
+            assert!(pair[1] <= pair[0].max(target), "{levels:?} for {target}");
+        }
+        assert_eq!(grown.cells.len(), *levels.last().unwrap());
+        assert!(
+            (target * 4 / 5..=target).contains(&grown.cells.len()),
+            "{} vertices for a target of {target} ({levels:?})",
+            grown.cells.len()
+        );
+    }
 }
 
 #[test]

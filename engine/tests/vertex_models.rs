@@ -11,6 +11,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use nexus_core::octree::Selection;
 use nexus_engine::bundle::{sha256_hex, MANIFEST_FILE};
 use nexus_engine::model::Tensor;
 use nexus_engine::{Bundle, OnnxModel};
@@ -285,4 +286,9 @@ fn the_bundle_is_small_and_its_reference_files_are_hashed() {
     let steps = vertex["steps"].as_u64().unwrap();
     assert!((1..=8).contains(&steps), "vertex steps {steps}");
     assert_eq!(vertex["sampler"], "euler");
+    let selection = vertex["selection"].as_str().unwrap_or("threshold");
+    assert!(
+        Selection::NAMES.contains(&selection),
+        "selection {selection}"
+    );
 }

@@ -20,6 +20,7 @@ class AutoencoderConfig:
     shared: bool = False  # ablation: faces use the edge embedding instead of their own
     fourier: int = 8  # sinusoidal frequencies per axis for the encoder's position features
     mlp_ratio: float = 4.0  # MLP hidden size / width in every block
+    decoder_fourier: int = 0  # > 0: the decoder also reads sinusoidal position features (absolute, beside RoPE)
 
 
 @dataclass
@@ -31,6 +32,7 @@ class DenoiserConfig:
     layers: int = 4  # adaLN transformer blocks
     condition: int = 0  # width of the optional condition tokens (0 = no cross-attention)
     mlp_ratio: float = 4.0  # MLP hidden size / width
+    fourier: int = 0  # > 0: sinusoidal position features are added to the input (absolute, beside RoPE)
 
 
 @dataclass

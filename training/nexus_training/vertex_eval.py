@@ -27,7 +27,7 @@ from .data import MeshDataset
 from .geometry import child_distances, morton_encode, quantize_points
 from .train import bucket_of
 from .vertex_data import collate_samples, condition_inputs, validation_samples
-from .vertex_sample import generate_cells, vertex_metrics
+from .vertex_sample import SELECTIONS, generate_cells, vertex_metrics
 from .vertex_train import flow_loss, load_vertex
 
 KEYS = ("vertex_cd", "count_ratio", "exact_share", "within_one_cell", "recall_within_one_cell")
@@ -81,7 +81,7 @@ def condition_sensitivity(model, meshes: list[dict], t: float = 0.9, batch: int 
     return out
 
 
-def run_mesh(model, mesh: dict, index: int, steps: int, faces: float) -> dict:
+def run_mesh(model, mesh: dict, index: int, steps: int, faces: float, selection: str = "threshold") -> dict:
     cfg = model.cfg
     pts, qs = condition_inputs(mesh["points"], cfg.points, cfg.condition_tokens, None)
     cap = max(2048, 4 * len(mesh["cells"]))
@@ -95,7 +95,7 @@ def run_mesh(model, mesh: dict, index: int, steps: int, faces: float) -> dict:
         t0 = now
 
     cells, counts = generate_cells(model, pts, qs, faces, steps, cfg.depth, seed=index, max_tokens=cap,
-                                   on_level=tick)
+                                   on_level=tick, selection=selection)
     truncated = len(counts) < cfg.depth
     times += [0.0] * (cfg.depth - len(times))
     return vertex_metrics(cells, mesh["cells"], cfg.depth) | {"faces": len(mesh["faces"]), "asked_faces": faces,
@@ -104,10 +104,10 @@ def run_mesh(model, mesh: dict, index: int, steps: int, faces: float) -> dict:
 
 @torch.no_grad()
 def evaluate(checkpoints: list[tuple[str, list[int]]], data, meshes: int, budgets: list[float],
-             threads: int = 1, log=print) -> dict:
+             threads: int = 1, log=print, selection: str = "threshold") -> dict:
     torch.set_num_threads(threads)
     val = MeshDataset(data, "val", points=True, limit=meshes)
-    result: dict = {"meshes": [m["id"] for m in val.meshes], "models": {}, "baselines": {}}
+    result: dict = {"meshes": [m["id"] for m in val.meshes], "selection": selection, "models": {}, "baselines": {}}
     # scale of the figures: the quantized surface samples themselves (P of them, deduplicated) as "vertices"
     rows = []
     for m in val.meshes:
@@ -124,7 +124,7 @@ def evaluate(checkpoints: list[tuple[str, list[int]]], data, meshes: int, budget
                  "condition_sensitivity": condition_sensitivity(model, val.meshes)}
         log(json.dumps({"model": label, "condition_sensitivity": entry["condition_sensitivity"]}))
         for steps in steps_list:
-            rows = [run_mesh(model, m, i, steps, float(len(m["faces"]))) for i, m in enumerate(val.meshes)]
+            rows = [run_mesh(model, m, i, steps, float(len(m["faces"])), selection) for i, m in enumerate(val.meshes)]
             entry["by_steps"][str(steps)] = summarize(rows)
             log(json.dumps({"model": label, "steps": steps} | {k: round(v, 4) if isinstance(v, float) else v
                                                                for k, v in aggregate(rows).items()}))
@@ -133,7 +133,7 @@ def evaluate(checkpoints: list[tuple[str, list[int]]], data, meshes: int, budget
         path, steps_list = checkpoints[-1]
         curve = []
         for factor in budgets:
-            rows = [run_mesh(model, m, i, steps_list[0], factor * len(m["faces"])) for i, m in enumerate(val.meshes)]
+            rows = [run_mesh(model, m, i, steps_list[0], factor * len(m["faces"]), selection) for i, m in enumerate(val.meshes)]
             ratio = [r["vertices"] / (r["asked_faces"] / 2) for r in rows]
             point = {"factor": factor, "steps": steps_list[0],
                      "asked_faces_median": float(np.median([r["asked_faces"] for r in rows])),
@@ -156,13 +156,15 @@ def main(argv=None):
     ap.add_argument("--meshes", type=int, default=48, help="the first N val meshes")
     ap.add_argument("--budgets", default="", help="face budget factors for the last checkpoint, e.g. 0.25,1,4")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--selection", default="threshold", choices=SELECTIONS,
+                    help="children kept per level: bits > 0, or the expected count of the likeliest")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     if len(a.steps) != len(a.checkpoint):
         raise SystemExit("give one --steps list per --checkpoint")
     cks = [(c, list(dict.fromkeys(int(s) for s in st.split(",")))) for c, st in zip(a.checkpoint, a.steps)]  # no repeats
     budgets = [float(x) for x in a.budgets.split(",") if x]
-    res = evaluate(cks, a.data, a.meshes, budgets, a.threads)
+    res = evaluate(cks, a.data, a.meshes, budgets, a.threads, selection=a.selection)
     Path(a.out).write_text(json.dumps(res, indent=1) + "\n")
 
 

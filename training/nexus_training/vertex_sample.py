@@ -2,7 +2,9 @@
 
 Level d = 1..D: the tokens are the occupied nodes of level d-1 (the root first), the model turns
 noise into 8 analog child bits per token, bits > 0 are occupied, and a token with no positive bit
-keeps its largest one (DESIGN.md). The children, in Morton order, are the next level's tokens.
+keeps its largest one (DESIGN.md); or, with the "budget" selection, the expected number of the likeliest
+children is kept, at most the face budget's vertices. The children, in Morton order, are the next
+level's tokens.
 """
 
 from __future__ import annotations
@@ -26,17 +28,57 @@ def euler_bits(denoiser, cond, level: int, parents: torch.Tensor, near: torch.Te
     return x
 
 
-def consistent_occupancy(bits: torch.Tensor) -> np.ndarray:
-    """Analog bits (N,8) -> occupancy bytes (N,): bit k set where bits[:,k] > 0; an empty row keeps its argmax."""
-    on = (bits > 0).cpu().numpy()
-    empty = ~on.any(1)
-    on[np.nonzero(empty)[0], bits[torch.from_numpy(empty)].argmax(1).cpu().numpy()] = True
+SELECTIONS = ("threshold", "budget")
+
+
+def budget_vertices(faces: float) -> int:
+    """The vertex count of a face budget (F = 2V on a closed mesh), at least 1 (engine `vertex::budget_vertices`)."""
+    return max(1, int(faces) // 2)
+
+
+def largest_child(bits: np.ndarray) -> np.ndarray:
+    """(N,8) -> (N,) index of each row's largest value: the first on ties, NaN smallest (as core)."""
+    return np.argmax(np.nan_to_num(np.asarray(bits, np.float32), nan=-np.inf), axis=1)
+
+
+def budget_mask(bits: np.ndarray, max_nodes: int) -> np.ndarray:
+    """Analog bits (N,8) -> bool (N,8): each row's largest child, then the K - N largest others, with
+    K = min(round(sum p), max_nodes), p = (bits + 1) / 2 clipped to [0,1] (core `occupancy_expected_count`).
+
+    One Euler step returns about E[bits] = 2p - 1, so `bits > 0` keeps only children with p > 1/2 and
+    undershoots; the expected count overshoots as errors compound over levels, and no level needs more
+    nodes than the vertices asked for (`max_nodes`).
+    """
+    b = np.asarray(bits, np.float32)
+    n = len(b)
+    k = min(int(np.floor(np.nansum(np.clip((b + 1.0) / 2.0, 0.0, 1.0), dtype=np.float64) + 0.5)), max_nodes)
+    on = np.zeros(b.shape, bool)
+    on[np.arange(n), largest_child(b)] = True
+    flat = b.reshape(-1)
+    rest = np.nonzero(~on.reshape(-1) & ~np.isnan(flat))[0]
+    rest = rest[np.argsort(-flat[rest], kind="stable")]
+    on.reshape(-1)[rest[:max(0, k - n)]] = True
+    return on
+
+
+def consistent_occupancy(bits: torch.Tensor, selection: str = "threshold", max_nodes: int = 0) -> np.ndarray:
+    """Analog bits (N,8) -> occupancy bytes (N,): bit k set where bits[:,k] > 0, an empty row keeping its
+    largest child; or, `selection="budget"`, `budget_mask(bits, max_nodes)`."""
+    if selection not in SELECTIONS:
+        raise ValueError(f"unknown selection {selection!r}; known: {SELECTIONS}")
+    b = bits.cpu().numpy()
+    if selection == "budget":
+        on = budget_mask(b, max_nodes)
+    else:
+        on = b > 0
+        empty = np.nonzero(~on.any(1))[0]
+        on[empty, largest_child(b[empty])] = True
     return (on.astype(np.uint8) << np.arange(8, dtype=np.uint8)).sum(1).astype(np.uint8)
 
 
 @torch.no_grad()
 def generate_cells(model, points: np.ndarray, queries: np.ndarray, faces: float, steps: int, depth: int,
-                   seed: int = 0, max_tokens: int = 50000, on_level=None):
+                   seed: int = 0, max_tokens: int = 50000, on_level=None, selection: str = "threshold"):
     """Grows the octree from the root; returns (cells at depth D in Morton order (K,3), tokens per level).
 
     Stops early (returning the cells reached, scaled to depth D) if a level would exceed `max_tokens`.
@@ -51,7 +93,7 @@ def generate_cells(model, points: np.ndarray, queries: np.ndarray, faces: float,
         parents = torch.from_numpy(node_centres(nodes, level - 1))
         near = torch.from_numpy(child_distances(nodes, level, points[:, :3]))
         bits = euler_bits(model.denoiser, cond, level, parents, near, faces, steps, g)
-        nodes = child_cells(nodes, consistent_occupancy(bits))
+        nodes = child_cells(nodes, consistent_occupancy(bits, selection, budget_vertices(faces)))
         if on_level is not None:
             on_level()
         if len(nodes) > max_tokens and level < depth:

@@ -128,6 +128,36 @@ def test_consistency_rule_keeps_the_largest_child():
     assert consistent_occupancy(bits).tolist() == [1 << 4, 1 | 4 | 128]
 
 
+def test_budget_selection_matches_the_core_hand_cases():
+    # the cases of core octree::tests::expected_count_keeps_the_likeliest
+    ties = torch.tensor([[0.0] * 8, [-1.0] * 8])
+    assert consistent_occupancy(ties, "budget", 10**9).tolist() == [0b0111, 1]
+    assert consistent_occupancy(ties, "budget", 3).tolist() == [0b0011, 1]
+    assert consistent_occupancy(ties, "budget", 0).tolist() == [1, 1]
+    assert consistent_occupancy(ties).tolist() == [1, 1]
+    assert consistent_occupancy(torch.tensor([[-0.4] * 8, [-1.0] * 8]), "budget", 10**9).tolist() == [1, 1]
+    v = torch.full((2, 8), -1.0)
+    v[0, 2], v[1, 7], v[1, 1], v[0, 5] = 0.2, 0.9, 0.6, float("nan")
+    assert consistent_occupancy(v, "budget", 10**9).tolist() == [1 << 2, 1 << 7]
+    v[0, 4] = 0.7
+    assert consistent_occupancy(v, "budget", 10**9).tolist() == [1 << 4, 1 << 7 | 1 << 1]
+    assert consistent_occupancy(torch.full((1, 8), float("nan")), "budget", 9).tolist() == [1]
+    with pytest.raises(ValueError):
+        consistent_occupancy(v, "median")
+
+
+def test_budget_selection_keeps_clean_bits_and_the_cap():
+    rng = np.random.default_rng(0)
+    bits = torch.from_numpy(rng.choice([-1.0, 1.0], size=(50, 8)).astype(np.float32))
+    bits[:, 0] = 1.0  # every parent has a child, as in a real octree
+    assert np.array_equal(consistent_occupancy(bits, "budget", 10**9), consistent_occupancy(bits))
+    noisy = torch.from_numpy(rng.normal(size=(50, 8)).astype(np.float32))
+    for cap in (0, 50, 120, 10**9):
+        counts = np.unpackbits(consistent_occupancy(noisy, "budget", cap)).sum()
+        p = ((noisy + 1) / 2).clamp(0, 1).sum().item()
+        assert counts == max(50, min(cap, int(np.floor(p + 0.5))))
+
+
 class OracleDenoiser(torch.nn.Module):
     """Velocity (x - x0) / t toward the true bits of the parents it is given: Euler then lands on x0 exactly."""
 

@@ -5,6 +5,7 @@ use std::collections::BTreeMap;
 
 use js_sys::{Array, Function, Map, Object, Reflect};
 use nexus_engine::topology::parse_sampler;
+use nexus_engine::vertex::parse_selection;
 use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress};
 use wasm_bindgen::prelude::*;
 
@@ -178,12 +179,16 @@ fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
     let sampler = string(options, "sampler")?
         .map(|name| parse_sampler(&name))
         .transpose()?;
+    let selection = string(options, "selection")?
+        .map(|name| parse_selection(&name))
+        .transpose()?;
     Ok(GenerateOptions {
         faces: integer(options, "faces", f64::from(u32::MAX))?.map(|x| x as u32),
         seed: integer(options, "seed", MAX_SEED)?.map_or(0, |x| x as u64),
         vertex_steps: integer(options, "vertexSteps", MAX_STEPS)?.map(|x| x as usize),
         topology_steps: integer(options, "topologySteps", MAX_STEPS)?.map(|x| x as usize),
         sampler,
+        selection,
         depth: integer(options, "depth", f64::from(u8::MAX))?.map(|x| x as u8),
     })
 }
@@ -209,7 +214,8 @@ impl Pipeline {
     }
 
     /// Generates a mesh. `options`: `{ faces, seed, vertexSteps,
-    /// topologySteps, sampler ("euler", "heun" or "dpm-solver-2"), depth }`,
+    /// topologySteps, sampler ("euler", "heun" or "dpm-solver-2"), selection
+    /// ("threshold" or "budget"), depth }`,
     /// each optional. `progress({ stage, level, step, steps })` is called
     /// before every model evaluation; returning `false` cancels (the error
     /// is then named `AbortError`), and an exception it throws ends the

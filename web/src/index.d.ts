@@ -143,6 +143,11 @@ export interface GenerateOptions {
   /** Flow steps of the topology latents (default: the bundle's). */
   topologySteps?: number;
   sampler?: 'euler' | 'heun' | 'dpm-solver-2';
+  /**
+   * Children kept per octree level: 'threshold' (bits above 0) or 'budget'
+   * (the model's expected count, at most faces / 2 nodes); default: the bundle's.
+   */
+  selection?: 'threshold' | 'budget';
   /** Stop the octree at this level (coarser vertices). */
   depth?: number;
 }
