@@ -94,14 +94,13 @@ fn run_set(pred: &Path, gt: &Path, options: &EvalOptions, json_out: bool) -> Res
     }
     bar.finish_and_clear();
     let ok: Vec<&Value> = rows.iter().filter(|r| r.get("error").is_none()).collect();
+    // over the meshes where the metric is defined (NC is null for a triangle soup)
     let mean = |k: &str| {
-        if ok.is_empty() {
+        let values: Vec<f64> = ok.iter().filter_map(|r| r[k].as_f64()).collect();
+        if values.is_empty() {
             f64::NAN
         } else {
-            ok.iter()
-                .map(|r| r[k].as_f64().unwrap_or(f64::NAN))
-                .sum::<f64>()
-                / ok.len() as f64
+            values.iter().sum::<f64>() / values.len() as f64
         }
     };
     let keys = ["cd", "hd", "ecd", "nc", "verts", "faces"];
@@ -126,12 +125,14 @@ fn run_set(pred: &Path, gt: &Path, options: &EvalOptions, json_out: bool) -> Res
                     e
                 ),
                 None => println!(
-                    "| {} | {:.5} | {:.5} | {:.5} | {:.5} | {} | {} |",
+                    "| {} | {:.5} | {:.5} | {:.5} | {} | {} | {} |",
                     r["path"].as_str().unwrap_or(""),
                     r["cd"].as_f64().unwrap_or(f64::NAN),
                     r["hd"].as_f64().unwrap_or(f64::NAN),
                     r["ecd"].as_f64().unwrap_or(f64::NAN),
-                    r["nc"].as_f64().unwrap_or(f64::NAN),
+                    r["nc"]
+                        .as_f64()
+                        .map_or_else(|| "-".to_string(), |nc| format!("{nc:.5}")),
                     r["verts"],
                     r["faces"]
                 ),

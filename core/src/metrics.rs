@@ -344,8 +344,9 @@ pub struct EvalReport {
     pub hd: f64,
     /// Chamfer distance of edge samples.
     pub ecd: f64,
-    /// Normal consistency of the predicted mesh.
-    pub nc: f64,
+    /// Normal consistency of the predicted mesh; `None` when no two of its
+    /// faces share an edge (a triangle soup still has CD, HD and ECD).
+    pub nc: Option<f64>,
 }
 
 /// XORed into the seed for the ground truth's stream, so the two meshes
@@ -412,7 +413,11 @@ pub fn evaluate_meshes(
         cd: surface.chamfer,
         hd: surface.hausdorff,
         ecd: edges.chamfer,
-        nc: normal_consistency(&pred)?,
+        nc: match normal_consistency(&pred) {
+            Ok(nc) => Some(nc),
+            Err(MetricsError::NoAdjacentFaces) => None,
+            Err(e) => return Err(e),
+        },
     })
 }
 
@@ -681,6 +686,18 @@ mod tests {
             normal_consistency(&soup),
             Err(MetricsError::NoAdjacentFaces)
         );
+        // ... yet it has a surface to compare: NC is reported as undefined
+        let r = evaluate_meshes(
+            &soup,
+            &soup,
+            &EvalOptions {
+                samples: 500,
+                seed: 1,
+            },
+        )
+        .unwrap();
+        assert_eq!(r.nc, None);
+        assert!(r.cd > 0.0 && r.cd < 0.2, "{r:?}");
         // Its only neighbour has zero area.
         let flat = Mesh::new(
             vec![[0.0; 3], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [2.0, 0.0, 0.0]],
@@ -715,7 +732,7 @@ mod tests {
         assert!(r.hd < 0.3, "{r:?}");
         // Edges: 4000 points on 18 edges of total length 24 + 6 * 2 sqrt 2.
         assert!(r.ecd > 0.0 && r.ecd < 0.02, "{r:?}");
-        assert!((r.nc - 12.0 / 18.0).abs() < 1e-12);
+        assert!((r.nc.unwrap() - 12.0 / 18.0).abs() < 1e-12);
         // Scaling by 4 and shifting by dyadic amounts normalizes back
         // exactly, so the report is the same to the bit.
         let moved = Mesh {

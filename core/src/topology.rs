@@ -141,6 +141,10 @@ pub struct DecodeOptions {
     /// Rows (and columns) per cache tile of the edge decoder; rounded up to a
     /// multiple of 8 and clamped to `8..=MAX_TILE`. Does not change results.
     pub tile: usize,
+    /// A face budget F for [`decode_topology`]: of the decoded edges only the
+    /// `3F/2` of largest interval are kept (a closed mesh has E = 3F/2), and
+    /// of their faces the `F` of largest interval. `None`: every positive one.
+    pub budget: Option<usize>,
 }
 
 impl Default for DecodeOptions {
@@ -149,6 +153,7 @@ impl Default for DecodeOptions {
             max_edges: DEFAULT_MAX_EDGES,
             max_faces: DEFAULT_MAX_FACES,
             tile: DEFAULT_TILE,
+            budget: None,
         }
     }
 }
@@ -477,9 +482,37 @@ pub fn decode_topology(
     if ve != vf {
         return Err(TopologyError::VertexCountMismatch { edge: ve, face: vf });
     }
-    let edges = decode_edges(edge, edge_width, opts)?;
-    let faces = decode_faces(face, face_width, &edges, opts)?;
+    let mut edges = decode_edges(edge, edge_width, opts)?;
+    if let Some(budget) = opts.budget {
+        let z = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
+        edges = strongest(edges, budget.saturating_mul(3) / 2, |e| {
+            edge_interval(z(e[0]), z(e[1]))
+        });
+    }
+    let mut faces = decode_faces(face, face_width, &edges, opts)?;
+    if let Some(budget) = opts.budget {
+        let z = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
+        faces = strongest(faces, budget, |f| face_interval(z(f[0]), z(f[1]), z(f[2])));
+    }
     Ok(Topology { edges, faces })
+}
+
+/// The `keep` items of largest score, in their original (sorted) order; on
+/// equal scores the earlier item wins.
+fn strongest<T: Copy>(items: Vec<T>, keep: usize, score: impl Fn(&T) -> f32) -> Vec<T> {
+    if items.len() <= keep {
+        return items;
+    }
+    let scores: Vec<f32> = items.iter().map(&score).collect();
+    let mut order: Vec<usize> = (0..items.len()).collect();
+    order.sort_by(|&a, &b| {
+        scores[b]
+            .partial_cmp(&scores[a])
+            .unwrap_or(core::cmp::Ordering::Equal)
+    });
+    let mut kept = order[..keep].to_vec();
+    kept.sort_unstable();
+    kept.into_iter().map(|i| items[i]).collect()
 }
 
 /// A face's canonical key (sorted indices), `None` if degenerate.
@@ -711,6 +744,44 @@ mod tests {
             }
         }
         (z, w)
+    }
+
+    #[test]
+    fn a_budget_keeps_the_strongest_edges_and_faces() {
+        // every pair is an edge and every triangle a face, of varied strength
+        let mut rng = Rng::new(4);
+        let (z, w) = all_faces_embedding(&mut rng, 12);
+        let row = |i: u32| &z[i as usize * w..(i as usize + 1) * w];
+        let edge_score = |e: &[u32; 2]| edge_interval(row(e[0]), row(e[1]));
+        let face_score = |f: &[u32; 3]| face_interval(row(f[0]), row(f[1]), row(f[2]));
+        let all = decode_topology(&z, w, &z, w, &DecodeOptions::default()).unwrap();
+        assert_eq!(all.edges.len(), 66);
+        for budget in [0usize, 5, 30, 1000] {
+            let opts = DecodeOptions {
+                budget: Some(budget),
+                ..DecodeOptions::default()
+            };
+            let t = decode_topology(&z, w, &z, w, &opts).unwrap();
+            assert_eq!(t.edges.len(), all.edges.len().min(budget * 3 / 2));
+            assert!(t.edges.windows(2).all(|p| p[0] < p[1]), "sorted");
+            let weakest = t.edges.iter().map(edge_score).fold(f32::INFINITY, f32::min);
+            for e in all.edges.iter().filter(|e| !t.edges.contains(e)) {
+                assert!(edge_score(e) <= weakest, "{e:?} left out");
+            }
+            // the faces: the strongest `budget` of the kept edges' faces
+            let within = decode_faces(&z, w, &t.edges, &DecodeOptions::default()).unwrap();
+            assert_eq!(t.faces.len(), within.len().min(budget));
+            assert!(t.faces.iter().all(|f| within.contains(f)));
+            let weakest = t.faces.iter().map(face_score).fold(f32::INFINITY, f32::min);
+            for f in within.iter().filter(|f| !t.faces.contains(f)) {
+                assert!(face_score(f) <= weakest, "{f:?} left out");
+            }
+        }
+        let unbounded = DecodeOptions {
+            budget: Some(usize::MAX),
+            ..DecodeOptions::default()
+        };
+        assert_eq!(decode_topology(&z, w, &z, w, &unbounded).unwrap(), all);
     }
 
     fn check_realized(faces: &[[u32; 3]], v: usize) {
@@ -962,6 +1033,7 @@ mod tests {
             max_edges,
             max_faces,
             tile: 8,
+            budget: None,
         };
         assert_eq!(decode_edges(&z, w, &tight(45, 0)).map(|e| e.len()), Ok(45));
         assert_eq!(

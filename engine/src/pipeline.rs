@@ -70,7 +70,8 @@ pub struct GenerateOptions {
     pub topology_steps: Option<usize>,
     /// Sampler of both flows.
     pub sampler: Option<Sampler>,
-    /// How child bits become octree nodes.
+    /// How child bits become octree nodes; [`Selection::Budget`] also keeps
+    /// only the `faces` strongest faces (and `3 faces / 2` strongest edges).
     pub selection: Option<Selection>,
     /// Stop the octree at this level (coarser vertices); at most the bundle's depth.
     pub depth: Option<u8>,
@@ -142,6 +143,7 @@ impl Pipeline {
             sampler: options.sampler.unwrap_or(default.sampler),
         };
         let vertex_flow = flow(options.vertex_steps, self.vertex.flow);
+        let selection = options.selection.unwrap_or(self.vertex.selection);
         let topology_flow = flow(options.topology_steps, self.topology.flow);
         for f in [vertex_flow, topology_flow] {
             if f.steps == 0 {
@@ -188,7 +190,7 @@ impl Pipeline {
                 faces: faces as f32,
                 level,
                 flow: vertex_flow,
-                selection: options.selection.unwrap_or(self.vertex.selection),
+                selection,
                 seed: options.seed,
             },
             &mut timed,
@@ -236,6 +238,8 @@ impl Pipeline {
         let dims = &self.topology.dims;
         let limits = DecodeOptions {
             max_faces: face_cap(faces),
+            // the budget selection bounds the faces as it bounds the vertices
+            budget: (selection == Selection::Budget).then_some(faces as usize),
             ..DecodeOptions::default()
         };
         let topology = decode_topology(&edge, dims.edge_width, &face, dims.face_width, &limits)

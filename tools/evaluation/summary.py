@@ -45,6 +45,8 @@ def check_row(row: Row) -> None:
     if status == "ok":
         for m in METRICS:
             v = row.get(m)
+            if m == "nc" and v is None:
+                continue  # undefined for a mesh with no two faces sharing an edge (`nexus eval`)
             if not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValueError(f"row {row['id']}/{row['method']}: {m} = {v!r} is not a finite number")
     elif not row.get("error"):

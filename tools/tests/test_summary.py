@@ -117,3 +117,14 @@ def test_csv_round_trip(tmp_path):
     assert back[4]["status"] == "failed" and back[4]["cd"] is None and back[4]["error"] == "it broke"
     s1 = summarize(rows(), ["ours", "poisson", "bpa"])
     assert summarize(back, ["ours", "poisson", "bpa"]) == s1
+
+
+def test_an_undefined_normal_consistency_keeps_the_row():
+    soup = ok("b", "bpa", 0.04) | {"nc": None}
+    check_row(soup)
+    s = summarize([ok("a", "bpa", 0.02), soup], ["bpa"])["methods"]["bpa"]["overall"]
+    assert (s["ok"], s["failures"]) == (2, 0)
+    assert s["mean"]["cd"] == pytest.approx(0.03)
+    assert s["mean"]["nc"] == pytest.approx(0.5)  # over the rows where it is defined
+    with pytest.raises(ValueError):
+        check_row(ok("c", "bpa", 0.01) | {"cd": None})

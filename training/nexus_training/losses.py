@@ -175,11 +175,12 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
 # ---- loss and metrics ---------------------------------------------------------------------------------------
 
 
-def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True):
+def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True,
+                     noise: float = 0.0):
     """Returns (total, parts dict of floats) for a padded batch (see data.collate_meshes)."""
     cfg = model.cfg if hasattr(model, "cfg") else model.module.cfg
     core = model if hasattr(model, "cfg") else model.module
-    mean, logvar, z = model(batch, sample=sample)
+    mean, logvar, z = model(batch, sample=sample, noise=noise)
     ze, zf = core.decoder.split(z)
     vm = batch["vertex_mask"]
     V = vm.shape[1]

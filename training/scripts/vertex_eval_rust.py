@@ -27,13 +27,15 @@ def main(argv=None):
     ap.add_argument("--nexus", default=str(Path(__file__).resolve().parents[2] / "target" / "release" / "nexus"))
     ap.add_argument("--bundle", help="bundle folder (default: the CLI's, models/nexus-tiny)")
     ap.add_argument("--seed-offset", type=int, default=0, help="added to each mesh's index to make its seed")
+    ap.add_argument("--selection", help="threshold or budget (default: the bundle's)")
     a = ap.parse_args(argv)
     rows = [json.loads(line) for line in (Path(a.shards) / "manifest.jsonl").read_text().splitlines() if line]
     val = sorted((r for r in rows if r["split"] == "val"), key=lambda r: (r["shard"], r["index"]))[:a.meshes]
     results = []
     for i, r in enumerate(val):
         cmd = [a.nexus, "vertices", str(Path(a.data) / r["source"]), "--json", "--faces", str(r["faces"]),
-               "--seed", str(i + a.seed_offset)] + (["--bundle", a.bundle] if a.bundle else [])
+               "--seed", str(i + a.seed_offset)] + (["--bundle", a.bundle] if a.bundle else []) \
+            + (["--selection", a.selection] if a.selection else [])
         out = subprocess.run(cmd, capture_output=True, text=True)
         if out.returncode != 0:
             raise SystemExit(f"{r['id']}: {out.stderr.strip()}")
@@ -41,6 +43,7 @@ def main(argv=None):
     ratios = [x["vertex_ratio"] for x in results]
     print(json.dumps({
         "meshes": len(results),
+        "selection": results[0]["selection"] if results else None,
         "vertex_cd": statistics.fmean(x["vertex_cd"] for x in results),
         "count_ratio": statistics.fmean(ratios),
         "count_ratio_median": statistics.median(ratios),

@@ -146,6 +146,6 @@ pub fn evaluate_meshes(
         ("cd", r.cd.into()),
         ("hd", r.hd.into()),
         ("ecd", r.ecd.into()),
-        ("nc", r.nc.into()),
+        ("nc", r.nc.map_or(JsValue::NULL, JsValue::from)),
     ]))
 }

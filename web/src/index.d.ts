@@ -87,7 +87,7 @@ export function evaluateMeshes(
   pred: Mesh,
   truth: Mesh,
   options?: { samples?: number; seed?: number },
-): { cd: number; hd: number; ecd: number; nc: number };
+): { cd: number; hd: number; ecd: number; nc: number | null };
 
 /** Bytes of a URL (fetch; the file system for file: URLs under node). */
 export function fetchBytes(url: string | URL): Promise<Uint8Array>;

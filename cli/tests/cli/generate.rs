@@ -84,6 +84,40 @@ fn vertices_reports_the_distance_to_the_true_vertices() {
 }
 
 #[test]
+fn the_budget_selection_bounds_vertices_and_faces_by_the_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let rock = fixture("rock.ply");
+    let v = ok_json(&[
+        "vertices",
+        s(&rock),
+        "--faces",
+        "120",
+        "--selection",
+        "budget",
+        "--json",
+    ]);
+    assert_eq!(v["selection"], "budget");
+    let n = v["vertices"].as_u64().unwrap();
+    assert!((48..=60).contains(&n), "{n} vertices for 120 faces: {v}");
+    let out = dir.path().join("rock.obj");
+    let j = ok_json(&[
+        "generate",
+        s(&rock),
+        "-o",
+        s(&out),
+        "--faces",
+        "120",
+        "--selection",
+        "budget",
+        "--json",
+    ]);
+    let grown = j["vertices_per_level"].as_array().unwrap().last().cloned();
+    assert_eq!(grown.and_then(|x| x.as_u64()), Some(n), "the same vertices");
+    let faces = j["faces"].as_u64().unwrap();
+    assert!((1..=120).contains(&faces), "{faces} faces: {j}");
+}
+
+#[test]
 fn generate_errors_are_one_clear_line() {
     let dir = tempfile::tempdir().unwrap();
     let bare = dir.path().join("bare.obj");
@@ -94,6 +128,8 @@ fn generate_errors_are_one_clear_line() {
     fails_with(&["generate", s(&rock), "--faces", "0"], "face budget 0");
     fails_with(&["generate", s(&rock), "--depth", "12"], "depth 12");
     fails_with(&["generate", s(&rock), "--sampler", "ddim"], "ddim");
+    fails_with(&["generate", s(&rock), "--selection", "median"], "median");
+    fails_with(&["vertices", s(&rock), "--selection", "median"], "median");
     fails_with(
         &["generate", s(&rock), "--bundle", s(dir.path())],
         "manifest.json",
