@@ -45,7 +45,6 @@ class TrainConfig:
     grad_clip: float = 1.0  # global gradient-norm clip
     max_vertices: int = 400  # meshes with more vertices are skipped (memory is O(V^2) for edges)
     kl_weight: float = 1e-4  # weight of the KL term of the autoencoder
-    latent_noise: float = 0.0  # > 0: the decoder also sees noise of std U(0, this) x the batch's latent std
     face_weight: float = 1.0  # weight of the face loss relative to the edge loss
     random_negatives: int = 2  # random negative triplets per vertex
     knn_negatives: int = 2  # nearby-vertex negative triplets per vertex

@@ -175,12 +175,11 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
 # ---- loss and metrics ---------------------------------------------------------------------------------------
 
 
-def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True,
-                     noise: float = 0.0):
+def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True):
     """Returns (total, parts dict of floats) for a padded batch (see data.collate_meshes)."""
     cfg = model.cfg if hasattr(model, "cfg") else model.module.cfg
     core = model if hasattr(model, "cfg") else model.module
-    mean, logvar, z = model(batch, sample=sample, noise=noise)
+    mean, logvar, z = model(batch, sample=sample)
     ze, zf = core.decoder.split(z)
     vm = batch["vertex_mask"]
     V = vm.shape[1]

@@ -276,7 +276,7 @@ def train(args) -> dict:
                     group["lr"] = lr_at(step, t)
                 batch = to_device(batch, run.device)
                 if args.stage == "autoencoder":
-                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight, noise=t.latent_noise)
+                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight)
                 else:
                     loss, parts = flow_loss(net, batch, latent_scale)
                 gn = optimizer_step(opt, model, loss, t.grad_clip)

@@ -119,8 +119,9 @@ def evaluate(checkpoints: list[tuple[str, list[int]]], data, meshes: int, budget
     model = None
     for path, steps_list in checkpoints:
         model, ck = load_vertex(path)
-        label = f"{ck.get('stage', 'model')}@{ck['step']}"
-        entry = {"checkpoint": str(path), "stage": ck.get("stage"), "train_steps": ck["step"], "by_steps": {},
+        label = f"{ck.get('stage', 'model')}@{ck['step']}" + ("" if selection == "threshold" else f"/{selection}")
+        entry = {"checkpoint": str(path), "stage": ck.get("stage"), "train_steps": ck["step"], "selection": selection,
+                 "by_steps": {},
                  "condition_sensitivity": condition_sensitivity(model, val.meshes)}
         log(json.dumps({"model": label, "condition_sensitivity": entry["condition_sensitivity"]}))
         for steps in steps_list:
@@ -143,7 +144,7 @@ def evaluate(checkpoints: list[tuple[str, list[int]]], data, meshes: int, budget
                      "vertex_cd": float(np.mean([r["vertex_cd"] for r in rows]))}
             curve.append(point)
             log(json.dumps({"budget": point}))
-        result["budget"] = {"checkpoint": str(path), "curve": curve,
+        result["budget"] = {"checkpoint": str(path), "selection": selection, "curve": curve,
                             "note": "asked = factor x the mesh's own face count; achieved/asked = vertices / (F/2)"}
     return result
 

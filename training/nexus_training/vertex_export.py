@@ -30,6 +30,7 @@ from .data import MeshDataset
 from .export import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, OPSET, sha256
 from .geometry import child_distances, level_tokens, node_centres
 from .vertex_data import bits_of, condition_inputs
+from .vertex_sample import SELECTIONS
 from .vertex_train import load_vertex
 
 ENCODER = "condition_encoder"
@@ -170,7 +171,7 @@ def training_info(ck: dict) -> dict:
 
 
 def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = None, note: str | None = None,
-                    name: str | None = None, steps: int | None = None) -> dict:
+                    name: str | None = None, steps: int | None = None, selection: str = "threshold") -> dict:
     """`out` = the topology bundle's models and manifest entries + the exported vertex models."""
     out, topology = Path(out), Path(topology)
     if out.exists():
@@ -211,8 +212,11 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
         "models": topo["models"] | models,
         "checks": topo.get("checks", {}) | checks,
         "sampler": topo["sampler"] | {"vertex": {
-            "steps": steps, "sampler": "euler", "model": ck.get("stage"),
+            "steps": steps, "sampler": "euler", "model": ck.get("stage"), "selection": selection,
             "consistency": "every occupied parent keeps at least one child: no bit > 0 -> set the argmax",
+            "selections": "threshold: bits > 0; budget: per level the round(sum p) likeliest children "
+                          "(p = (bits + 1) / 2), at most faces / 2, and the decoder keeps the faces strongest "
+                          "faces and 3 faces / 2 strongest edges",
             "faces": "face budget input: target face count of the final mesh (default: about 2x the vertices)",
             "queries": "farthest point sampling of the points' xyz, start index 0"}},
         "dataset": topo["dataset"],
@@ -254,9 +258,10 @@ def main(argv=None):
     ap.add_argument("--note", help="free text stored in the manifest (e.g. how far training got)")
     ap.add_argument("--name")
     ap.add_argument("--steps", type=int, help="sampler.vertex.steps (default: the config's student / teacher steps)")
+    ap.add_argument("--selection", default="threshold", choices=SELECTIONS, help="sampler.vertex.selection")
     a = ap.parse_args(argv)
     ev = merge_evaluations([json.loads(Path(p).read_text()) for p in a.eval]) if a.eval else None
-    m = assemble_bundle(a.checkpoint, a.topology, a.out, a.data, ev, a.note, a.name, a.steps)
+    m = assemble_bundle(a.checkpoint, a.topology, a.out, a.data, ev, a.note, a.name, a.steps, a.selection)
     size = sum(p.stat().st_size for p in Path(a.out).iterdir() if p.is_file())
     print(json.dumps({"out": a.out, "bytes": size, "checks": m["checks"]}, indent=1))
 

@@ -20,9 +20,12 @@ if [ -f "$RUNS/vertex-student/ckpt.pt" ]; then
         --checkpoint "$RUNS/vertex-student/ckpt.pt" --steps 2,1,4 --out "$RUNS/vertex-eval-student.json"
     EVALS+=(--eval "$RUNS/vertex-eval-student.json")
 fi
-# the shipped steps first: the face-budget curve uses the first steps value
-$PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets $BUDGETS \
-    --checkpoint "$RUNS/vertex-teacher/ckpt.pt" --steps "$STEPS",1,2,4,8 --out "$RUNS/vertex-eval-teacher.json"
-EVALS+=(--eval "$RUNS/vertex-eval-teacher.json")
+# the shipped steps first: the face-budget curve uses the first steps value; both child selections
+# (the shipped one, budget, then threshold for comparison)
+for SELECTION in budget threshold; do
+    $PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets $BUDGETS --selection $SELECTION \
+        --checkpoint "$RUNS/vertex-teacher/ckpt.pt" --steps "$STEPS",1,2,4,8 --out "$RUNS/vertex-eval-teacher-$SELECTION.json"
+    EVALS+=(--eval "$RUNS/vertex-eval-teacher-$SELECTION.json")
+done
 $PY -m nexus_training.vertex_export --checkpoint "$RUNS/vertex-$SHIPPED/ckpt.pt" --steps "$STEPS" --data "$SHARDS" \
-    --topology "$TOPOLOGY" --out ../models/nexus-tiny "${EVALS[@]}" ${NOTE:+--note "$NOTE"}
+    --selection budget --topology "$TOPOLOGY" --out ../models/nexus-tiny "${EVALS[@]}" ${NOTE:+--note "$NOTE"}

@@ -19,8 +19,8 @@ def bundle(shards, tmp_path_factory):
     d = tmp_path_factory.mktemp("bundle")
     cfg = C.get_config("tiny")
     cfg.autoencoder = C.AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8,
-                                          face_width=8, latent=4)
-    cfg.denoiser = C.DenoiserConfig(width=24, heads=2, layers=1, latent=4)
+                                          face_width=8, latent=4, decoder_fourier=3)
+    cfg.denoiser = C.DenoiserConfig(width=24, heads=2, layers=1, latent=4, fourier=3)
     ae = TopologyAutoencoder(cfg.autoencoder)
     dn = TopologyDenoiser(cfg.denoiser)
     with torch.no_grad():

@@ -30,6 +30,23 @@ def test_autoencoder_shapes_and_padding_invariance(shards):
     assert torch.allclose(m1[0], m2[0, :n], atol=1e-5) and torch.allclose(z1[0], z2[0, :n], atol=1e-5)
 
 
+def test_absolute_position_features_break_the_translation_invariance_of_rope():
+    # RoPE alone sees relative positions only, so the decoder cannot tell a shifted mesh from the original;
+    # `decoder_fourier` gives it absolute positions (the same holds for the denoiser's `fourier`)
+    torch.manual_seed(0)
+    lat, pos = torch.randn(1, 9, 4), torch.rand(1, 9, 3) * 0.5
+    shifted = pos + 0.25
+    for fourier, invariant in ((0, True), (3, False)):
+        dec = TopologyAutoencoder(AutoencoderConfig(**{**AE.__dict__, "decoder_fourier": fourier})).decoder.eval()
+        dn = TopologyDenoiser(DenoiserConfig(**{**DN.__dict__, "fourier": fourier})).eval()
+        _perturb_zero_init(dn)
+        t = torch.tensor([0.5])
+        with torch.no_grad():
+            pairs = [(dec(lat, pos), dec(lat, shifted)), (dn(lat, t, pos), dn(lat, t, shifted))]
+        for a, b in pairs:
+            assert torch.allclose(a, b, atol=1e-4) == invariant, fourier
+
+
 def test_shared_embedding_repeats_the_edge_embedding(shards):
     cfg = AutoencoderConfig(**{**AE.__dict__, "shared": True, "face_width": 8})
     ds = MeshDataset(shards, "train")

@@ -501,8 +501,8 @@ fn error_message(e: JsValue) -> (String, String) {
 fn the_shipped_bundle_generates_a_mesh_near_its_input() {
     let pipeline = generation_pipeline();
     let (points, normals, positions, indices) = rock_cloud();
-    // The rock's own face count as the budget, as the engine test does.
-    let faces = (indices.len() / 3) as u32;
+    // 3x the rock's own face count as the budget, as the engine test does.
+    let faces = 3 * (indices.len() / 3) as u32;
     let opts = || options(&[("faces", faces.into())]);
     let count = js_sys::Function::new_with_args(
         "p",

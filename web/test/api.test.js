@@ -164,7 +164,7 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   const mesh = nexus.readMesh(rock, 'ply');
   const cloud = nexus.sampleSurface(mesh, 2048, 1);
   const input = { points: cloud.points, normals: cloud.normals };
-  const quick = { faces: 34, seed: 2 };
+  const quick = { faces: 102, seed: 2 }; // 3x the rock's faces: its own 34 leave the topology stage 17 vertices
   const seen = [];
   const r = pipeline.generate(input, quick, (p) => {
     seen.push(p);

@@ -95,18 +95,9 @@ class TopologyAutoencoder(nn.Module):
         return self.encoder(batch["positions"], batch["face_centroids"], batch["vertex_from_face"],
                             batch["face_from_vertex"], batch["vertex_mask"])
 
-    def forward(self, batch, sample: bool = True, noise: float = 0.0):
-        """Returns mean, logvar (B,V,L) and embeddings (B,V,ce+cf).
-
-        `noise` > 0 adds Gaussian noise of std U(0, noise) per mesh, relative to the batch's latent std
-        (detached, so growing the latents does not escape it): the decoder learns to read latents as
-        inexact as the denoiser's.
-        """
+    def forward(self, batch, sample: bool = True):
+        """Returns mean, logvar (B,V,L) and embeddings (B,V,ce+cf)."""
         mean, logvar = self.encode(batch)
         h = mean + torch.exp(0.5 * logvar) * torch.randn_like(mean) if sample else mean
-        if noise > 0:
-            vm = batch["vertex_mask"]
-            scale = mean[vm].std().detach() * noise * torch.rand(mean.shape[0], 1, 1, device=mean.device)
-            h = h + scale * torch.randn_like(mean)
         z = self.decoder(h, batch["positions"], batch["vertex_mask"])
         return mean, logvar, z
