@@ -1,0 +1,110 @@
+"""Two diagnostics of the topology models on val (the figures of training/README.md, "Tried this session").
+
+    python scripts/topology_probe.py noise --autoencoder AE.pt --data SHARDS [--meshes 48]
+        round-trip edge/face F1 when the encoder mean gets Gaussian noise of sigma x the latents' std
+    python scripts/topology_probe.py capped --denoiser DN.pt --data SHARDS [--meshes 32] [--steps 2,8]
+        generation F1 from the true vertices, decoded at threshold 0 and count-capped as the budget
+        selection does (the 3F/2 strongest edges, then the F strongest faces; F = the true face count)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import torch
+
+from nexus_training import config as C
+from nexus_training.data import MeshCollate, MeshDataset
+from nexus_training.losses import _counts, _keys, edge_logits, f1_from_counts, face_logits, triangles_of, unique_edges
+from nexus_training.models.denoiser import TopologyDenoiser
+from nexus_training.sample import euler_sample
+from nexus_training.train import load_autoencoder, validate_autoencoder
+
+COLLATE = MeshCollate(triplets=False)
+
+
+def val_meshes(data: str, meshes: int) -> MeshDataset:
+    val = MeshDataset(data, "val", limit=meshes)
+    val.meshes = [m for m in val.meshes if len(m["positions"]) <= 1000]
+    return val
+
+
+@torch.no_grad()
+def noise(a) -> None:
+    ae, _ = load_autoencoder(a.autoencoder, "cpu")
+    val = val_meshes(a.data, a.meshes)
+    std = torch.cat([ae.encode(COLLATE([m]))[0][0] for m in val.meshes]).std().item()
+    g = torch.Generator().manual_seed(0)
+    for sigma in (0.0, 0.05, 0.1, 0.2, 0.4):
+        def noisy(b, sigma=sigma):
+            mu = ae.encode(b)[0]
+            return mu + sigma * std * torch.randn(mu.shape, generator=g)
+        r = validate_autoencoder(ae, val, "cpu", noisy)
+        print(json.dumps({"sigma": sigma, "latent_std": round(std, 3), "edge_f1": round(r["edge_f1"], 4),
+                          "face_f1": round(r["face_f1"], 4)}), flush=True)
+
+
+def decode_counts(ze, zf, faces: np.ndarray, cap: bool) -> dict:
+    """tp/fp/fn of edges and faces, at threshold 0 or count-capped by the true face count."""
+    V, F = ze.shape[0], len(faces)
+    logits = edge_logits(ze[None], "spacetime")[0]
+    upper = torch.triu(torch.ones(V, V, dtype=torch.bool), 1) & (logits > 0)
+    if cap and int(upper.sum()) > 3 * F // 2:
+        upper &= logits >= logits[upper].topk(3 * F // 2).values[-1]
+    pe = upper.nonzero().numpy()
+    true_e = unique_edges(faces)
+    c = dict(zip(("edge_tp", "edge_fp", "edge_fn"), _counts(pe[:, 0] * V + pe[:, 1], true_e[:, 0] * V + true_e[:, 1])))
+    tri = triangles_of(upper) if len(pe) < 64 * V else upper.new_zeros((0, 3), dtype=torch.long)
+    if len(tri):
+        fl = face_logits(zf[tri[:, 0]], zf[tri[:, 1]], zf[tri[:, 2]], "spacetime")
+        tri, fl = tri[fl > 0], fl[fl > 0]
+        if cap and len(tri) > F:
+            tri = tri[fl.topk(F).indices]
+    return c | dict(zip(("face_tp", "face_fp", "face_fn"), _counts(_keys(tri.numpy(), V), _keys(faces, V))))
+
+
+@torch.no_grad()
+def capped(a) -> None:
+    ck = torch.load(a.denoiser, map_location="cpu", weights_only=False)
+    ae, _ = load_autoencoder(ck["autoencoder_path"], "cpu")
+    dn = TopologyDenoiser(C.from_dict(ck["config"]).denoiser)
+    dn.load_state_dict(ck["model"])
+    dn.eval()
+    val = val_meshes(a.data, a.meshes)
+    for steps in (int(s) for s in a.steps.split(",")):
+        g = torch.Generator().manual_seed(0)
+        totals = {mode: {} for mode in ("threshold", "capped")}
+        for m in val.meshes:
+            b = COLLATE([m])
+            h = euler_sample(dn, b["positions"], b["vertex_mask"], steps, g) * ck["latent_scale"]
+            ze, zf = ae.decoder.split(ae.decoder(h, b["positions"], b["vertex_mask"])[0])
+            faces = np.asarray(m["faces"]).reshape(-1, 3)
+            for mode in totals:
+                for k, v in decode_counts(ze, zf, faces, mode == "capped").items():
+                    totals[mode][k] = totals[mode].get(k, 0) + v
+        for mode, c in totals.items():
+            print(json.dumps({"steps": steps, "decode": mode}
+                             | {k: round(v, 4) for k, v in f1_from_counts(c).items()}), flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="probe", required=True)
+    n = sub.add_parser("noise")
+    n.add_argument("--autoencoder", required=True)
+    c = sub.add_parser("capped")
+    c.add_argument("--denoiser", required=True, help="denoiser checkpoint (names its autoencoder)")
+    c.add_argument("--steps", default="2,8")
+    for p in (n, c):
+        p.add_argument("--data", required=True)
+        p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
+        p.add_argument("--threads", type=int, default=1)
+    a = ap.parse_args(argv)
+    torch.set_num_threads(a.threads)
+    noise(a) if a.probe == "noise" else capped(a)
+
+
+if __name__ == "__main__":
+    main()
