@@ -63,9 +63,11 @@ class Nexus:
     def sample(self, mesh: Path, out: Path, count: int, seed: int) -> None:
         self.run("sample", mesh, "--count", str(count), "--seed", str(seed), "-o", out)
 
-    def generate(self, points: Path, out: Path, faces: int, seed: int, bundle: Path | None = None) -> Any:
+    def generate(self, points: Path, out: Path, faces: int, seed: int, bundle: Path | None = None,
+                 selection: str | None = None) -> Any:
         """`nexus generate --json`: its report (counts, seconds per stage)."""
         extra = ["--bundle", str(bundle)] if bundle is not None else []
+        extra += ["--selection", selection] if selection is not None else []
         stdout = self.run("generate", points, "-o", out, "--faces", str(faces), "--seed", str(seed), "--json", *extra)
         return parse_json_stdout(stdout)
 
