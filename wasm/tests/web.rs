@@ -555,6 +555,23 @@ fn the_shipped_bundle_generates_a_mesh_near_its_input() {
 }
 
 #[wasm_bindgen_test]
+fn the_selection_option_reaches_the_vertex_stage() {
+    let pipeline = generation_pipeline();
+    let (points, normals, _, _) = rock_cloud();
+    let last_level = |selection: &str| {
+        let opts = options(&[("faces", 102.into()), ("selection", selection.into())]);
+        let r = pipeline.generate(&points, &normals, opts, None).unwrap();
+        let levels = js_sys::Array::from(&get(&r, "verticesPerLevel"));
+        levels.get(levels.length() - 1).as_f64().unwrap()
+    };
+    // budget: at most faces / 2 nodes per level (more only if the parents
+    // already were); the threshold reading of this model makes fewer
+    let budget = last_level("budget");
+    assert!((40.0..=51.0).contains(&budget), "{budget}");
+    assert!(last_level("threshold") < budget);
+}
+
+#[wasm_bindgen_test]
 fn generation_cancels_and_rejects_bad_input_with_errors() {
     let pipeline = generation_pipeline();
     let (points, normals, _, _) = rock_cloud();
@@ -589,6 +606,10 @@ fn generation_cancels_and_rejects_bad_input_with_errors() {
         ),
         (options(&[("seed", (-1).into())]), "option seed"),
         (options(&[("sampler", "rk4".into())]), "unknown sampler"),
+        (
+            options(&[("selection", "median".into())]),
+            "unknown child selection",
+        ),
         (options(&[("depth", 30.into())]), "depth"),
         (JsValue::from(7), "options must be an object"),
     ] {
