@@ -54,8 +54,9 @@ enum Command {
         /// euler, heun or dpm-solver-2 (default: the bundle's).
         #[arg(long)]
         sampler: Option<String>,
-        /// Children kept per octree level: threshold (bits above 0) or
-        /// expected (the model's expected count); default: the bundle's.
+        /// threshold (child bits above 0) or budget (per octree level the
+        /// model's expected child count, at most faces / 2 nodes, and only
+        /// the faces strongest faces); default: the bundle's.
         #[arg(long)]
         selection: Option<String>,
         /// Stop the octree at this level (default: the bundle's depth).
@@ -86,8 +87,8 @@ enum Command {
         /// Flow steps per level (default: the bundle's).
         #[arg(long)]
         steps: Option<usize>,
-        /// Children kept per octree level: threshold (bits above 0) or
-        /// expected (the model's expected count); default: the bundle's.
+        /// threshold (child bits above 0) or budget (per level the model's
+        /// expected child count, at most faces / 2 nodes); default: the bundle's.
         #[arg(long)]
         selection: Option<String>,
         /// Points sampled from a mesh input (default: the bundle's).

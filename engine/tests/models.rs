@@ -7,6 +7,8 @@
 //! tests check loading, the dynamic axes, numerical agreement with PyTorch
 //! and the error paths, not model quality.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -31,45 +33,12 @@ fn models() -> &'static TopologyModels {
     })
 }
 
-/// The npz arrays as (shape, values as f32): float32 and float64 arrays,
-/// and integer ones (`faces`) converted.
+/// The npz arrays as (shape, values as f32), integer ones (`faces`) converted.
 fn read_npz_at(path: &Path) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {
-    let mut npz =
-        npyz::npz::NpzArchive::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let names: Vec<String> = npz.array_names().map(str::to_string).collect();
-    let mut out = BTreeMap::new();
-    for n in names {
-        let npy = npz.by_name(&n).unwrap().unwrap();
-        let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-        let dtype = match npy.dtype() {
-            npyz::DType::Plain(ty) => ty.to_string(),
-            other => panic!("{n}: unsupported dtype {other:?}"),
-        };
-        let values: Vec<f32> = match dtype.trim_start_matches(['<', '=', '|']) {
-            "f4" => npy.into_vec::<f32>().unwrap(),
-            "f8" => npy
-                .into_vec::<f64>()
-                .unwrap()
-                .into_iter()
-                .map(|x| x as f32)
-                .collect(),
-            "i4" => npy
-                .into_vec::<i32>()
-                .unwrap()
-                .into_iter()
-                .map(|x| x as f32)
-                .collect(),
-            "i8" => npy
-                .into_vec::<i64>()
-                .unwrap()
-                .into_iter()
-                .map(|x| x as f32)
-                .collect(),
-            other => panic!("{n}: unsupported dtype {other}"),
-        };
-        out.insert(n, (shape, values));
-    }
-    out
+    common::read_npz(path)
+        .into_iter()
+        .map(|(name, a)| (name, (a.shape().to_vec(), a.to_f32s())))
+        .collect()
 }
 
 fn read_npz(name: &str, suffix: &str) -> BTreeMap<String, (Vec<usize>, Vec<f32>)> {

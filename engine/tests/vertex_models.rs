@@ -7,13 +7,16 @@
 //! denoiser at two levels with different token counts), so one optimized
 //! plan must serve both dynamic sizes.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use common::{read_npz, Array};
+
 use nexus_core::octree::Selection;
 use nexus_engine::bundle::{sha256_hex, MANIFEST_FILE};
-use nexus_engine::model::Tensor;
 use nexus_engine::{Bundle, OnnxModel};
 
 const TOLERANCE: f32 = 1e-4;
@@ -37,56 +40,6 @@ fn bundle() -> &'static Bundle {
         );
         Bundle::from_dir(&dir).unwrap()
     })
-}
-
-/// One array of a reference file: its shape and its values, float32 or int64.
-enum Array {
-    F32(Vec<usize>, Vec<f32>),
-    I64(Vec<usize>, Vec<i64>),
-}
-
-impl Array {
-    fn shape(&self) -> &[usize] {
-        match self {
-            Array::F32(s, _) | Array::I64(s, _) => s,
-        }
-    }
-
-    fn tensor(&self) -> Tensor {
-        match self {
-            Array::F32(s, v) => Tensor::from_shape(s, v).unwrap(),
-            Array::I64(s, v) => Tensor::from_shape(s, v).unwrap(),
-        }
-    }
-
-    fn f32s(&self) -> &[f32] {
-        match self {
-            Array::F32(_, v) => v,
-            Array::I64(..) => panic!("expected a float32 array"),
-        }
-    }
-}
-
-fn read_npz(path: &Path) -> BTreeMap<String, Array> {
-    let mut npz =
-        npyz::npz::NpzArchive::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let names: Vec<String> = npz.array_names().map(str::to_string).collect();
-    let mut out = BTreeMap::new();
-    for n in names {
-        let npy = npz.by_name(&n).unwrap().unwrap();
-        let shape: Vec<usize> = npy.shape().iter().map(|&d| d as usize).collect();
-        let dtype = match npy.dtype() {
-            npyz::DType::Plain(ty) => ty.to_string(),
-            other => panic!("{n}: unsupported dtype {other:?}"),
-        };
-        let array = match dtype.trim_start_matches(['<', '=', '|']) {
-            "f4" => Array::F32(shape, npy.into_vec::<f32>().unwrap()),
-            "i8" => Array::I64(shape, npy.into_vec::<i64>().unwrap()),
-            other => panic!("{n}: unsupported dtype {other}"),
-        };
-        out.insert(n, array);
-    }
-    out
 }
 
 /// Runs `model` on the inputs of `path` and compares every output within
