@@ -20,6 +20,7 @@ const ui = {
   facesValue: $('faces-value'),
   seed: $('seed'),
   depth: $('depth'),
+  selection: $('selection'),
   generate: $('generate'),
   cancel: $('cancel'),
   progress: $('progress'),
@@ -289,6 +290,7 @@ ui.generate.addEventListener('click', async () => {
       faces: Number(ui.faces.value),
       seed: Number(ui.seed.value) || 0,
       depth: Number(ui.depth.value) || undefined,
+      selection: ui.selection.value || undefined,
       onProgress,
       signal: running.signal,
     });

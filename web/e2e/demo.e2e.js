@@ -57,6 +57,7 @@ try {
   await page.getByTestId('faces').fill('300');
   await page.getByTestId('seed').fill('1');
   await page.getByTestId('depth').fill('9');
+  await page.getByTestId('selection').selectOption('budget');
   await page.getByTestId('generate').click();
   await page.waitForFunction(
     () => document.querySelector('[data-testid=face-count]').textContent !== '' ||
@@ -71,7 +72,7 @@ try {
   assert.equal(shown, null, `the demo showed an error: ${shown}`);
   const text = (id) => page.evaluate((id) => document.querySelector(`[data-testid=${id}]`).textContent, id);
   const faces = Number(await text('face-count'));
-  assert.ok(Number.isInteger(faces) && faces > 0, `face count ${faces}`);
+  assert.ok(Number.isInteger(faces) && faces > 0 && faces <= 300, `face count ${faces} for a budget of 300`);
   const progress = await page.getByTestId('progress').evaluate((p) => p.value);
   assert.equal(progress, 1);
 
