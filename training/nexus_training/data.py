@@ -154,6 +154,8 @@ class MeshCollate:
                 tri[b, :len(t)], lab[b, :len(t)], msk[b, :len(t)] = t, lbl, True
             batch.update(triplets=torch.from_numpy(tri), triplet_labels=torch.from_numpy(lab),
                          triplet_mask=torch.from_numpy(msk))
+        if all("cond" in m for m in meshes):  # condition tokens (B,M,C) of the topology denoiser, when given
+            batch["cond"] = torch.stack([m["cond"] for m in meshes])
         batch["faces"] = [m["faces"] for m in meshes]
         batch["ids"] = [m["id"] for m in meshes]
         return batch

@@ -166,6 +166,9 @@ def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=Non
     dn, dn_ck, latent_scale = None, None, 1.0
     if denoiser_ckpt:
         dn, dn_ck = load_denoiser(denoiser_ckpt)
+        if dn.cfg.condition:
+            raise SystemExit(f"{denoiser_ckpt}: a point-cloud-conditioned topology denoiser has no bundle contract "
+                             "yet (topology_denoiser takes x_t, t, positions)")
         latent_scale = float(dn_ck["latent_scale"])
     steps = sample_steps or cfg.train.sample_steps
     val = MeshDataset(data, val_split, cfg.train.val_max_vertices) if data else None

@@ -207,8 +207,9 @@ def train(args) -> dict:
     run, resume, cfg = start_run(args, C.from_dict, C.get_config)
     t = cfg.train
 
-    train_ds = MeshDataset(args.data, "train", t.max_vertices, limit=args.limit)
-    val_ds = MeshDataset(args.data, args.val_split, t.val_max_vertices, limit=t.val_meshes)
+    conditioned = args.stage == "denoiser" and getattr(args, "condition", None)
+    train_ds = MeshDataset(args.data, "train", t.max_vertices, limit=args.limit, points=bool(conditioned))
+    val_ds = MeshDataset(args.data, args.val_split, t.val_max_vertices, limit=t.val_meshes, points=bool(conditioned))
     run.log({"event": "start", "stage": args.stage, "config": C.to_dict(cfg), "train_meshes": len(train_ds),
              "train_skipped": train_ds.skipped, "val_meshes": len(val_ds), "world": run.world,
              "hardware": hardware(), "resume": resume is not None})
@@ -225,6 +226,8 @@ def train(args) -> dict:
         cfg.autoencoder = autoencoder.cfg
         cfg.denoiser.latent = autoencoder.cfg.latent
         cfg.denoiser.depth = autoencoder.cfg.depth
+        if conditioned:
+            cfg.denoiser.condition = attach_condition(args.condition, train_ds.meshes + val_ds.meshes, run.device)
         model = TopologyDenoiser(cfg.denoiser).to(run.device)
         # x0 = encoder mean of every train mesh, computed once (the autoencoder is frozen)
         collate0 = MeshCollate(triplets=False)
@@ -250,7 +253,8 @@ def train(args) -> dict:
         state = {"stage": args.stage, "config": C.to_dict(cfg), "model": model.state_dict(),
                  "optimizer": opt.state_dict(), "step": step, "seconds": seconds, "val": last_val} | info
         if args.stage == "denoiser":
-            state |= {"latent_scale": latent_scale, "autoencoder_path": str(args.autoencoder)}
+            state |= {"latent_scale": latent_scale, "autoencoder_path": str(args.autoencoder),
+                      "condition_path": str(args.condition) if conditioned else None}
         run.save(state)
 
     def validate():
@@ -258,7 +262,8 @@ def train(args) -> dict:
             return validate_autoencoder(model, val_ds, run.device)
         g = torch.Generator(device=run.device).manual_seed(t.seed)
         model.eval()
-        fn = lambda b: euler_sample(model, b["positions"], b["vertex_mask"], t.sample_steps, g) * latent_scale  # noqa: E731
+        fn = lambda b: euler_sample(model, b["positions"], b["vertex_mask"], t.sample_steps, g,  # noqa: E731
+                                    cond=b.get("cond")) * latent_scale
         res = validate_autoencoder(autoencoder, val_ds, run.device, fn)
         model.train()
         return res
@@ -303,8 +308,25 @@ def train(args) -> dict:
     return {"step": step, "seconds": seconds, "val": last_val}
 
 
+def attach_condition(vertex_checkpoint, meshes: list[dict], device) -> int:
+    """Gives each mesh `cond`: the condition tokens (M,C) of a frozen vertex condition encoder on its first P
+    surface samples (as `vertex_eval`); returns C. The topology denoiser's point-cloud condition (paper:
+    p(F | V, C)); an experiment: the bundle contract has no such input yet, so `export` refuses it."""
+    from .vertex_data import condition_inputs
+    from .vertex_train import load_vertex
+
+    vertex, _ = load_vertex(vertex_checkpoint, device)
+    vcfg = vertex.cfg
+    with torch.no_grad():
+        for m in meshes:
+            pts, qs = condition_inputs(m["points"], vcfg.points, vcfg.condition_tokens, None)
+            m["cond"] = vertex.encoder(torch.from_numpy(pts)[None].to(device),
+                                       torch.from_numpy(qs)[None].to(device))[0].cpu()
+    return vcfg.condition_width
+
+
 def _stack_x0(meshes: list[dict]) -> dict:
-    """Denoiser batches: padded x0 (B,V,L), positions (B,V,3), vertex_mask (B,V)."""
+    """Denoiser batches: padded x0 (B,V,L), positions (B,V,3), vertex_mask (B,V) [, cond (B,M,C)]."""
     B, V = len(meshes), max(len(m["positions"]) for m in meshes)
     L = meshes[0]["x0"].shape[-1]
     x0 = torch.zeros(B, V, L)
@@ -313,7 +335,10 @@ def _stack_x0(meshes: list[dict]) -> dict:
     for b, m in enumerate(meshes):
         n = len(m["positions"])
         x0[b, :n], pos[b, :n], mask[b, :n] = m["x0"], torch.from_numpy(m["positions"]), True
-    return {"x0": x0, "positions": pos, "vertex_mask": mask}
+    out = {"x0": x0, "positions": pos, "vertex_mask": mask}
+    if "cond" in meshes[0]:
+        out["cond"] = torch.stack([m["cond"] for m in meshes])
+    return out
 
 
 def flow_loss(net, batch, latent_scale: float):
@@ -323,7 +348,7 @@ def flow_loss(net, batch, latent_scale: float):
     tt = torch.sigmoid(torch.randn(B, device=x0.device))  # logit-normal t, as in SD3
     e = torch.randn_like(x0)
     xt = (1 - tt[:, None, None]) * x0 + tt[:, None, None] * e
-    v = net(xt, tt, batch["positions"], batch["vertex_mask"])
+    v = net(xt, tt, batch["positions"], batch["vertex_mask"], batch.get("cond"))
     m = batch["vertex_mask"].unsqueeze(-1).float()
     loss = (((v - (e - x0)) ** 2) * m).sum() / (m.sum() * x0.shape[-1])
     return loss, {"loss": loss.item()}
@@ -347,6 +372,8 @@ def run_arguments(doc: str, stages: list[str], sizes, set_example: str) -> argpa
 def main(argv=None):
     ap = run_arguments(__doc__, ["autoencoder", "denoiser"], C.SIZES, "autoencoder.interval=euclidean")
     ap.add_argument("--autoencoder", help="frozen autoencoder checkpoint (denoiser stage)")
+    ap.add_argument("--condition", help="vertex checkpoint whose frozen condition encoder conditions the denoiser "
+                                        "on the point cloud (experiment: not exportable yet)")
     train(ap.parse_args(argv))
 
 
