@@ -512,18 +512,13 @@ pub fn occupancy_from_analog(values: &[f32]) -> Vec<u8> {
     values
         .chunks_exact(8)
         .map(|row| {
-            match row.iter().enumerate().fold(
-                0u8,
-                |b, (k, &v)| {
-                    if v > 0.0 {
-                        b | 1 << k
-                    } else {
-                        b
-                    }
-                },
-            ) {
-                0 => 1 << largest(row),
-                byte => byte,
+            let byte = (0..8)
+                .filter(|&k| row[k] > 0.0)
+                .fold(0u8, |b, k| b | 1 << k);
+            if byte == 0 {
+                1 << largest(row)
+            } else {
+                byte
             }
         })
         .collect()

@@ -174,7 +174,7 @@ impl fmt::Display for EngineError {
             ),
             EngineError::UnknownSelection { name } => write!(
                 f,
-                "unknown child selection {name:?} (expected threshold or expected)"
+                "unknown child selection {name:?} (expected threshold or budget)"
             ),
             EngineError::Flow(e) => write!(f, "flow sampling: {e}"),
             EngineError::Cancelled => f.write_str("cancelled"),
