@@ -158,7 +158,8 @@ def main(argv=None):
     ap.add_argument("--budgets", default="", help="face budget factors for the last checkpoint, e.g. 0.25,1,4")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--selection", default="threshold", choices=SELECTIONS,
-                    help="children kept per level: bits > 0, or the expected count of the likeliest")
+                    help="children kept per level: bits > 0 (threshold), or the expected count of the likeliest, "
+                         "at most faces / 2 (budget)")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     if len(a.steps) != len(a.checkpoint):
