@@ -253,10 +253,11 @@ pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
     let faces = args
         .faces
         .unwrap_or(nexus_engine::pipeline::DEFAULT_FACE_BUDGET);
-    let selection = match args.selection {
-        Some(name) => parse_selection(name)?,
-        None => models.selection,
-    };
+    let selection = args
+        .selection
+        .map(parse_selection)
+        .transpose()?
+        .unwrap_or(models.selection);
     let start = Instant::now();
     let condition = models.condition(&prepared.points, &prepared.normals)?;
     let flow = FlowOptions {

@@ -157,10 +157,12 @@ impl VertexModels {
             },
             None => FlowOptions::default(),
         };
-        let selection = match stage.and_then(|s| s.selection.as_deref()) {
-            Some(name) => parse_selection(name)?,
-            None => Selection::Threshold,
-        };
+        // absent: the threshold reading of bundles older than the field
+        let selection = stage
+            .and_then(|s| s.selection.as_deref())
+            .map(parse_selection)
+            .transpose()?
+            .unwrap_or_default();
         Ok(VertexModels {
             encoder: load(CONDITION_ENCODER)?,
             denoiser: load(VERTEX_DENOISER)?,
