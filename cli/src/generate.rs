@@ -19,7 +19,7 @@ use nexus_core::{
     Mesh, Rng,
 };
 use nexus_engine::{
-    pipeline::{prepare_points, GenerateOptions},
+    pipeline::GenerateOptions,
     topology::parse_sampler,
     vertex::{parse_selection, GrowOptions},
     Bundle, Pipeline, Progress, VertexModels,
@@ -121,7 +121,7 @@ pub struct GenerateArgs<'a> {
     pub sampler: Option<&'a str>,
     pub selection: Option<&'a str>,
     pub depth: Option<u8>,
-    /// Points sampled from a mesh input (default: the bundle's).
+    /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
     pub points: Option<usize>,
     pub json: bool,
     pub bundle: Option<&'a Path>,
@@ -133,7 +133,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     let pipeline = Pipeline::from_bundle(&bundle)
         .with_context(|| format!("loading the model bundle {}", dir.display()))?;
     let load_s = start.elapsed().as_secs_f64();
-    let count = args.points.unwrap_or(pipeline.vertex.points);
+    let count = args.points.unwrap_or(pipeline.vertex.near_points);
     let input = read_input(args.input, count, args.seed)?;
     let options = GenerateOptions {
         faces: args.faces,
@@ -247,9 +247,9 @@ pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
     let (dir, bundle) = load_bundle(args.bundle)?;
     let models = VertexModels::from_bundle(&bundle)
         .with_context(|| format!("loading the vertex models of {}", dir.display()))?;
-    let count = args.points.unwrap_or(models.points);
+    let count = args.points.unwrap_or(models.near_points);
     let input = read_input(Some(args.input), count, args.seed)?;
-    let prepared = prepare_points(&input.points, &input.normals, models.points, args.seed)?;
+    let prepared = models.prepare(&input.points, &input.normals, args.seed)?;
     let faces = args
         .faces
         .unwrap_or(nexus_engine::pipeline::DEFAULT_FACE_BUDGET);

@@ -62,7 +62,7 @@ enum Command {
         /// Stop the octree at this level (default: the bundle's depth).
         #[arg(long)]
         depth: Option<u8>,
-        /// Points sampled from a mesh input (default: the bundle's).
+        /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
         #[arg(long)]
         points: Option<usize>,
         /// Print counts and seconds per stage as JSON on stdout.
@@ -91,7 +91,7 @@ enum Command {
         /// expected child count, at most faces / 2 nodes); default: the bundle's.
         #[arg(long)]
         selection: Option<String>,
-        /// Points sampled from a mesh input (default: the bundle's).
+        /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
         #[arg(long)]
         points: Option<usize>,
         #[arg(long)]

@@ -58,6 +58,10 @@ pub struct Dims {
     /// Points given to the condition encoder (vertex stage only).
     #[serde(default)]
     pub points: Option<usize>,
+    /// Points the vertex denoiser's `near` input measures to, when more
+    /// than `points` (absent: the condition encoder's points).
+    #[serde(default)]
+    pub near_points: Option<usize>,
     /// Condition tokens M, the farthest-point-sampled queries.
     #[serde(default)]
     pub condition_tokens: Option<usize>,

@@ -3,8 +3,9 @@
 //!
 //! 1. The points are normalized (bounding-box centre to the origin, longest
 //!    side spanning `[-1, 1]`), and at most the bundle's `dims.points` of them
-//!    are kept (a seeded uniform choice without replacement).
-//! 2. The condition encoder turns them into condition tokens.
+//!    are kept (a seeded uniform choice without replacement), or
+//!    `dims.near_points` where the bundle has more for the `near` input.
+//! 2. The condition encoder turns `dims.points` of them into condition tokens.
 //! 3. The vertex denoiser grows the octree level by level (steps per level
 //!    from the bundle unless given), with the face budget as input.
 //! 4. The topology denoiser generates per-vertex latents at the cell centres.
@@ -154,7 +155,7 @@ impl Pipeline {
             normalization,
             points,
             normals,
-        } = prepare_points(points, normals, self.vertex.points, options.seed)?;
+        } = self.vertex.prepare(points, normals, options.seed)?;
 
         let mut stage_seconds = Vec::new();
         let mut clock = Instant::now();
@@ -278,11 +279,14 @@ pub struct PreparedPoints {
 }
 
 /// Checks the points, normalizes them, makes the normals unit length and
-/// keeps at most `keep` of them (a seeded choice), as [`Pipeline::generate`] does.
+/// keeps at most `keep` of them (a seeded choice), as [`Pipeline::generate`]
+/// does; the first `lead` of the kept ones are a uniform subset of them (the
+/// condition encoder's points when `near` reads more).
 pub fn prepare_points(
     points: &[[f32; 3]],
     normals: &[[f32; 3]],
     keep: usize,
+    lead: usize,
     seed: u64,
 ) -> Result<PreparedPoints, EngineError> {
     if points.len() != normals.len() {
@@ -316,7 +320,13 @@ pub fn prepare_points(
         ));
     }
     let keep = keep.min(points.len());
-    let chosen = choose(points.len(), keep, &mut Rng::new(seed ^ TOPOLOGY_STREAM));
+    let mut rng = Rng::new(seed ^ TOPOLOGY_STREAM);
+    let kept = choose(points.len(), keep, &mut rng);
+    let first = choose(kept.len(), lead, &mut rng);
+    let mut is_first = vec![false; kept.len()];
+    first.iter().for_each(|&i| is_first[i] = true);
+    let rest = (0..kept.len()).filter(|&i| !is_first[i]);
+    let chosen: Vec<usize> = first.iter().copied().chain(rest).map(|i| kept[i]).collect();
     let p = chosen
         .iter()
         .map(|&i| normalization.apply(points[i]))
@@ -409,6 +419,60 @@ mod tests {
         assert!(
             counts.iter().all(|&c| (9_500..10_500).contains(&c)),
             "{counts:?}"
+        );
+    }
+
+    /// Points along x at 0..n, normals +z: a point's x is its input index.
+    fn line(n: usize) -> (Vec<[f32; 3]>, Vec<[f32; 3]>) {
+        let p = (0..n).map(|i| [i as f32, (i % 3) as f32, 0.0]).collect();
+        (p, vec![[0.0, 0.0, 2.0]; n])
+    }
+
+    fn input_indices(prepared: &PreparedPoints, n: usize) -> Vec<usize> {
+        let (p, _) = line(n);
+        let norm = Normalization::of(&p).unwrap();
+        prepared
+            .points
+            .iter()
+            .map(|q| {
+                (0..n)
+                    .min_by(|&a, &b| {
+                        let d = |i: usize| (norm.apply(p[i])[0] - q[0]).abs();
+                        d(a).total_cmp(&d(b))
+                    })
+                    .unwrap()
+            })
+            .collect()
+    }
+
+    #[test]
+    fn prepared_points_lead_with_a_uniform_subset_of_the_kept_ones() {
+        let n = 200;
+        let (p, nrm) = line(n);
+        // lead = keep: the kept points in input order (the reading of bundles without near_points)
+        let same = prepare_points(&p, &nrm, 50, 50, 3).unwrap();
+        let idx = input_indices(&same, n);
+        assert!(idx.windows(2).all(|w| w[0] < w[1]), "{idx:?}");
+        assert!(same.normals.iter().all(|v| *v == [0.0, 0.0, 1.0]));
+        // lead < keep: the same kept set, the first 10 a sorted subset, then the others sorted
+        let led = prepare_points(&p, &nrm, 50, 10, 3).unwrap();
+        let li = input_indices(&led, n);
+        let mut sorted = li.clone();
+        sorted.sort_unstable();
+        assert_eq!(sorted, idx);
+        assert!(li[..10].windows(2).all(|w| w[0] < w[1]));
+        assert!(li[10..].windows(2).all(|w| w[0] < w[1]));
+        // the lead is not just the first kept ones: over seeds every kept rank leads about as often
+        let mut leads = [0u32; 16];
+        for seed in 0..4000 {
+            let pr = prepare_points(&p[..16], &nrm[..16], 16, 8, seed).unwrap();
+            for i in &input_indices(&pr, 16)[..8] {
+                leads[*i] += 1;
+            }
+        }
+        assert!(
+            leads.iter().all(|&c| (1_800..2_200).contains(&c)),
+            "{leads:?}"
         );
     }
 

@@ -8,8 +8,10 @@
 //! or the expected count of the likeliest children) with the keep-one-child
 //! rule of `nexus_core::octree`. Besides the condition
 //! tokens, the denoiser reads `near`: each child's distance to the nearest
-//! condition point in child cells (`nexus_core::octree::child_distances`),
-//! a direct local view of the point cloud. Noise comes from one
+//! point in child cells (`nexus_core::octree::child_distances`), a direct
+//! local view of the point cloud. A bundle may measure `near` to more points
+//! than the encoder reads (`dims.near_points`): the encoder's spacing is far
+//! wider than the cells of the deep levels. Noise comes from one
 //! `Rng::new(seed)`, level after level, so a seed fixes the vertex set.
 //!
 //! Untrusted input: points and normals must be finite and as many; the
@@ -27,6 +29,7 @@ use tract_onnx::prelude::{tensor1, Tensor};
 use crate::bundle::{sym, Bundle, Dim, Io};
 use crate::error::EngineError;
 use crate::model::{matrix, values, OnnxModel};
+use crate::pipeline::{prepare_points, PreparedPoints};
 use crate::progress::{ProgressFn, Stage, Watched};
 use crate::topology::parse_sampler;
 
@@ -45,6 +48,8 @@ pub struct VertexModels {
     pub depth: u8,
     /// Points the condition encoder takes (P).
     pub points: usize,
+    /// Points `near` measures to (at least P).
+    pub near_points: usize,
     /// Condition tokens (M, the farthest-point-sampled queries).
     pub tokens: usize,
     /// The bundle's vertex sampling defaults (steps per level).
@@ -138,6 +143,7 @@ impl VertexModels {
             .condition_width
             .ok_or_else(|| missing_dim("condition_width"))?;
         let points = dims.points.ok_or_else(|| missing_dim("points"))?;
+        let near_points = dims.near_points.unwrap_or(points).max(points);
         let tokens = dims
             .condition_tokens
             .ok_or_else(|| missing_dim("condition_tokens"))?;
@@ -168,15 +174,29 @@ impl VertexModels {
             denoiser: load(VERTEX_DENOISER)?,
             depth: dims.depth,
             points,
+            near_points,
             tokens,
             flow,
             selection,
         })
     }
 
-    /// The condition tokens of normalized points with unit normals; the
-    /// queries are the first [`VertexModels::tokens`] points of a farthest
-    /// point sampling from point 0.
+    /// Normalized points with unit normals for [`VertexModels::condition`]:
+    /// at most [`VertexModels::near_points`] of the input (a seeded choice),
+    /// the first [`VertexModels::points`] of them a uniform subset.
+    pub fn prepare(
+        &self,
+        points: &[[f32; 3]],
+        normals: &[[f32; 3]],
+        seed: u64,
+    ) -> Result<PreparedPoints, EngineError> {
+        prepare_points(points, normals, self.near_points, self.points, seed)
+    }
+
+    /// The condition of normalized points with unit normals: the encoder
+    /// reads the first [`VertexModels::points`] of them, its queries the
+    /// first [`VertexModels::tokens`] of a farthest point sampling of those
+    /// from point 0; `near` measures to all of them.
     pub fn condition(
         &self,
         points: &[[f32; 3]],
@@ -194,6 +214,7 @@ impl VertexModels {
         if points.is_empty() {
             return Err(EngineError::TooFewPoints { found: 0, min: 1 });
         }
+        let read = points.len().min(self.points);
         let rows = |idx: &mut dyn Iterator<Item = usize>| -> Vec<f32> {
             idx.flat_map(|i| {
                 let (p, n) = (points[i], normals[i]);
@@ -201,12 +222,12 @@ impl VertexModels {
             })
             .collect()
         };
-        let queries = farthest_point_sampling(points, self.tokens, 0)
+        let queries = farthest_point_sampling(&points[..read], self.tokens, 0)
             .map_err(|e| EngineError::Points(e.to_string()))?;
-        let all = rows(&mut (0..points.len()));
+        let all = rows(&mut (0..read));
         let chosen = rows(&mut queries.iter().map(|&i| i as usize));
         let out = self.encoder.run(vec![
-            ("points", matrix("points", points.len(), 6, &all)?),
+            ("points", matrix("points", read, 6, &all)?),
             ("queries", matrix("queries", queries.len(), 6, &chosen)?),
         ])?;
         let tokens = out

@@ -312,3 +312,24 @@ fn a_huge_cloud_is_subsampled() {
     let mesh = run(&s.points, &s.normals, &quick(300)).unwrap();
     assert_valid(&mesh);
 }
+
+/// The shipped bundle measures `near` to more points than its encoder reads
+/// (`dims.near_points`), so the pipeline keeps that many of a large cloud.
+#[test]
+fn the_near_input_keeps_more_points_than_the_encoder_reads() {
+    let vertex = &pipeline().vertex;
+    assert!(
+        vertex.near_points > vertex.points,
+        "{} {}",
+        vertex.near_points,
+        vertex.points
+    );
+    let (p, n) = cloud(&rock(), vertex.near_points + 500);
+    let prepared = vertex.prepare(&p, &n, 0).unwrap();
+    assert_eq!(prepared.points.len(), vertex.near_points);
+    let (few, few_n) = cloud(&rock(), vertex.points / 2);
+    assert_eq!(
+        vertex.prepare(&few, &few_n, 0).unwrap().points.len(),
+        vertex.points / 2
+    );
+}

@@ -22,8 +22,10 @@ use nexus_engine::{Bundle, OnnxModel};
 const TOLERANCE: f32 = 1e-4;
 const CONDITION_ENCODER: &str = "condition_encoder";
 const VERTEX_DENOISER: &str = "vertex_denoiser";
-/// The whole bundle must stay small enough to ship to a browser.
+/// What a browser loads (the manifest and its model files) must stay small.
 const MAX_BUNDLE_BYTES: u64 = 10_000_000;
+/// The reference input/output files (tests only, never loaded by a page).
+const MAX_REFERENCE_BYTES: u64 = 1_000_000;
 
 fn bundle_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny")
@@ -218,13 +220,25 @@ fn the_bundle_has_every_model_of_both_stages() {
 
 #[test]
 fn the_bundle_is_small_and_its_reference_files_are_hashed() {
+    let raw: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(bundle_dir().join(MANIFEST_FILE)).unwrap()).unwrap();
+    let size = |name: &str| std::fs::metadata(bundle_dir().join(name)).unwrap().len();
+    let models = raw["models"].as_object().unwrap();
+    let loaded: u64 = size(MANIFEST_FILE)
+        + models
+            .values()
+            .map(|m| size(m["file"].as_str().unwrap()))
+            .sum::<u64>();
+    assert!(loaded <= MAX_BUNDLE_BYTES, "{loaded} bytes loaded");
     let mut total = 0;
     for entry in std::fs::read_dir(bundle_dir()).unwrap() {
         total += entry.unwrap().metadata().unwrap().len();
     }
-    assert!(total <= MAX_BUNDLE_BYTES, "{total} bytes");
-    let raw: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(bundle_dir().join(MANIFEST_FILE)).unwrap()).unwrap();
+    assert!(
+        total - loaded <= MAX_REFERENCE_BYTES,
+        "{} bytes of reference files",
+        total - loaded
+    );
     for name in [CONDITION_ENCODER, VERTEX_DENOISER] {
         let entry = &raw["models"][name];
         let io = entry["io"].as_str().unwrap();

@@ -64,6 +64,8 @@ class TrainConfig:
 class VertexConfig:
     depth: int = 9  # octree depth D: levels 1..D are created, RoPE coordinates 0..2^D
     points: int = 1024  # P, surface points with normals fed to the condition encoder
+    near_points: int = 0  # surface points the `near` input measures to (0, as in checkpoints older than the field: the
+    # P condition points); more keep it informative at the deep levels, whose cells are far smaller than P's spacing
     condition_tokens: int = 128  # M, FPS queries = condition tokens
     condition_width: int = 99  # C of the condition tokens: C-3 encoder features (width / heads divisible by 6) + xyz
     encoder_layers: int = 1  # self-attention blocks after the queries' cross-attention
@@ -104,13 +106,13 @@ class VertexRunConfig:
 
 
 def _vertex_tiny() -> VertexRunConfig:
-    return VertexRunConfig()
+    return VertexRunConfig(VertexConfig(near_points=8192))
 
 
 def _vertex_small() -> VertexRunConfig:
     return VertexRunConfig(
-        VertexConfig(points=4096, condition_tokens=256, condition_width=195, encoder_layers=2, width=192, heads=4,
-                     layers=8, mlp_ratio=4.0),
+        VertexConfig(points=4096, near_points=8192, condition_tokens=256, condition_width=195, encoder_layers=2,
+                     width=192, heads=4, layers=8, mlp_ratio=4.0),
         VertexTrainConfig(steps=40000, batch_size=32, lr=5e-4, max_tokens=4096, val_every=2000, ckpt_every=1000,
                           workers=4, threads=4),
     )

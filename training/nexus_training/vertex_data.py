@@ -2,9 +2,9 @@
 
 A sample for creating level d (1..D) holds the occupied nodes of level d-1 in Morton order
 (`geometry.level_tokens`, the same as core `Octree::level_tokens`), their centres in the common
-frame, the target analog bits 2b-1, each child's distance to the nearest of the P points in child
-cells (`geometry.child_distances`, the denoiser's `near` input), P surface points with normals and
-the M FPS queries
+frame, the target analog bits 2b-1, each child's distance to the nearest of the P points (or of
+`near_points` surface samples, when set) in child cells (`geometry.child_distances`, the denoiser's
+`near` input), P surface points with normals and the M FPS queries
 (`geometry.farthest_point_sampling`, start 0, like the Rust side), and the mesh's own face count.
 """
 
@@ -43,6 +43,16 @@ def condition_inputs(points: np.ndarray, count: int, queries: int, rng: np.rando
     return pts, pts[farthest_point_sampling(pts[:, :3], queries, 0)]
 
 
+def near_cloud(points: np.ndarray, cfg, condition_points: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+    """(P0,6) surface samples -> the (K,3) points `near` measures to: the condition points when
+    `cfg.near_points` is 0, else `near_points` of the samples (a random subset; the first ones without rng)."""
+    if cfg.near_points <= 0:
+        return condition_points[:, :3]
+    if rng is not None and len(points) > cfg.near_points:
+        return points[np.sort(rng.choice(len(points), cfg.near_points, replace=False)), :3]
+    return points[:cfg.near_points, :3]
+
+
 def make_sample(mesh: dict, level: int, cfg, max_tokens: int, rng: np.random.Generator | None) -> dict:
     """One training/validation sample; a level above `max_tokens` parents is cropped to a Morton window."""
     depth = cfg.depth
@@ -51,9 +61,10 @@ def make_sample(mesh: dict, level: int, cfg, max_tokens: int, rng: np.random.Gen
         start = int(rng.integers(0, len(parents) - max_tokens + 1)) if rng is not None else 0
         parents, occ = parents[start:start + max_tokens], occ[start:start + max_tokens]
     pts, qs = condition_inputs(mesh["points"], cfg.points, cfg.condition_tokens, rng)
+    cloud = near_cloud(mesh["points"], cfg, pts, rng)
     return {"bits": bits_of(occ), "parents": node_centres(parents, level - 1), "parent_cells": parents,
-            "near": child_distances(parents, level, pts[:, :3]), "level": level, "points": pts, "queries": qs,
-            "faces": float(len(mesh["faces"])), "id": mesh["id"]}
+            "near": child_distances(parents, level, cloud), "near_cloud": cloud, "level": level, "points": pts,
+            "queries": qs, "faces": float(len(mesh["faces"])), "id": mesh["id"]}
 
 
 def collate_samples(samples: list[dict]) -> dict:

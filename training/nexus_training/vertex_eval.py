@@ -26,7 +26,7 @@ import torch
 from .data import MeshDataset
 from .geometry import child_distances, morton_encode, quantize_points
 from .train import bucket_of
-from .vertex_data import collate_samples, condition_inputs, validation_samples
+from .vertex_data import collate_samples, condition_inputs, near_cloud, validation_samples
 from .vertex_sample import SELECTIONS, generate_cells, vertex_metrics
 from .vertex_train import flow_loss, load_vertex
 
@@ -67,9 +67,9 @@ def condition_sensitivity(model, meshes: list[dict], t: float = 0.9, batch: int 
             if len(chunk) < 2:
                 continue
             b = collate_samples(chunk)
-            # the previous mesh's points, queries and the `near` distances to them
+            # the previous mesh's points, queries and the `near` distances to its cloud
             other = collate_samples([s | {"points": o["points"], "queries": o["queries"],
-                                          "near": child_distances(s["parent_cells"], s["level"], o["points"][:, :3])}
+                                          "near": child_distances(s["parent_cells"], s["level"], o["near_cloud"])}
                                      for s, o in zip(chunk, chunk[-1:] + chunk[:-1])])
             g = torch.Generator().manual_seed(i)
             e = torch.randn(b["bits"].shape, generator=g)
@@ -84,6 +84,7 @@ def condition_sensitivity(model, meshes: list[dict], t: float = 0.9, batch: int 
 def run_mesh(model, mesh: dict, index: int, steps: int, faces: float, selection: str = "threshold") -> dict:
     cfg = model.cfg
     pts, qs = condition_inputs(mesh["points"], cfg.points, cfg.condition_tokens, None)
+    cloud = near_cloud(mesh["points"], cfg, pts, None)
     cap = max(2048, 4 * len(mesh["cells"]))
     t0 = time.perf_counter()
     times = []
@@ -95,7 +96,7 @@ def run_mesh(model, mesh: dict, index: int, steps: int, faces: float, selection:
         t0 = now
 
     cells, counts = generate_cells(model, pts, qs, faces, steps, cfg.depth, seed=index, max_tokens=cap,
-                                   on_level=tick, selection=selection)
+                                   on_level=tick, selection=selection, near_cloud=cloud)
     truncated = len(counts) < cfg.depth
     times += [0.0] * (cfg.depth - len(times))
     return vertex_metrics(cells, mesh["cells"], cfg.depth) | {"faces": len(mesh["faces"]), "asked_faces": faces,

@@ -5,7 +5,8 @@
 
 Contract: `condition_encoder` points [P,6], queries [M,6] -> condition [M,C]; `vertex_denoiser`
 bits [N,8], t [1], level [1] int64, parents [N,3], near [N,8], condition [M,C], faces [1] -> velocity [N,8]
-(`near`: `geometry.child_distances` of the parents to the encoder's points, in child cells).
+(`near`: `geometry.child_distances` of the parents to the encoder's points, or to `dims.near_points` surface
+samples when the checkpoint has them, in child cells).
 No batch axis, float32 (level int64), opset 17, legacy exporter, single file, dynamic P, M, N.
 Each model gets `<name>.io.npz` (and `<name>.io2.npz` at other sizes) from a val mesh, checked with
 the onnx reference evaluator and onnxruntime when installed. The bundle holds the topology models
@@ -29,7 +30,7 @@ from torch import nn
 from .data import MeshDataset
 from .export import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, OPSET, sha256
 from .geometry import child_distances, level_tokens, node_centres
-from .vertex_data import bits_of, condition_inputs
+from .vertex_data import bits_of, condition_inputs, near_cloud
 from .vertex_sample import SELECTIONS
 from .vertex_train import load_vertex
 
@@ -132,6 +133,7 @@ def reference_inputs(model, mesh: dict, cfg, seed: int = 0) -> tuple[list[dict],
         pts, qs = condition_inputs(mesh["points"], p, m, None)
         enc.append({"points": pts, "queries": qs})
     cond = _run(ConditionEncoderExport(model.encoder), ENCODER, enc[0])
+    cloud = near_cloud(mesh["points"], cfg, enc[0]["points"], None)
     rng = np.random.default_rng(seed)
     dn = []
     for level, t in ((min(3, cfg.depth), 0.5), (cfg.depth, 0.8)):
@@ -140,9 +142,9 @@ def reference_inputs(model, mesh: dict, cfg, seed: int = 0) -> tuple[list[dict],
         xt = (1 - t) * x0 + t * rng.standard_normal(x0.shape).astype(np.float32)
         dn.append({"bits": xt.astype(np.float32), "t": np.array([t], np.float32),
                    "level": np.array([level], np.int64), "parents": node_centres(parents, level - 1),
-                   "near": child_distances(parents, level, enc[0]["points"][:, :3]),
+                   "near": child_distances(parents, level, cloud),
                    "condition": cond, "faces": np.array([len(mesh["faces"])], np.float32),
-                   "near_points": enc[0]["points"][:, :3]})  # not an input: lets Rust check `near`
+                   "near_points": cloud})  # not an input: lets Rust check `near`
     return enc, dn
 
 
@@ -183,8 +185,8 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
     topo["training"] = topo["training"].get("topology", topo["training"])
     topo["checks"] = {k: v for k, v in topo.get("checks", {}).items() if k.startswith("topology_")}
     topo["metrics"] = {k: v for k, v in topo["metrics"].items() if k != "vertex"}
-    for k in ("points", "condition_tokens", "condition_width", "vertex_width", "vertex_layers", "vertex_heads",
-              "condition_encoder_layers"):
+    for k in ("points", "near_points", "condition_tokens", "condition_width", "vertex_width", "vertex_layers",
+              "vertex_heads", "condition_encoder_layers"):
         topo["dims"].pop(k, None)
     topo["sampler"].pop("vertex", None)
     for entry in topo["models"].values():
@@ -208,7 +210,8 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
         "dims": topo["dims"] | {"points": cfg["points"], "condition_tokens": cfg["condition_tokens"],
                                 "condition_width": cfg["condition_width"], "vertex_width": cfg["width"],
                                 "vertex_layers": cfg["layers"], "vertex_heads": cfg["heads"],
-                                "condition_encoder_layers": cfg["encoder_layers"]},
+                                "condition_encoder_layers": cfg["encoder_layers"]}
+                | ({"near_points": cfg["near_points"]} if cfg.get("near_points", 0) > 0 else {}),
         "models": topo["models"] | models,
         "checks": topo.get("checks", {}) | checks,
         "sampler": topo["sampler"] | {"vertex": {

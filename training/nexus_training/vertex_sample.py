@@ -78,20 +78,24 @@ def consistent_occupancy(bits: torch.Tensor, selection: str = "threshold", max_n
 
 @torch.no_grad()
 def generate_cells(model, points: np.ndarray, queries: np.ndarray, faces: float, steps: int, depth: int,
-                   seed: int = 0, max_tokens: int = 50000, on_level=None, selection: str = "threshold"):
+                   seed: int = 0, max_tokens: int = 50000, on_level=None, selection: str = "threshold",
+                   near_cloud: np.ndarray | None = None):
     """Grows the octree from the root; returns (cells at depth D in Morton order (K,3), tokens per level).
+
+    `near` measures to `near_cloud` (K,3) when given (`vertex_data.near_cloud`), else to the condition points.
 
     Stops early (returning the cells reached, scaled to depth D) if a level would exceed `max_tokens`.
     `on_level()` is called after each level (timing).
     """
     g = torch.Generator().manual_seed(seed)
     cond = model.encoder(torch.from_numpy(points)[None], torch.from_numpy(queries)[None])
+    cloud = points[:, :3] if near_cloud is None else near_cloud
     nodes = np.zeros((1, 3), np.int64)
     counts = []
     for level in range(1, depth + 1):
         counts.append(len(nodes))
         parents = torch.from_numpy(node_centres(nodes, level - 1))
-        near = torch.from_numpy(child_distances(nodes, level, points[:, :3]))
+        near = torch.from_numpy(child_distances(nodes, level, cloud))
         bits = euler_bits(model.denoiser, cond, level, parents, near, faces, steps, g)
         nodes = child_cells(nodes, consistent_occupancy(bits, selection, budget_vertices(faces)))
         if on_level is not None:

@@ -16,8 +16,8 @@ cd "$(dirname "$0")/.."
 BUDGETS=0.25,0.5,1,2,4
 EVALS=()
 if [ -f "$RUNS/vertex-student/ckpt.pt" ]; then
-    $PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --budgets $BUDGETS \
-        --checkpoint "$RUNS/vertex-student/ckpt.pt" --steps 2,1,4 --out "$RUNS/vertex-eval-student.json"
+    $PY -m nexus_training.vertex_eval --data "$SHARDS" --meshes "$MESHES" --selection budget \
+        --checkpoint "$RUNS/vertex-student/ckpt.pt" --steps 1,2,4 --out "$RUNS/vertex-eval-student.json"
     EVALS+=(--eval "$RUNS/vertex-eval-student.json")
 fi
 # the shipped steps first: the face-budget curve uses the first steps value; both child selections

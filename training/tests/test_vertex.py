@@ -123,6 +123,24 @@ def test_samples_carry_the_true_bits_and_crop_to_a_window(shards):
     assert np.array_equal(cropped["bits"], s["bits"][start:start + 5])
 
 
+def test_near_measures_to_the_near_cloud_when_one_is_set(shards):
+    import dataclasses
+
+    m = MeshDataset(shards, "train", points=True)[0]  # 16 surface samples
+    sparse_cfg = dataclasses.replace(SMALL, points=4, condition_tokens=2)
+    sparse = make_sample(m, 9, sparse_cfg, 512, None)
+    assert np.array_equal(sparse["near_cloud"], sparse["points"][:, :3])  # near_points = 0: the P condition points
+    dense_cfg = dataclasses.replace(sparse_cfg, near_points=16)
+    dense = make_sample(m, 9, dense_cfg, 512, None)
+    assert np.array_equal(dense["near_cloud"], m["points"][:, :3]) and np.array_equal(dense["points"], sparse["points"])
+    assert np.array_equal(dense["near"], child_distances(level_tokens(m["cells"], 9, 9)[0], 9, m["points"][:, :3]))
+    # all 16 samples contain the first 4 (the condition points): no child is farther from the larger cloud
+    assert (dense["near"] <= sparse["near"]).all() and (dense["near"] < sparse["near"]).any()
+    drawn = make_sample(m, 9, dataclasses.replace(sparse_cfg, near_points=8), 512, np.random.default_rng(1))["near_cloud"]
+    rows = [tuple(r) for r in m["points"][:, :3]]
+    assert len(drawn) == 8 and all(tuple(r) in rows for r in drawn)
+
+
 def test_consistency_rule_keeps_the_largest_child():
     bits = torch.tensor([[-1.0, -0.5, -2, -3, -0.1, -4, -5, -6], [1.0, -1, 1, -1, -1, -1, -1, 0.5]])
     assert consistent_occupancy(bits).tolist() == [1 << 4, 1 | 4 | 128]

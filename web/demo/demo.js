@@ -8,8 +8,9 @@ import { toBufferGeometry, toPointsGeometry } from 'nexus-web/three';
 
 const params = new URLSearchParams(location.search);
 const bundleUrl = new URL(params.get('bundle') ?? '../../models/nexus-tiny/', location.href);
-/** Points sampled on an input mesh (the condition encoder's input). */
-const POINTS = Number(params.get('points') ?? 4096);
+/** Points sampled on an input mesh: `?points=N`, else 4096 or the bundle's
+ * `dims.near_points` (the `near` input reads more points than the encoder). */
+let samplePoints = Number(params.get('points') ?? 4096);
 const STAGES = ['condition', 'vertices', 'topology', 'decode', 'orient'];
 
 const $ = (id) => document.getElementById(id);
@@ -175,6 +176,8 @@ function updateButtons() {
 nexus.ready.then(
   (w) => {
     modelsReady = true;
+    const near = w.manifest?.dims?.near_points;
+    if (!params.has('points') && near > samplePoints) samplePoints = near;
     const depth = w.manifest?.dims?.depth;
     if (depth) {
       ui.depth.max = String(depth);
@@ -203,7 +206,7 @@ async function openBytes(bytes, name) {
     const mesh = await nexus.readMesh(bytes, format);
     let cloud;
     if (mesh.indices.length > 0) {
-      cloud = await nexus.sampleSurface(mesh, POINTS, Number(ui.seed.value) || 0);
+      cloud = await nexus.sampleSurface(mesh, samplePoints, Number(ui.seed.value) || 0);
     } else if (mesh.normals) {
       cloud = { points: mesh.positions, normals: mesh.normals };
     } else {

@@ -42,7 +42,17 @@ fn generate_from_a_mesh_and_from_its_point_cloud() {
     args.extend(quick);
     let j = ok_json(&args);
     assert_eq!(j["face_budget"], 200);
-    assert_eq!(j["points"], 1024, "the bundle's point count by default");
+    let manifest: serde_json::Value = serde_json::from_slice(
+        &std::fs::read(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../models/nexus-tiny/manifest.json"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    let dims = &manifest["dims"];
+    let wanted = dims.get("near_points").unwrap_or(&dims["points"]);
+    assert_eq!(&j["points"], wanted, "the bundle's point count by default");
     assert_eq!(ok_json(&["info", s(&out)])["faces"], j["faces"]);
 
     let cloud = dir.path().join("cloud.ply");
