@@ -7,7 +7,7 @@ The first N val rows of SHARDS/manifest.jsonl (the order of `MeshDataset(SHARDS,
 own quantized face count as the budget and its index as the seed, as in the PyTorch evaluation. The CLI
 samples its own point cloud from the mesh, so the figures agree in distribution, not mesh by mesh.
 Prints one JSON summary: mean vertex CD, mean and median count ratio, mean share within one cell,
-mean seconds per mesh.
+mean seconds per mesh and per level (the tract times of the vertex stage).
 """
 
 from __future__ import annotations
@@ -49,6 +49,7 @@ def main(argv=None):
         "count_ratio_median": statistics.median(ratios),
         "within_one_cell": statistics.fmean(x["within_one_cell"] for x in results),
         "seconds_per_mesh": statistics.fmean(x["total_s"] for x in results),
+        "level_s": [round(statistics.fmean(lv), 4) for lv in zip(*(x["level_s"] for x in results))],
     }, indent=1))
 
 
