@@ -46,6 +46,8 @@ class TrainConfig:
     max_vertices: int = 400  # meshes with more vertices are skipped (memory is O(V^2) for edges)
     kl_weight: float = 1e-4  # weight of the KL term of the autoencoder
     face_weight: float = 1.0  # weight of the face loss relative to the edge loss
+    balance: str = "groups"  # BCE balancing: "groups" (TP/TN/FP/FN means, the paper), "label" (positives,
+    # negatives) or "none" (plain mean: the paper's "w/o balance loss")
     random_negatives: int = 2  # random negative triplets per vertex
     knn_negatives: int = 2  # nearby-vertex negative triplets per vertex
     knn: int = 8  # neighbourhood size for the nearby-vertex negatives

@@ -27,9 +27,8 @@ from torch import nn
 
 from . import config as C
 from .data import MeshCollate, MeshDataset, face_centroids, incidence_matrices, to_device
-from .models.denoiser import TopologyDenoiser
 from .sample import euler_sample
-from .train import load_autoencoder, validate_autoencoder
+from .train import load_autoencoder, load_denoiser, training_record, validate_autoencoder
 
 OPSET = 17
 BUNDLE_FORMAT = "nexus-bundle-v1"
@@ -149,13 +148,6 @@ def mesh_inputs(m: dict) -> dict:
     return {"positions": p, "face_centroids": face_centroids(p, f), "vertex_from_face": vf, "face_from_vertex": fv}
 
 
-def load_denoiser(path):
-    ck = torch.load(path, map_location="cpu", weights_only=False)
-    model = TopologyDenoiser(C.DenoiserConfig(**ck["config"]["denoiser"]))
-    model.load_state_dict(ck["model"])
-    return model.eval(), ck
-
-
 def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=None, seed: int = 0,
                   val_split: str = "val", sample_steps: int | None = None, evaluate: bool = True,
                   note: str | None = None) -> dict:
@@ -208,11 +200,9 @@ def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=Non
         metrics["val"]["max_vertices"] = cfg.train.val_max_vertices
     ds_info = next(iter(ae_ck.get("dataset", {}).values()), {})
 
-    def training(ck):
-        return {"steps": ck["step"], "seconds": round(ck["seconds"], 1), "hardware": ck.get("hardware"),
-                "seed": ck.get("seed"), "world": ck.get("world"), "target_steps": ck["config"]["train"]["steps"],
-                "config": ck["config"]}
-
+    runs = {"autoencoder": training_record(ae_ck)}
+    if dn_ck:
+        runs["denoiser"] = training_record(dn_ck)
     a = cfg.autoencoder
     manifest = {
         "format": BUNDLE_FORMAT,
@@ -228,10 +218,9 @@ def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=Non
         "dataset": {"dataset_json_sha256": ds_info.get("dataset_json_sha256"),
                     "manifest_sha256": ds_info.get("manifest_sha256"), "meshes": ds_info.get("meshes"),
                     "data_dir": ds_info.get("data_dir")},
-        "training": {"autoencoder": training(ae_ck)} | ({"denoiser": training(dn_ck)} if dn_ck else {})
-        | {"steps": ae_ck["step"] + (dn_ck["step"] if dn_ck else 0),
-           "seconds": round(ae_ck["seconds"] + (dn_ck["seconds"] if dn_ck else 0), 1),
-           "hardware": ae_ck.get("hardware"), "seed": ae_ck.get("seed")},
+        "training": runs | {"steps": sum(r["steps"] for r in runs.values()),
+                            "seconds": round(sum(r["seconds"] for r in runs.values()), 1),
+                            "hardware": ae_ck.get("hardware"), "seed": ae_ck.get("seed")},
         "metrics": metrics,
         "note": note,
         "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),

@@ -75,15 +75,29 @@ def face_logits(zu, zv, zw, interval: str, threshold=None):
     return threshold - euclidean_face_area2(zu, zv, zw)
 
 
-def balanced_bce(logits, labels, mask=None):
-    """Mean BCE within each non-empty group of TP, TN, FP, FN (by label and logit sign), averaged over groups."""
+def balanced_bce(logits, labels, mask=None, balance: str = "groups"):
+    """Mean BCE within each non-empty group, averaged over groups.
+
+    `balance="groups"` (the paper): TP, TN, FP, FN by label and logit sign. `"label"`: positives and negatives,
+    so that fewer errors always lower the loss (with the paper's groups, the misclassified groups' means stay
+    above log 2 however few their members are). `"none"`: one group, the plain mean (the paper's "w/o balance
+    loss" ablation).
+    """
     labels = labels.float()
     if mask is None:
         mask = torch.ones_like(labels, dtype=torch.bool)
     bce = F.binary_cross_entropy_with_logits(logits, labels, reduction="none")
     pos, pred = labels > 0.5, logits > 0
+    if balance == "groups":
+        groups = (pos & pred, ~pos & ~pred, ~pos & pred, pos & ~pred)  # TP, TN, FP, FN
+    elif balance == "label":
+        groups = (pos, ~pos)
+    elif balance == "none":
+        groups = (torch.ones_like(pos),)
+    else:
+        raise ValueError(f"unknown balance {balance!r}; known: groups, label, none")
     losses = []
-    for group in (pos & pred, ~pos & ~pred, ~pos & pred, pos & ~pred):  # TP, TN, FP, FN
+    for group in groups:
         g = group & mask
         if bool(g.any()):
             losses.append(bce[g].mean())
@@ -175,7 +189,8 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
 # ---- loss and metrics ---------------------------------------------------------------------------------------
 
 
-def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True):
+def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True,
+                     balance: str = "groups"):
     """Returns (total, parts dict of floats) for a padded batch (see data.collate_meshes)."""
     cfg = model.cfg if hasattr(model, "cfg") else model.module.cfg
     core = model if hasattr(model, "cfg") else model.module
@@ -186,11 +201,11 @@ def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, s
     upper = torch.triu(torch.ones(V, V, dtype=torch.bool, device=vm.device), diagonal=1)
     pair_mask = vm.unsqueeze(-1) & vm.unsqueeze(-2) & upper
     e_logits = edge_logits(ze, cfg.interval, core.edge_threshold)
-    edge = balanced_bce(e_logits, batch["adjacency"], pair_mask)
+    edge = balanced_bce(e_logits, batch["adjacency"], pair_mask, balance)
     tri = batch["triplets"]  # (B,T,3)
     gather = [torch.gather(zf, 1, tri[..., i:i + 1].expand(-1, -1, zf.shape[-1])) for i in range(3)]
     f_logits = face_logits(*gather, cfg.interval, core.face_threshold)
-    face = balanced_bce(f_logits, batch["triplet_labels"], batch["triplet_mask"])
+    face = balanced_bce(f_logits, batch["triplet_labels"], batch["triplet_mask"], balance)
     kl = kl_divergence(mean, logvar, vm)
     total = edge + face_weight * face + kl_weight * kl
     return total, {"loss": total.item(), "edge": edge.item(), "face": face.item(), "kl": kl.item()}

@@ -155,6 +155,20 @@ def load_autoencoder(path, device) -> tuple[TopologyAutoencoder, dict]:
     return model.to(device).eval(), ck
 
 
+def load_denoiser(path, device="cpu") -> tuple[TopologyDenoiser, dict]:
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    model = TopologyDenoiser(C.DenoiserConfig(**ck["config"]["denoiser"]))
+    model.load_state_dict(ck["model"])
+    return model.to(device).eval(), ck
+
+
+def training_record(ck: dict) -> dict:
+    """What a bundle manifest records of the run that wrote a checkpoint."""
+    return {"steps": ck["step"], "seconds": round(ck["seconds"], 1), "hardware": ck.get("hardware"),
+            "seed": ck.get("seed"), "world": ck.get("world"), "target_steps": ck["config"]["train"]["steps"],
+            "config": ck["config"]}
+
+
 def start_run(args, from_dict, get_config):
     """The run folder, the checkpoint to resume (or None) and the config: the checkpoint's when
     resuming, else the named size; then the `--set` overrides (so a resumed run can get, say, a
@@ -281,7 +295,7 @@ def train(args) -> dict:
                     group["lr"] = lr_at(step, t)
                 batch = to_device(batch, run.device)
                 if args.stage == "autoencoder":
-                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight)
+                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight, balance=t.balance)
                 else:
                     loss, parts = flow_loss(net, batch, latent_scale)
                 gn = optimizer_step(opt, model, loss, t.grad_clip)

@@ -2,9 +2,10 @@
 
     python scripts/topology_probe.py noise --autoencoder AE.pt --data SHARDS [--meshes 48]
         round-trip edge/face F1 when the encoder mean gets Gaussian noise of sigma x the latents' std
-    python scripts/topology_probe.py capped --denoiser DN.pt --data SHARDS [--meshes 32] [--steps 2,8]
+    python scripts/topology_probe.py capped --denoiser DN.pt --data SHARDS [--meshes 32] [--steps 2,8] [--autoencoder AE.pt]
         generation F1 from the true vertices, decoded at threshold 0 and count-capped as the budget
-        selection does (the 3F/2 strongest edges, then the F strongest faces; F = the true face count)
+        selection does (the 3F/2 strongest edges, then the F strongest faces; F = the true face count);
+        steps 0 decodes zero latents (the prior's mean), the baseline of what the denoiser adds
 """
 
 from __future__ import annotations
@@ -15,12 +16,10 @@ import json
 import numpy as np
 import torch
 
-from nexus_training import config as C
 from nexus_training.data import MeshCollate, MeshDataset
 from nexus_training.losses import _counts, _keys, edge_logits, f1_from_counts, face_logits, triangles_of, unique_edges
-from nexus_training.models.denoiser import TopologyDenoiser
 from nexus_training.sample import euler_sample
-from nexus_training.train import load_autoencoder, validate_autoencoder
+from nexus_training.train import load_autoencoder, load_denoiser, validate_autoencoder
 
 COLLATE = MeshCollate(triplets=False)
 
@@ -67,18 +66,18 @@ def decode_counts(ze, zf, faces: np.ndarray, cap: bool) -> dict:
 
 @torch.no_grad()
 def capped(a) -> None:
-    ck = torch.load(a.denoiser, map_location="cpu", weights_only=False)
-    ae, _ = load_autoencoder(ck["autoencoder_path"], "cpu")
-    dn = TopologyDenoiser(C.from_dict(ck["config"]).denoiser)
-    dn.load_state_dict(ck["model"])
-    dn.eval()
+    dn, ck = load_denoiser(a.denoiser)
+    ae, _ = load_autoencoder(a.autoencoder or ck["autoencoder_path"], "cpu")
     val = val_meshes(a.data, a.meshes)
     for steps in (int(s) for s in a.steps.split(",")):
         g = torch.Generator().manual_seed(0)
         totals = {mode: {} for mode in ("threshold", "capped")}
         for m in val.meshes:
             b = COLLATE([m])
-            h = euler_sample(dn, b["positions"], b["vertex_mask"], steps, g) * ck["latent_scale"]
+            if steps == 0:  # the prior's mean: what the decoder makes of the positions alone
+                h = torch.zeros(*b["positions"].shape[:2], dn.cfg.latent)
+            else:
+                h = euler_sample(dn, b["positions"], b["vertex_mask"], steps, g) * ck["latent_scale"]
             ze, zf = ae.decoder.split(ae.decoder(h, b["positions"], b["vertex_mask"])[0])
             faces = np.asarray(m["faces"]).reshape(-1, 3)
             for mode in totals:
@@ -96,7 +95,9 @@ def main(argv=None):
     n.add_argument("--autoencoder", required=True)
     c = sub.add_parser("capped")
     c.add_argument("--denoiser", required=True, help="denoiser checkpoint (names its autoencoder)")
-    c.add_argument("--steps", default="2,8")
+    c.add_argument("--steps", default="2,8", help="Euler steps to compare; 0 = zero latents")
+    c.add_argument("--autoencoder", help="decode with this autoencoder (e.g. a decoder-stage checkpoint) instead "
+                                         "of the one the denoiser was trained on")
     for p in (n, c):
         p.add_argument("--data", required=True)
         p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")

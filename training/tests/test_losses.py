@@ -1,6 +1,7 @@
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from nexus_training.losses import (HARD_GRAPH, HARD_KNN, POSITIVE, RANDOM, balanced_bce, graph_triangles,
@@ -27,6 +28,19 @@ def test_balanced_bce_skips_empty_groups_and_masked_entries():
     mask = torch.tensor([True, True, False])  # the FP entry is padding
     want = (bce(2, 1) + bce(-1, 0)) / 2
     assert abs(balanced_bce(logits, labels, mask).item() - want) < 1e-6
+
+
+def test_balance_by_label_and_none():
+    logits = torch.tensor([2.0, 1.0, -1.0, -3.0, 0.5, -0.5])
+    labels = torch.tensor([1.0, 1.0, 0.0, 0.0, 0.0, 1.0])
+    each = [bce(x, y) for x, y in zip(logits.tolist(), labels.tolist())]
+    positives = [e for e, y in zip(each, labels.tolist()) if y]
+    negatives = [e for e, y in zip(each, labels.tolist()) if not y]
+    want = (sum(positives) / len(positives) + sum(negatives) / len(negatives)) / 2
+    assert abs(balanced_bce(logits, labels, balance="label").item() - want) < 1e-6
+    assert abs(balanced_bce(logits, labels, balance="none").item() - sum(each) / len(each)) < 1e-6
+    with pytest.raises(ValueError, match="unknown balance"):
+        balanced_bce(logits, labels, balance="focal")
 
 
 def test_graph_triangles_of_a_fan_include_the_non_face():
@@ -78,3 +92,4 @@ def test_topology_counts_on_a_hand_built_embedding():
     zf_t = torch.tensor([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
     c = topology_counts(ze, zf_t, np.array([[0, 1, 2]]))
     assert (c["face_tp"], c["face_fn"]) == (0, 1)
+
