@@ -28,7 +28,7 @@ from torch import nn
 from . import config as C
 from .data import MeshCollate, MeshDataset, face_centroids, incidence_matrices, to_device
 from .sample import euler_sample
-from .train import load_autoencoder, load_denoiser, training_record, validate_autoencoder
+from .train import load_autoencoder, load_denoiser, validate_autoencoder
 
 OPSET = 17
 BUNDLE_FORMAT = "nexus-bundle-v1"
@@ -146,6 +146,13 @@ def mesh_inputs(m: dict) -> dict:
     p, f = m["positions"].astype(np.float32), m["faces"]
     vf, fv = incidence_matrices(f, len(p))
     return {"positions": p, "face_centroids": face_centroids(p, f), "vertex_from_face": vf, "face_from_vertex": fv}
+
+
+def training_record(ck: dict) -> dict:
+    """What a bundle manifest records of the run that wrote a checkpoint."""
+    return {"steps": ck["step"], "seconds": round(ck["seconds"], 1), "hardware": ck.get("hardware"),
+            "seed": ck.get("seed"), "world": ck.get("world"), "target_steps": ck["config"]["train"]["steps"],
+            "config": ck["config"]}
 
 
 def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=None, seed: int = 0,

@@ -162,13 +162,6 @@ def load_denoiser(path, device="cpu") -> tuple[TopologyDenoiser, dict]:
     return model.to(device).eval(), ck
 
 
-def training_record(ck: dict) -> dict:
-    """What a bundle manifest records of the run that wrote a checkpoint."""
-    return {"steps": ck["step"], "seconds": round(ck["seconds"], 1), "hardware": ck.get("hardware"),
-            "seed": ck.get("seed"), "world": ck.get("world"), "target_steps": ck["config"]["train"]["steps"],
-            "config": ck["config"]}
-
-
 def start_run(args, from_dict, get_config):
     """The run folder, the checkpoint to resume (or None) and the config: the checkpoint's when
     resuming, else the named size; then the `--set` overrides (so a resumed run can get, say, a
