@@ -96,8 +96,8 @@ def main(argv=None):
     c = sub.add_parser("capped")
     c.add_argument("--denoiser", required=True, help="denoiser checkpoint (names its autoencoder)")
     c.add_argument("--steps", default="2,8", help="Euler steps to compare; 0 = zero latents")
-    c.add_argument("--autoencoder", help="decode with this autoencoder (e.g. a decoder-stage checkpoint) instead "
-                                         "of the one the denoiser was trained on")
+    c.add_argument("--autoencoder", help="decode with this autoencoder checkpoint instead of the one the denoiser "
+                                         "was trained on")
     for p in (n, c):
         p.add_argument("--data", required=True)
         p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
