@@ -48,6 +48,8 @@ class TrainConfig:
     face_weight: float = 1.0  # weight of the face loss relative to the edge loss
     balance: str = "groups"  # BCE balancing: "groups" (TP/TN/FP/FN means, the paper), "label" (positives,
     # negatives) or "none" (plain mean: the paper's "w/o balance loss")
+    decoder_weight: float = 0.0  # denoiser stage: weight of the frozen decoder's topology loss (as the autoencoder's)
+    # on the predicted x0 = x_t - t v, so that the denoiser lands where the decoder decodes right; 0 = plain flow
     random_negatives: int = 2  # random negative triplets per vertex
     knn_negatives: int = 2  # nearby-vertex negative triplets per vertex
     knn: int = 8  # neighbourhood size for the nearby-vertex negatives

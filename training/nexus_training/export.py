@@ -80,6 +80,17 @@ def sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+def to_onnx(module: nn.Module, name: str, args: tuple) -> onnx.ModelProto:
+    """The checked ONNX graph of `module` under the contract of SPECS[name]."""
+    in_names, out_names, axes = SPECS[name]
+    buf = io.BytesIO()
+    torch.onnx.export(module, args, buf, input_names=in_names, output_names=out_names, dynamic_axes=axes,
+                      opset_version=OPSET, dynamo=False, do_constant_folding=True)
+    proto = onnx.load_from_string(buf.getvalue())
+    onnx.checker.check_model(proto, full_check=True)
+    return proto
+
+
 def export_model(module: nn.Module, name: str, inputs: dict, out: Path) -> dict:
     """Writes out/name.onnx and out/name.io.npz; returns the manifest entry."""
     in_names, out_names, axes = SPECS[name]
@@ -89,11 +100,7 @@ def export_model(module: nn.Module, name: str, inputs: dict, out: Path) -> dict:
         res = module(*args)
     res = res if isinstance(res, tuple) else (res,)
     path = out / f"{name}.onnx"
-    buf = io.BytesIO()
-    torch.onnx.export(module, args, buf, input_names=in_names, output_names=out_names, dynamic_axes=axes,
-                      opset_version=OPSET, dynamo=False, do_constant_folding=True)
-    proto = onnx.load_from_string(buf.getvalue())
-    onnx.checker.check_model(proto, full_check=True)
+    proto = to_onnx(module, name, args)
     onnx.save_model(proto, str(path), save_as_external_data=False)
     io_path = out / f"{name}.io.npz"
     arrays = {k: inputs[k] for k in in_names} | {k: r.numpy().astype(np.float32) for k, r in zip(out_names, res)}

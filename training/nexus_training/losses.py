@@ -192,9 +192,18 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
 def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True,
                      balance: str = "groups"):
     """Returns (total, parts dict of floats) for a padded batch (see data.collate_meshes)."""
-    cfg = model.cfg if hasattr(model, "cfg") else model.module.cfg
     core = model if hasattr(model, "cfg") else model.module
     mean, logvar, z = model(batch, sample=sample)
+    edge, face = topology_loss(core, z, batch, balance)
+    kl = kl_divergence(mean, logvar, batch["vertex_mask"])
+    total = edge + face_weight * face + kl_weight * kl
+    return total, {"loss": total.item(), "edge": edge.item(), "face": face.item(), "kl": kl.item()}
+
+
+def topology_loss(core, z, batch, balance: str = "groups"):
+    """Balanced BCE of the decoder's embeddings z (B,V,ce+cf): all vertex pairs for edges, the batch's
+    triplets for faces. `core` is the (unwrapped) autoencoder, for its config and split."""
+    cfg = core.cfg
     ze, zf = core.decoder.split(z)
     vm = batch["vertex_mask"]
     V = vm.shape[1]
@@ -206,9 +215,7 @@ def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, s
     gather = [torch.gather(zf, 1, tri[..., i:i + 1].expand(-1, -1, zf.shape[-1])) for i in range(3)]
     f_logits = face_logits(*gather, cfg.interval, core.face_threshold)
     face = balanced_bce(f_logits, batch["triplet_labels"], batch["triplet_mask"], balance)
-    kl = kl_divergence(mean, logvar, vm)
-    total = edge + face_weight * face + kl_weight * kl
-    return total, {"loss": total.item(), "edge": edge.item(), "face": face.item(), "kl": kl.item()}
+    return edge, face
 
 
 def _counts(pred_keys: np.ndarray, true_keys: np.ndarray):

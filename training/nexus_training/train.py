@@ -13,6 +13,7 @@ fresh epoch seed). Logs are JSONL rows in `OUT/log.jsonl`; only rank 0 writes.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -27,7 +28,7 @@ from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 
 from . import config as C
 from .data import MeshCollate, MeshDataset, dataset_info, to_device
-from .losses import autoencoder_loss, f1_from_counts, topology_counts
+from .losses import autoencoder_loss, f1_from_counts, topology_counts, topology_loss
 from .models.autoencoder import TopologyAutoencoder
 from .models.denoiser import TopologyDenoiser
 from .sample import euler_sample
@@ -191,7 +192,8 @@ def make_optimizer(model, t, run: Run, resume, find_unused: bool = False):
     step, seconds = 0, 0.0
     if resume is not None:
         model.load_state_dict(resume["model"])
-        opt.load_state_dict(resume["optimizer"])
+        if "optimizer" in resume:  # absent from checkpoints rebuilt by import_bundle: a fresh AdamW
+            opt.load_state_dict(resume["optimizer"])
         step, seconds = resume["step"], resume["seconds"]
     net = model
     if run.distributed:
@@ -252,7 +254,8 @@ def train(args) -> dict:
     opt, net, step, seconds = make_optimizer(model, t, run, resume, find_unused=args.stage == "autoencoder")
 
     collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
-                          random_negatives=t.random_negatives, triplets=args.stage == "autoencoder")
+                          random_negatives=t.random_negatives, triplets=args.stage == "autoencoder" or t.decoder_weight > 0)
+    dn_collate = functools.partial(_stack_x0, topology=collate if t.decoder_weight > 0 else None)
     info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
     last_val = resume.get("val") if resume else None
 
@@ -281,7 +284,7 @@ def train(args) -> dict:
     interrupted = False
     try:  # SIGINT (e.g. `timeout --signal=INT`) stops cleanly with a checkpoint
         while step < t.steps:
-            for batch in make_loader(train_ds, t, run, collate if args.stage == "autoencoder" else _stack_x0, epoch):
+            for batch in make_loader(train_ds, t, run, collate if args.stage == "autoencoder" else dn_collate, epoch):
                 if step >= t.steps:
                     break
                 for group in opt.param_groups:
@@ -290,7 +293,7 @@ def train(args) -> dict:
                 if args.stage == "autoencoder":
                     loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight, balance=t.balance)
                 else:
-                    loss, parts = flow_loss(net, batch, latent_scale)
+                    loss, parts = flow_loss(net, batch, latent_scale, autoencoder, t)
                 gn = optimizer_step(opt, model, loss, t.grad_clip)
                 step += 1
                 now = time.time()
@@ -332,8 +335,9 @@ def attach_condition(vertex_checkpoint, meshes: list[dict], device) -> int:
     return vcfg.condition_width
 
 
-def _stack_x0(meshes: list[dict]) -> dict:
-    """Denoiser batches: padded x0 (B,V,L), positions (B,V,3), vertex_mask (B,V) [, cond (B,M,C)]."""
+def _stack_x0(meshes: list[dict], topology: MeshCollate | None = None) -> dict:
+    """Denoiser batches: padded x0 (B,V,L), positions (B,V,3), vertex_mask (B,V) [, cond (B,M,C)], plus the
+    topology targets of `topology` (adjacency, triplets) for the decoder loss."""
     B, V = len(meshes), max(len(m["positions"]) for m in meshes)
     L = meshes[0]["x0"].shape[-1]
     x0 = torch.zeros(B, V, L)
@@ -345,11 +349,15 @@ def _stack_x0(meshes: list[dict]) -> dict:
     out = {"x0": x0, "positions": pos, "vertex_mask": mask}
     if "cond" in meshes[0]:
         out["cond"] = torch.stack([m["cond"] for m in meshes])
+    if topology is not None:
+        t = topology(meshes)
+        out |= {k: t[k] for k in ("adjacency", "triplets", "triplet_labels", "triplet_mask")}
     return out
 
 
-def flow_loss(net, batch, latent_scale: float):
-    """Rectified flow: x_t = (1-t) x0 + t e, target v = e - x0, MSE over real vertices."""
+def flow_loss(net, batch, latent_scale: float, autoencoder=None, t: C.TrainConfig | None = None):
+    """Rectified flow: x_t = (1-t) x0 + t e, target v = e - x0, MSE over real vertices; with
+    `t.decoder_weight` > 0, plus the frozen autoencoder's topology loss on the decoded x0 = x_t - t v."""
     x0 = batch["x0"] / latent_scale
     B = x0.shape[0]
     tt = torch.sigmoid(torch.randn(B, device=x0.device))  # logit-normal t, as in SD3
@@ -358,7 +366,13 @@ def flow_loss(net, batch, latent_scale: float):
     v = net(xt, tt, batch["positions"], batch["vertex_mask"], batch.get("cond"))
     m = batch["vertex_mask"].unsqueeze(-1).float()
     loss = (((v - (e - x0)) ** 2) * m).sum() / (m.sum() * x0.shape[-1])
-    return loss, {"loss": loss.item()}
+    if t is None or t.decoder_weight <= 0:
+        return loss, {"loss": loss.item()}
+    x0_hat = xt - tt[:, None, None] * v
+    z = autoencoder.decoder(x0_hat * latent_scale, batch["positions"], batch["vertex_mask"])
+    edge, face = topology_loss(autoencoder, z, batch, t.balance)
+    total = loss + t.decoder_weight * (edge + t.face_weight * face)
+    return total, {"loss": total.item(), "flow": loss.item(), "edge": edge.item(), "face": face.item()}
 
 
 def run_arguments(doc: str, stages: list[str], sizes, set_example: str) -> argparse.ArgumentParser:

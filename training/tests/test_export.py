@@ -76,3 +76,33 @@ def test_manifest_records_dims_hashes_and_training(bundle):
     assert disk["training"]["steps"] == 6 and disk["training"]["hardware"] == "test"
     assert "edge_f1" in disk["metrics"]["val"]["roundtrip"]
     assert disk["models"]["topology_encoder"]["inputs"][2]["shape"] == ["V", "F"]
+
+
+def test_import_rebuilds_the_exported_weights(bundle, tmp_path):
+    from nexus_training.import_bundle import import_bundle
+    from nexus_training.train import load_autoencoder, load_denoiser
+    out, _, ae, dn = bundle
+    res = import_bundle(out, tmp_path / "ck")
+    assert set(res["checkpoints"]) == {"autoencoder", "denoiser"}
+    ae2, _ = load_autoencoder(res["checkpoints"]["autoencoder"], "cpu")
+    dn2, ck = load_denoiser(res["checkpoints"]["denoiser"])
+    for name, p in ae.encoder.state_dict().items():
+        assert torch.equal(p, ae2.encoder.state_dict()[name]), name
+    for name, p in ae.decoder.state_dict().items():
+        assert torch.equal(p, ae2.decoder.state_dict()[name]), name
+    for name, p in dn.state_dict().items():
+        assert torch.equal(p, dn2.state_dict()[name]), name
+    assert ck["latent_scale"] == 2.0 and ck["step"] == 3 and "optimizer" not in ck
+
+
+def test_import_refuses_a_truncated_file(bundle, tmp_path):
+    import shutil
+
+    from nexus_training.import_bundle import BundleImportError, import_bundle
+    out, _, _, _ = bundle
+    broken = tmp_path / "broken"
+    shutil.copytree(out, broken)
+    data = (broken / "topology_decoder.onnx").read_bytes()
+    (broken / "topology_decoder.onnx").write_bytes(data[: len(data) // 2])
+    with pytest.raises(BundleImportError, match="topology_decoder"):
+        import_bundle(broken, tmp_path / "ck")

@@ -93,3 +93,30 @@ def test_topology_counts_on_a_hand_built_embedding():
     c = topology_counts(ze, zf_t, np.array([[0, 1, 2]]))
     assert (c["face_tp"], c["face_fn"]) == (0, 1)
 
+
+
+def test_flow_loss_adds_the_frozen_decoders_topology_loss():
+    from nexus_training.config import AutoencoderConfig, DenoiserConfig, TrainConfig
+    from nexus_training.data import MeshCollate
+    from nexus_training.models.autoencoder import TopologyAutoencoder
+    from nexus_training.models.denoiser import TopologyDenoiser
+    from nexus_training.train import _stack_x0, flow_loss
+    torch.manual_seed(0)
+    ae = TopologyAutoencoder(AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8,
+                                               face_width=8, latent=4))
+    for p in ae.parameters():
+        p.requires_grad_(False)
+    dn = TopologyDenoiser(DenoiserConfig(width=24, heads=2, layers=1, latent=4))
+    v, f = icosphere(1)
+    meshes = [{"id": "ico", "positions": (v * 0.5).astype(np.float32), "faces": f, "x0": torch.randn(len(v), 4)}]
+    batch = _stack_x0(meshes, topology=MeshCollate(seed=0))
+    torch.manual_seed(1)
+    plain, _ = flow_loss(dn, batch, 2.0, ae, TrainConfig())
+    torch.manual_seed(1)
+    total, parts = flow_loss(dn, batch, 2.0, ae, TrainConfig(decoder_weight=0.5, face_weight=2.0))
+    assert parts["flow"] == pytest.approx(plain.item())
+    assert parts["edge"] > 0 and parts["face"] > 0
+    assert total.item() == pytest.approx(plain.item() + 0.5 * (parts["edge"] + 2.0 * parts["face"]), rel=1e-5)
+    total.backward()
+    assert all(p.grad is None for p in ae.parameters())
+    assert dn.out.weight.grad is not None and torch.isfinite(dn.out.weight.grad).all()
