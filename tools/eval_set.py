@@ -275,13 +275,19 @@ def renders(args: argparse.Namespace, ids: list[str], rows: list[summary.Row]) -
     return written
 
 
-def topology_scores(args: argparse.Namespace) -> dict[str, Any]:
-    """Mean face F1 and share of non-manifold edges of the `topology` method."""
+def method_reports(args: argparse.Namespace, method: str) -> list[dict[str, Any]]:
+    """The `--json` reports of a method's successful meshes, from OUT/logs/METHOD."""
     reports = []
-    for log_file in sorted((args.out / "logs" / "topology").rglob("*.json")):
+    for log_file in sorted((args.out / "logs" / method).rglob("*.json")):
         record = json.loads(log_file.read_text())
         if record.get("error") is None and "report" in record:
             reports.append(record["report"])
+    return reports
+
+
+def topology_scores(args: argparse.Namespace) -> dict[str, Any]:
+    """Mean face F1 and share of non-manifold edges of the `topology` method."""
+    reports = method_reports(args, "topology")
     keys = ("edge_f1", "face_precision", "face_recall", "face_f1", "non_manifold_share")
     return {
         "meshes": len(reports),
@@ -323,13 +329,16 @@ def main(argv: list[str] | None = None) -> int:
     result = summary.summarize(rows, args.methods)
     if "topology" in args.methods:
         result["topology_given_true_vertices"] = topology_scores(args)
-    (args.out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
     table = summary.markdown(result, args.methods)
     if "topology" in args.methods:
         t = result["topology_given_true_vertices"]
         table += "\n\nTopology given the true vertices (mean over meshes): " + ", ".join(
             f"{k} {v:.4f}" if isinstance(v, float) else f"{k} {v}" for k, v in t.items()
         ) + "\n"
+    if "ours" in args.methods:
+        result["ours_seconds"] = summary.stage_seconds(method_reports(args, "ours"))
+        table += "\n" + summary.stage_line(result["ours_seconds"]) + "\n"
+    (args.out / "summary.json").write_text(json.dumps(result, indent=2) + "\n")
     (args.out / "summary.md").write_text(table)
     run = {
         "command": [sys.executable, *sys.argv] if argv is None else ["eval_set.py", *argv],

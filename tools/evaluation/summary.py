@@ -210,3 +210,26 @@ def markdown(summary: dict[str, Any], methods: Sequence[str]) -> str:
     if unavailable:
         lines += ["", *unavailable]
     return "\n".join(lines) + "\n"
+
+
+def stage_seconds(reports: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Mean seconds of `nexus generate --json` reports: bundle load, total, and each stage."""
+    if not reports:
+        return {"meshes": 0}
+    stages = sorted({k for r in reports for k in r.get("stage_s", {})})
+    out: dict[str, Any] = {"meshes": len(reports)}
+    for key in ("load_s", "total_s"):
+        out[key] = statistics.fmean(r[key] for r in reports)
+    out["stage_s"] = {k: statistics.fmean(r["stage_s"].get(k, 0.0) for r in reports) for k in stages}
+    return out
+
+
+def stage_line(t: dict[str, Any]) -> str:
+    """One Markdown line of `stage_seconds`."""
+    if not t["meshes"]:
+        return "Time of `ours`: no mesh succeeded."
+    stages = ", ".join(f"{k} {v:.3f} s" for k, v in t["stage_s"].items())
+    return (
+        f"Time of `ours` per mesh (mean over {t['meshes']}, from `nexus generate --json`): bundle load"
+        f" {t['load_s']:.3f} s, then {t['total_s'] - t['load_s']:.3f} s ({stages})."
+    )

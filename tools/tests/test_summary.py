@@ -1,7 +1,7 @@
 import math
 
 import pytest
-from evaluation.summary import check_row, markdown, read_csv, summarize, write_csv
+from evaluation.summary import check_row, markdown, read_csv, stage_line, stage_seconds, summarize, write_csv
 
 
 def ok(mesh, method, cd, faces=100, bucket="100-499"):
@@ -128,3 +128,17 @@ def test_an_undefined_normal_consistency_keeps_the_row():
     assert s["mean"]["nc"] == pytest.approx(0.5)  # over the rows where it is defined
     with pytest.raises(ValueError):
         check_row(ok("c", "bpa", 0.01) | {"cd": None})
+
+
+def test_stage_seconds_average_the_reports():
+    reports = [
+        {"load_s": 0.5, "total_s": 1.0, "stage_s": {"vertices": 0.2, "topology": 0.3}},
+        {"load_s": 0.7, "total_s": 2.0, "stage_s": {"vertices": 0.4, "topology": 0.9}},
+    ]
+    t = stage_seconds(reports)
+    assert t["meshes"] == 2 and t["load_s"] == pytest.approx(0.6) and t["total_s"] == pytest.approx(1.5)
+    assert t["stage_s"] == {"topology": pytest.approx(0.6), "vertices": pytest.approx(0.3)}
+    line = stage_line(t)
+    assert "bundle load 0.600 s, then 0.900 s" in line and "topology 0.600 s" in line
+    assert stage_seconds([]) == {"meshes": 0}
+    assert "no mesh" in stage_line({"meshes": 0})
