@@ -9,9 +9,9 @@ so the modules are rebuilt from it; the legacy exporter names most initializers 
 parameter but stores Linear weights transposed under generated names (`onnx::MatMul_551`), and
 merges equal ones. The map from graph input slot to parameter is therefore learnt from a probe: the
 same modules, filled with distinct random values and exported the same way, give the same nodes,
-whose initializers are then matched by value. Every parameter must be found, and the rebuilt modules must reproduce the
-bundle's reference outputs (`<name>.io.npz`), or the import fails. The checkpoints carry no
-optimizer state: `train --resume` starts a fresh AdamW at the recorded step.
+whose initializers are then matched by value. Every parameter must be found, and the rebuilt
+modules must reproduce the bundle's reference outputs (`<name>.io.npz`), or the import fails. The
+checkpoints carry no optimizer state: `train --resume` starts a fresh AdamW at the recorded step.
 """
 
 from __future__ import annotations
@@ -57,8 +57,8 @@ def _nodes(proto: onnx.ModelProto) -> list[tuple[str, list[str | None]]]:
 
 
 def _probe_map(module: torch.nn.Module, name: str, args: tuple):
-    """(probe graph, {(node, slot) of `_nodes`: (parameter name, transposed)}), from an export of `module` with distinct
-    random values (which overwrite its parameters: the caller loads the real ones next)."""
+    """(probe graph, {(node, slot) of `_nodes`: (parameter name, transposed)}), from an export of `module`
+    with distinct random values (which overwrite its parameters: the caller loads the real ones next)."""
     g = torch.Generator().manual_seed(12345)
     params = dict(module.named_parameters())
     drawn = {k: torch.randn(p.shape, generator=g) for k, p in params.items()}
@@ -81,7 +81,8 @@ def _probe_map(module: torch.nn.Module, name: str, args: tuple):
                 break
     missing = set(params) - {p for p, _ in mapping.values()}
     if missing:
-        raise BundleImportError(f"{name}: parameters with no initializer of their own in the export: {sorted(missing)}")
+        raise BundleImportError(f"{name}: parameters with no initializer of their own in the export: "
+                                f"{sorted(missing)}")
     return proto, mapping
 
 

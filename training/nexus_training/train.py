@@ -253,9 +253,10 @@ def train(args) -> dict:
     # the Euclidean thresholds get no gradient under the spacetime interval
     opt, net, step, seconds = make_optimizer(model, t, run, resume, find_unused=args.stage == "autoencoder")
 
+    decoder_loss = args.stage == "denoiser" and t.decoder_weight > 0  # the denoiser batches need the topology
     collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
-                          random_negatives=t.random_negatives, triplets=args.stage == "autoencoder" or t.decoder_weight > 0)
-    dn_collate = functools.partial(_stack_x0, topology=collate if t.decoder_weight > 0 else None)
+                          random_negatives=t.random_negatives, triplets=args.stage == "autoencoder" or decoder_loss)
+    dn_collate = functools.partial(_stack_x0, topology=collate if decoder_loss else None)
     info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
     last_val = resume.get("val") if resume else None
 
