@@ -94,7 +94,6 @@ def test_topology_counts_on_a_hand_built_embedding():
     assert (c["face_tp"], c["face_fn"]) == (0, 1)
 
 
-
 def test_flow_loss_adds_the_frozen_decoders_topology_loss():
     from nexus_training.config import AutoencoderConfig, DenoiserConfig, TrainConfig
     from nexus_training.data import MeshCollate
