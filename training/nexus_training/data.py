@@ -7,6 +7,7 @@ A shard `{split}-{n:05}.safetensors` holds `cells` I32 [SumV,3], `positions` F32
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -104,8 +105,33 @@ def face_centroids(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.asarray(positions, dtype=np.float32)[np.asarray(faces).reshape(-1, 3)].mean(1).astype(np.float32)
 
 
+SYMMETRIES = ("none", "yaw8", "cube48")
+
+
+def symmetry_matrices(kind: str) -> np.ndarray:
+    """Signed permutation matrices (K,3,3) of an augmentation: "none" (the identity), "yaw8" (the 8 symmetries of
+    the square about the up axis y: flips of x and z and their swap) or "cube48" (all 48 of the cube). They map
+    cell centres onto cell centres (the grid is symmetric about 0), so an augmented mesh is an exact mesh."""
+    if kind not in SYMMETRIES:
+        raise ValueError(f"unknown augmentation {kind!r}; known: {list(SYMMETRIES)}")
+    if kind == "none":
+        return np.eye(3, dtype=np.float32)[None]
+    perms = [(0, 1, 2), (2, 1, 0)] if kind == "yaw8" else list(itertools.permutations(range(3)))
+    signs = [(sx, 1, sz) for sx in (1, -1) for sz in (1, -1)] if kind == "yaw8" else list(
+        itertools.product((1, -1), repeat=3))
+    out = []
+    for perm in perms:
+        for sign in signs:
+            m = np.zeros((3, 3), np.float32)
+            m[np.arange(3), perm] = sign
+            out.append(m)
+    return np.stack(out)
+
+
 class MeshCollate:
     """Pads a list of meshes to (B, Vmax, ...) with masks and samples the face triplets.
+
+    With `augment` (see `symmetry_matrices`), each mesh's positions go through one symmetry drawn at random.
 
     Keys: positions (B,V,3), vertex_mask (B,V), face_centroids (B,F,3), face_mask (B,F),
     vertex_from_face (B,V,F), face_from_vertex (B,F,V), adjacency (B,V,V), triplets (B,T,3),
@@ -113,10 +139,11 @@ class MeshCollate:
     """
 
     def __init__(self, seed: int = 0, knn: int = 8, knn_negatives: int = 2, random_negatives: int = 2,
-                 triplets: bool = True):
+                 triplets: bool = True, augment: str = "none"):
         self.rng = np.random.default_rng(seed)
         self.knn, self.knn_negatives, self.random_negatives = knn, knn_negatives, random_negatives
         self.triplets = triplets
+        self.symmetries = symmetry_matrices(augment)
 
     def __call__(self, meshes: list[dict]) -> dict:
         B = len(meshes)
@@ -131,6 +158,8 @@ class MeshCollate:
         tris = []
         for b, m in enumerate(meshes):
             p, f = m["positions"], m["faces"]
+            if len(self.symmetries) > 1:
+                p = p @ self.symmetries[self.rng.integers(len(self.symmetries))].T
             nv, nf = len(p), len(f)
             out["positions"][b, :nv] = p
             out["vertex_mask"][b, :nv] = True

@@ -226,6 +226,8 @@ def train(args) -> dict:
     ae_ck = None
     if args.stage == "autoencoder":
         model = TopologyAutoencoder(cfg.autoencoder).to(run.device)
+        for p in model.encoder.parameters() if t.freeze_encoder else ():
+            p.requires_grad_(False)
     else:
         if not args.autoencoder:
             raise SystemExit("--stage denoiser needs --autoencoder CKPT")
@@ -254,8 +256,11 @@ def train(args) -> dict:
     opt, net, step, seconds = make_optimizer(model, t, run, resume, find_unused=args.stage == "autoencoder")
 
     decoder_loss = args.stage == "denoiser" and t.decoder_weight > 0  # the denoiser batches need the topology
+    if args.stage == "denoiser" and t.augment != "none":  # its x0 are the encoder's latents of the meshes as stored
+        raise SystemExit("train.augment applies to the autoencoder stage only")
     collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
-                          random_negatives=t.random_negatives, triplets=args.stage == "autoencoder" or decoder_loss)
+                          random_negatives=t.random_negatives, triplets=args.stage == "autoencoder" or decoder_loss,
+                          augment=t.augment)
     dn_collate = functools.partial(_stack_x0, topology=collate if decoder_loss else None)
     info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
     last_val = resume.get("val") if resume else None

@@ -1,0 +1,36 @@
+"""Topology training options end to end on the tiny test shards: a frozen encoder, augmentation."""
+
+import pytest
+import torch
+
+from nexus_training import train
+
+SMALL = ["autoencoder.width=24", "autoencoder.heads=2", "autoencoder.encoder_blocks=1", "autoencoder.decoder_layers=1",
+         "autoencoder.edge_width=8", "autoencoder.face_width=8", "autoencoder.latent=4", "denoiser.width=24",
+         "denoiser.heads=2", "denoiser.layers=1", "train.batch_size=2", "train.val_every=2", "train.ckpt_every=2",
+         "train.sample_steps=1"]
+
+
+def _run(shards, out, stage, steps, extra=(), args=()):
+    sets = [x for s in [*SMALL, *extra] for x in ("--set", s)]
+    train.main(["--stage", stage, "--data", str(shards), "--out", str(out), "--steps", str(steps), *sets, *args])
+    return torch.load(out / "ckpt.pt", weights_only=False)
+
+
+def test_a_frozen_encoder_keeps_the_latents_while_the_decoder_trains(shards, tmp_path):
+    torch.manual_seed(0)
+    before = _run(shards, tmp_path / "ae", "autoencoder", 2)
+    after = _run(shards, tmp_path / "ae", "autoencoder", 6, ["train.freeze_encoder=true", "train.augment=cube48"],
+                 ["--resume"])
+    assert after["step"] == 6 and after["config"]["train"]["augment"] == "cube48"
+    enc = [k for k in before["model"] if k.startswith("encoder.")]
+    dec = [k for k in before["model"] if k.startswith("decoder.")]
+    assert enc and all(torch.equal(before["model"][k], after["model"][k]) for k in enc)
+    assert any(not torch.equal(before["model"][k], after["model"][k]) for k in dec)
+
+
+def test_the_denoiser_refuses_augmentation(shards, tmp_path):
+    _run(shards, tmp_path / "ae", "autoencoder", 2)
+    with pytest.raises(SystemExit, match="autoencoder stage only"):
+        _run(shards, tmp_path / "dn", "denoiser", 2, ["train.augment=yaw8"],
+             ["--autoencoder", str(tmp_path / "ae" / "ckpt.pt")])
