@@ -50,8 +50,9 @@ class TrainConfig:
     # negatives) or "none" (plain mean: the paper's "w/o balance loss")
     decoder_weight: float = 0.0  # denoiser stage: weight of the frozen decoder's topology loss (as the autoencoder's)
     # on the predicted x0 = x_t - t v, so that the denoiser lands where the decoder decodes right; 0 = plain flow
-    augment: str = "none"  # autoencoder stage: a random symmetry per mesh and step, "none", "yaw8" (flips and swap
-    # of x and z, y up stays up) or "cube48" (data.symmetry_matrices); ours, not the paper's
+    augment: str = "none"  # grid symmetries (data.symmetry_matrices): "none", "yaw8" (flips and swap of x and z, y up
+    # stays up) or "cube48"; the autoencoder draws one per mesh and step, the denoiser trains on every symmetric copy
+    # of each mesh with the encoder's latents of that copy (for an autoencoder trained so); ours, not the paper's
     freeze_encoder: bool = False  # autoencoder stage: train the decoder only, so that the latents (and a denoiser
     # trained on them) stay valid; for fine-tuning a shipped pair (import_bundle)
     random_negatives: int = 2  # random negative triplets per vertex

@@ -27,7 +27,7 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 
 from . import config as C
-from .data import MeshCollate, MeshDataset, dataset_info, to_device
+from .data import MeshCollate, MeshDataset, dataset_info, symmetry_matrices, to_device
 from .losses import autoencoder_loss, f1_from_counts, topology_counts, topology_loss
 from .models.autoencoder import TopologyAutoencoder
 from .models.denoiser import TopologyDenoiser
@@ -240,6 +240,10 @@ def train(args) -> dict:
         if conditioned:
             cfg.denoiser.condition = attach_condition(args.condition, train_ds.meshes + val_ds.meshes, run.device)
         model = TopologyDenoiser(cfg.denoiser).to(run.device)
+        if t.augment != "none":  # every symmetric copy of each train mesh, with its own latents
+            train_ds.meshes = [m | {"positions": (m["positions"] @ s.T).astype(np.float32)}
+                               for m in train_ds.meshes for s in symmetry_matrices(t.augment)]
+            run.log({"event": "augmented", "augment": t.augment, "train_samples": len(train_ds)})
         # x0 = encoder mean of every train mesh, computed once (the autoencoder is frozen)
         collate0 = MeshCollate(triplets=False)
         with torch.no_grad():
@@ -256,11 +260,9 @@ def train(args) -> dict:
     opt, net, step, seconds = make_optimizer(model, t, run, resume, find_unused=args.stage == "autoencoder")
 
     decoder_loss = args.stage == "denoiser" and t.decoder_weight > 0  # the denoiser batches need the topology
-    if args.stage == "denoiser" and t.augment != "none":  # its x0 are the encoder's latents of the meshes as stored
-        raise SystemExit("train.augment applies to the autoencoder stage only")
     collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
                           random_negatives=t.random_negatives, triplets=args.stage == "autoencoder" or decoder_loss,
-                          augment=t.augment)
+                          augment=t.augment if args.stage == "autoencoder" else "none")
     dn_collate = functools.partial(_stack_x0, topology=collate if decoder_loss else None)
     info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
     last_val = resume.get("val") if resume else None

@@ -1,6 +1,7 @@
 """Topology training options end to end on the tiny test shards: a frozen encoder, augmentation."""
 
-import pytest
+import json
+
 import torch
 
 from nexus_training import train
@@ -29,8 +30,13 @@ def test_a_frozen_encoder_keeps_the_latents_while_the_decoder_trains(shards, tmp
     assert any(not torch.equal(before["model"][k], after["model"][k]) for k in dec)
 
 
-def test_the_denoiser_refuses_augmentation(shards, tmp_path):
-    _run(shards, tmp_path / "ae", "autoencoder", 2)
-    with pytest.raises(SystemExit, match="autoencoder stage only"):
-        _run(shards, tmp_path / "dn", "denoiser", 2, ["train.augment=yaw8"],
-             ["--autoencoder", str(tmp_path / "ae" / "ckpt.pt")])
+def test_the_augmented_denoiser_trains_on_every_symmetric_copy(shards, tmp_path):
+    ae = _run(shards, tmp_path / "ae", "autoencoder", 2, ["train.augment=yaw8"])
+    dn = _run(shards, tmp_path / "dn", "denoiser", 2, ["train.augment=yaw8", "train.decoder_weight=0.5"],
+              ["--autoencoder", str(tmp_path / "ae" / "ckpt.pt")])
+    rows = [json.loads(line) for line in (tmp_path / "dn" / "log.jsonl").read_text().splitlines()]
+    start = next(r for r in rows if r.get("event") == "start")
+    augmented = next(r for r in rows if r.get("event") == "augmented")
+    assert augmented["train_samples"] == 8 * start["train_meshes"] > 0
+    assert dn["step"] == 2 and rows[-1]["event"] == "done" and "face_f1" in rows[-1]["val"]
+    assert ae["config"]["train"]["augment"] == "yaw8"
