@@ -11,6 +11,9 @@ No batch axis, float32 (level int64), opset 17, legacy exporter, single file, dy
 Each model gets `<name>.io.npz` (and `<name>.io2.npz` at other sizes) from a val mesh, checked with
 the onnx reference evaluator and onnxruntime when installed. The bundle holds the topology models
 copied from `--topology` (files, manifest entries, dims, metrics) plus the two vertex models.
+
+With `--vertex-bundle BUNDLE` instead of `--checkpoint`, the vertex models come from that generation bundle as
+they are (files, entries, training record, evaluation): a retrained topology stage is shipped so.
 """
 
 from __future__ import annotations
@@ -172,27 +175,40 @@ def training_info(ck: dict) -> dict:
             "target_steps": ck["config"]["train"]["steps"], "config": ck["config"], "val": ck.get("val")}
 
 
-def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = None, note: str | None = None,
-                    name: str | None = None, steps: int | None = None, selection: str = "threshold") -> dict:
-    """`out` = the topology bundle's models and manifest entries + the exported vertex models."""
-    out, topology = Path(out), Path(topology)
+VERTEX_DIMS = ("points", "near_points", "condition_tokens", "condition_width", "vertex_width", "vertex_layers",
+               "vertex_heads", "condition_encoder_layers")
+
+
+def topology_part(topology: Path, out: Path) -> dict:
+    """The topology half of the manifest of `topology` (a topology export or a whole generation bundle), its
+    files copied into `out` (made empty first)."""
     if out.exists():
         shutil.rmtree(out)
     out.mkdir(parents=True)
     topo = json.loads((topology / "manifest.json").read_text())
-    # The source may be a topology export or a whole generation bundle: take its topology part only.
     topo["models"] = {k: v for k, v in topo["models"].items() if k.startswith("topology_")}
     topo["training"] = topo["training"].get("topology", topo["training"])
     topo["checks"] = {k: v for k, v in topo.get("checks", {}).items() if k.startswith("topology_")}
     topo["metrics"] = {k: v for k, v in topo["metrics"].items() if k != "vertex"}
-    for k in ("points", "near_points", "condition_tokens", "condition_width", "vertex_width", "vertex_layers",
-              "vertex_heads", "condition_encoder_layers"):
+    for k in VERTEX_DIMS:
         topo["dims"].pop(k, None)
     topo["sampler"].pop("vertex", None)
-    for entry in topo["models"].values():
-        for f in (entry["file"], entry.get("io")):
+    copy_files(topology, topo["models"], out)
+    return topo
+
+
+def copy_files(src: Path, models: dict, out: Path) -> None:
+    for entry in models.values():
+        for f in (entry["file"], entry.get("io"), *entry.get("io_extra", [])):
             if f:
-                shutil.copy2(topology / f, out / f)
+                shutil.copy2(src / f, out / f)
+
+
+def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = None, note: str | None = None,
+                    name: str | None = None, steps: int | None = None, selection: str = "threshold") -> dict:
+    """`out` = the topology bundle's models and manifest entries + the exported vertex models."""
+    out, topology = Path(out), Path(topology)
+    topo = topology_part(topology, out)
     models, checks, ck = export_vertex(checkpoint, out, data)
     cfg = ck["config"]["vertex"]
     teacher = None
@@ -236,6 +252,36 @@ def assemble_bundle(checkpoint, topology, out, data, evaluation: dict | None = N
     return manifest
 
 
+def swap_topology(vertex_bundle, topology, out, note: str | None = None, name: str | None = None) -> dict:
+    """`out` = the vertex models of the generation bundle `vertex_bundle` with their manifest entries, unchanged,
+    + the topology models of `topology`: a retrained topology stage ships beside the vertex stage as it is."""
+    out, topology, vertex_bundle = Path(out), Path(topology), Path(vertex_bundle)
+    vb = json.loads((vertex_bundle / "manifest.json").read_text())
+    if "vertex" not in vb.get("training", {}):
+        raise SystemExit(f"{vertex_bundle}: not a generation bundle (no vertex stage in its manifest)")
+    topo = topology_part(topology, out)
+    vertex_models = {k: v for k, v in vb["models"].items() if not k.startswith("topology_")}
+    copy_files(vertex_bundle, vertex_models, out)
+    manifest = {
+        "format": BUNDLE_FORMAT,
+        "name": name or out.name,
+        "dims": topo["dims"] | {k: vb["dims"][k] for k in VERTEX_DIMS if k in vb["dims"]},
+        "models": topo["models"] | vertex_models,
+        "checks": topo.get("checks", {}) | {k: v for k, v in vb.get("checks", {}).items() if k in vertex_models},
+        "sampler": topo["sampler"] | {"vertex": vb["sampler"]["vertex"]},
+        "dataset": topo["dataset"],
+        "training": {"topology": topo["training"], "vertex": vb["training"]["vertex"]},
+        "metrics": topo["metrics"] | {"vertex": vb["metrics"].get("vertex", {})},
+        "note": note,
+        "exported_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+    }
+    vertex_ds = vb.get("dataset_vertex", vb["dataset"])
+    if vertex_ds.get("manifest_sha256") != topo["dataset"].get("manifest_sha256"):
+        manifest["dataset_vertex"] = vertex_ds
+    (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+    return manifest
+
+
 def merge_evaluations(evals: list[dict]) -> dict:
     """Several `vertex_eval` results (same val meshes) -> one: the union of the models, all budget curves."""
     out = {"meshes": evals[0]["meshes"], "models": {},
@@ -251,8 +297,11 @@ def merge_evaluations(evals: list[dict]) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", required=True, help="vertex checkpoint (student or teacher)")
-    ap.add_argument("--data", required=True, help="shards; the reference mesh comes from the val split")
+    source = ap.add_mutually_exclusive_group(required=True)
+    source.add_argument("--checkpoint", help="vertex checkpoint (student or teacher) to export")
+    source.add_argument("--vertex-bundle", help="generation bundle whose vertex models are kept as they are (the "
+                                                "--eval, --steps and --selection of its manifest with them)")
+    ap.add_argument("--data", help="shards (with --checkpoint); the reference mesh comes from the val split")
     ap.add_argument("--topology", required=True,
                     help="bundle folder to take the topology models from (a topology export or a generation bundle)")
     ap.add_argument("--out", required=True)
@@ -263,8 +312,15 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, help="sampler.vertex.steps (default: the config's student / teacher steps)")
     ap.add_argument("--selection", default="threshold", choices=SELECTIONS, help="sampler.vertex.selection")
     a = ap.parse_args(argv)
-    ev = merge_evaluations([json.loads(Path(p).read_text()) for p in a.eval]) if a.eval else None
-    m = assemble_bundle(a.checkpoint, a.topology, a.out, a.data, ev, a.note, a.name, a.steps, a.selection)
+    if a.vertex_bundle:
+        if a.eval or a.steps is not None or a.selection != "threshold":
+            ap.error("--vertex-bundle keeps that bundle's evaluation, steps and selection; drop --eval/--steps/--selection")
+        m = swap_topology(a.vertex_bundle, a.topology, a.out, a.note, a.name)
+    else:
+        if not a.data:
+            ap.error("--checkpoint needs --data")
+        ev = merge_evaluations([json.loads(Path(p).read_text()) for p in a.eval]) if a.eval else None
+        m = assemble_bundle(a.checkpoint, a.topology, a.out, a.data, ev, a.note, a.name, a.steps, a.selection)
     size = sum(p.stat().st_size for p in Path(a.out).iterdir() if p.is_file())
     print(json.dumps({"out": a.out, "bytes": size, "checks": m["checks"]}, indent=1))
 

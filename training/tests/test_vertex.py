@@ -314,3 +314,34 @@ def test_the_topology_denoiser_trains_on_the_point_cloud_condition_and_export_re
     assert ck["config"]["denoiser"]["condition"] == 27 and ck["condition_path"].endswith("ckpt.pt")
     with pytest.raises(SystemExit, match="no bundle contract"):
         export_bundle(tmp_path / "ae" / "ckpt.pt", tmp_path / "bundle", tmp_path / "dn" / "ckpt.pt", shards)
+
+
+def test_swap_topology_keeps_the_vertex_stage_byte_for_byte(tmp_path):
+    from nexus_training.export import sha256
+    from nexus_training.vertex_export import main
+
+    shipped_dir = REPO / "models" / "nexus-tiny"
+    shipped = json.loads((shipped_dir / "manifest.json").read_text())
+    topology = tmp_path / "topology"  # a topology export: the shipped topology part, one file marked as new
+    topology.mkdir()
+    topo = {k: v for k, v in shipped.items() if k not in ("training", "metrics")}
+    topo["models"] = {k: v for k, v in shipped["models"].items() if k.startswith("topology_")}
+    topo |= {"training": shipped["training"]["topology"] | {"marker": 1},
+             "metrics": {k: v for k, v in shipped["metrics"].items() if k != "vertex"}}
+    for entry in topo["models"].values():
+        for f in (entry["file"], entry["io"]):
+            (topology / f).write_bytes((shipped_dir / f).read_bytes())
+    (topology / "manifest.json").write_text(json.dumps(topo))
+    out = tmp_path / "bundle"
+    main(["--vertex-bundle", str(shipped_dir), "--topology", str(topology), "--out", str(out), "--note", "swapped"])
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["training"]["topology"]["marker"] == 1 and man["note"] == "swapped"
+    assert man["training"]["vertex"] == shipped["training"]["vertex"]
+    assert man["metrics"]["vertex"] == shipped["metrics"]["vertex"] and man["dims"] == shipped["dims"]
+    assert man["sampler"] == shipped["sampler"] and set(man["models"]) == set(shipped["models"])
+    for name, entry in man["models"].items():
+        assert entry == shipped["models"][name] and sha256(out / entry["file"]) == entry["sha256"]
+        for f in entry.get("io_extra", []):
+            assert (out / f).read_bytes() == (shipped_dir / f).read_bytes()
+    with pytest.raises(SystemExit, match="not a generation bundle"):
+        main(["--vertex-bundle", str(topology), "--topology", str(topology), "--out", str(tmp_path / "x")])
