@@ -314,7 +314,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.vertex_bundle:
         if a.eval or a.steps is not None or a.selection != "threshold":
-            ap.error("--vertex-bundle keeps that bundle's evaluation, steps and selection; drop --eval/--steps/--selection")
+            ap.error("--vertex-bundle keeps that bundle's evaluation, steps and selection: "
+                     "drop --eval, --steps and --selection")
         m = swap_topology(a.vertex_bundle, a.topology, a.out, a.note, a.name)
     else:
         if not a.data:
