@@ -1,11 +1,15 @@
-"""Two diagnostics of the topology models on val (the figures of training/README.md, "Tried this session").
+"""Diagnostics of the topology models (the figures of training/README.md).
 
     python scripts/topology_probe.py noise --autoencoder AE.pt --data SHARDS [--meshes 48]
         round-trip edge/face F1 when the encoder mean gets Gaussian noise of sigma x the latents' std
-    python scripts/topology_probe.py capped --denoiser DN.pt --data SHARDS [--meshes 32] [--steps 2,8] [--autoencoder AE.pt]
+    python scripts/topology_probe.py capped --denoiser DN.pt --data SHARDS [--meshes 32] [--steps 2,8]
+        [--autoencoder AE.pt]
         generation F1 from the true vertices, decoded at threshold 0 and count-capped as the budget
         selection does (the 3F/2 strongest edges, then the F strongest faces; F = the true face count);
         steps 0 decodes zero latents (the prior's mean), the baseline of what the denoiser adds
+    python scripts/topology_probe.py gap --autoencoder AE.pt --data SHARDS [--denoiser DN.pt] [--meshes 96]
+        overfitting: round-trip (and with a denoiser, generation at --steps) F1 on train and on val meshes of
+        the same size (at most 400 vertices, the training cap), every k-th mesh of each split
 """
 
 from __future__ import annotations
@@ -88,6 +92,23 @@ def capped(a) -> None:
                              | {k: round(v, 4) for k, v in f1_from_counts(c).items()}), flush=True)
 
 
+@torch.no_grad()
+def gap(a) -> None:
+    ae, _ = load_autoencoder(a.autoencoder, "cpu")
+    dn, ck = load_denoiser(a.denoiser) if a.denoiser else (None, None)
+    for split in ("train", "val"):
+        ds = MeshDataset(a.data, split, max_vertices=400)
+        ds.meshes = ds.meshes[::max(1, len(ds.meshes) // a.meshes)][:a.meshes]
+        rows = {"roundtrip": validate_autoencoder(ae, ds, "cpu")}
+        if dn is not None:
+            g = torch.Generator().manual_seed(0)
+            rows["generation"] = validate_autoencoder(ae, ds, "cpu", lambda b: euler_sample(
+                dn, b["positions"], b["vertex_mask"], a.steps, g) * ck["latent_scale"])
+        for what, r in rows.items():
+            print(json.dumps({"split": split, "meshes": len(ds.meshes), "of": what, "edge_f1": round(r["edge_f1"], 4),
+                              "face_f1": round(r["face_f1"], 4)}), flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="probe", required=True)
@@ -98,13 +119,19 @@ def main(argv=None):
     c.add_argument("--steps", default="2,8", help="Euler steps to compare; 0 = zero latents")
     c.add_argument("--autoencoder", help="decode with this autoencoder checkpoint instead of the one the denoiser "
                                          "was trained on")
-    for p in (n, c):
+    o = sub.add_parser("gap")
+    o.add_argument("--autoencoder", required=True)
+    o.add_argument("--denoiser", help="also the generation from the true vertices")
+    o.add_argument("--steps", type=int, default=2, help="Euler steps of the generation")
+    o.add_argument("--meshes", type=int, default=96, help="meshes per split")
+    for p in (n, c, o):
         p.add_argument("--data", required=True)
-        p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
+        if p is not o:
+            p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
         p.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    noise(a) if a.probe == "noise" else capped(a)
+    {"noise": noise, "capped": capped, "gap": gap}[a.probe](a)
 
 
 if __name__ == "__main__":

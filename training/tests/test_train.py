@@ -40,3 +40,17 @@ def test_the_augmented_denoiser_trains_on_every_symmetric_copy(shards, tmp_path)
     assert augmented["train_samples"] == 8 * start["train_meshes"] > 0
     assert dn["step"] == 2 and rows[-1]["event"] == "done" and "face_f1" in rows[-1]["val"]
     assert ae["config"]["train"]["augment"] == "yaw8"
+
+
+def test_the_gap_probe_reports_train_and_val(shards, tmp_path, capsys):
+    from scripts.topology_probe import main as probe
+
+    _run(shards, tmp_path / "ae", "autoencoder", 2)
+    _run(shards, tmp_path / "dn", "denoiser", 2, args=["--autoencoder", str(tmp_path / "ae" / "ckpt.pt")])
+    capsys.readouterr()
+    probe(["gap", "--autoencoder", str(tmp_path / "ae" / "ckpt.pt"), "--denoiser", str(tmp_path / "dn" / "ckpt.pt"),
+           "--data", str(shards), "--steps", "1"])
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [(r["split"], r["of"]) for r in rows] == [("train", "roundtrip"), ("train", "generation"),
+                                                      ("val", "roundtrip"), ("val", "generation")]
+    assert [r["meshes"] for r in rows] == [6, 6, 3, 3] and all(0 <= r["face_f1"] <= 1 for r in rows)
