@@ -226,8 +226,8 @@ def train(args) -> dict:
     ae_ck = None
     if args.stage == "autoencoder":
         model = TopologyAutoencoder(cfg.autoencoder).to(run.device)
-        for p in model.encoder.parameters() if t.freeze_encoder else ():
-            p.requires_grad_(False)
+        if t.freeze_encoder:
+            model.encoder.requires_grad_(False)
     else:
         if not args.autoencoder:
             raise SystemExit("--stage denoiser needs --autoencoder CKPT")

@@ -124,10 +124,10 @@ def main(argv=None):
     o.add_argument("--denoiser", help="also the generation from the true vertices")
     o.add_argument("--steps", type=int, default=2, help="Euler steps of the generation")
     o.add_argument("--meshes", type=int, default=96, help="meshes per split")
+    for p in (n, c):
+        p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
     for p in (n, c, o):
         p.add_argument("--data", required=True)
-        if p is not o:
-            p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
         p.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)

@@ -1,4 +1,4 @@
-"""Topology training options end to end on the tiny test shards: a frozen encoder, augmentation."""
+"""Topology training options end to end on the tiny test shards: a frozen encoder, augmentation, the gap probe."""
 
 import json
 
