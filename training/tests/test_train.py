@@ -4,18 +4,7 @@ import json
 
 import torch
 
-from nexus_training import train
-
-SMALL = ["autoencoder.width=24", "autoencoder.heads=2", "autoencoder.encoder_blocks=1", "autoencoder.decoder_layers=1",
-         "autoencoder.edge_width=8", "autoencoder.face_width=8", "autoencoder.latent=4", "denoiser.width=24",
-         "denoiser.heads=2", "denoiser.layers=1", "train.batch_size=2", "train.val_every=2", "train.ckpt_every=2",
-         "train.sample_steps=1"]
-
-
-def _run(shards, out, stage, steps, extra=(), args=()):
-    sets = [x for s in [*SMALL, *extra] for x in ("--set", s)]
-    train.main(["--stage", stage, "--data", str(shards), "--out", str(out), "--steps", str(steps), *sets, *args])
-    return torch.load(out / "ckpt.pt", weights_only=False)
+from topology_runs import run_topology as _run
 
 
 def test_a_frozen_encoder_keeps_the_latents_while_the_decoder_trains(shards, tmp_path):

@@ -294,23 +294,16 @@ def test_evaluation_reports_every_figure(shards):
 
 
 def test_the_topology_denoiser_trains_on_the_point_cloud_condition_and_export_refuses_it(shards, tmp_path):
-    from nexus_training import train as topo_train
     from nexus_training.export import export_bundle
+    from topology_runs import run_topology
 
     torch.manual_seed(0)
     _train(shards, tmp_path / "v", "teacher", 2)
-    small = ["autoencoder.width=24", "autoencoder.heads=2", "autoencoder.encoder_blocks=1",
-             "autoencoder.decoder_layers=1", "autoencoder.edge_width=8", "autoencoder.face_width=8",
-             "autoencoder.latent=4", "denoiser.width=24", "denoiser.heads=2", "denoiser.layers=1",
-             "train.batch_size=2", "train.val_every=2", "train.ckpt_every=2", "train.sample_steps=1"]
-    sets = [x for s in small for x in ("--set", s)]
-    common = ["--data", str(shards), "--steps", "2", *sets]
-    topo_train.main(["--stage", "autoencoder", "--out", str(tmp_path / "ae"), *common])
-    topo_train.main(["--stage", "denoiser", "--out", str(tmp_path / "dn"), "--autoencoder",
-                     str(tmp_path / "ae" / "ckpt.pt"), "--condition", str(tmp_path / "v" / "ckpt.pt"), *common])
+    run_topology(shards, tmp_path / "ae", "autoencoder", 2)
+    ck = run_topology(shards, tmp_path / "dn", "denoiser", 2, args=[
+        "--autoencoder", str(tmp_path / "ae" / "ckpt.pt"), "--condition", str(tmp_path / "v" / "ckpt.pt")])
     rows = [json.loads(line) for line in (tmp_path / "dn" / "log.jsonl").read_text().splitlines()]
     assert rows[-1]["event"] == "done" and "face_f1" in rows[-1]["val"]
-    ck = torch.load(tmp_path / "dn" / "ckpt.pt", weights_only=False)
     assert ck["config"]["denoiser"]["condition"] == 27 and ck["condition_path"].endswith("ckpt.pt")
     with pytest.raises(SystemExit, match="no bundle contract"):
         export_bundle(tmp_path / "ae" / "ckpt.pt", tmp_path / "bundle", tmp_path / "dn" / "ckpt.pt", shards)
