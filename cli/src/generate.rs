@@ -123,6 +123,8 @@ pub struct GenerateArgs<'a> {
     pub depth: Option<u8>,
     /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
     pub points: Option<usize>,
+    /// See [`nexus_core::topology::DecodeOptions::faces_per_edge`].
+    pub faces_per_edge: Option<usize>,
     pub json: bool,
     pub bundle: Option<&'a Path>,
 }
@@ -143,6 +145,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         sampler: args.sampler.map(parse_sampler).transpose()?,
         selection: args.selection.map(parse_selection).transpose()?,
         depth: args.depth,
+        faces_per_edge: args.faces_per_edge,
     };
     let evaluations = |steps: Option<usize>, flow: FlowOptions| {
         options

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Result;
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 
 mod commands;
 mod embeddings;
@@ -65,6 +65,8 @@ enum Command {
         /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
         #[arg(long)]
         points: Option<usize>,
+        #[command(flatten)]
+        cap: FaceCap,
         /// Print counts and seconds per stage as JSON on stdout.
         #[arg(long)]
         json: bool,
@@ -147,6 +149,15 @@ enum Command {
     Prepare(prepare::PrepareArgs),
 }
 
+/// `--faces-per-edge`, shared by the commands that decode faces.
+#[derive(Args)]
+struct FaceCap {
+    /// At most N faces on an edge, the likeliest kept (2: edge-manifold
+    /// output); default: no cap, non-manifold faces kept.
+    #[arg(long, value_name = "N")]
+    faces_per_edge: Option<usize>,
+}
+
 #[derive(Subcommand)]
 enum OctreeCommand {
     /// Normalize and quantize a file's vertices and encode their octree.
@@ -189,6 +200,8 @@ enum TopologyCommand {
         mesh: PathBuf,
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        cap: FaceCap,
         /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
@@ -210,6 +223,8 @@ enum TopologyCommand {
         /// Write the generated mesh (normalized frame; .glb, .obj or .ply).
         #[arg(short, long)]
         output: Option<PathBuf>,
+        #[command(flatten)]
+        cap: FaceCap,
         /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
@@ -229,6 +244,7 @@ fn run(cli: Cli) -> Result<()> {
             selection,
             depth,
             points,
+            cap,
             json,
             bundle,
         } => generate::generate(&generate::GenerateArgs {
@@ -242,6 +258,7 @@ fn run(cli: Cli) -> Result<()> {
             selection: selection.as_deref(),
             depth,
             points,
+            faces_per_edge: cap.faces_per_edge,
             json,
             bundle: bundle.as_deref(),
         }),
@@ -281,9 +298,12 @@ fn run(cli: Cli) -> Result<()> {
             output,
             json,
         }) => commands::topology_decode(&input, output.as_deref(), json),
-        Command::Topology(TopologyCommand::Roundtrip { mesh, json, bundle }) => {
-            topology_models::roundtrip(&mesh, json, bundle.as_deref())
-        }
+        Command::Topology(TopologyCommand::Roundtrip {
+            mesh,
+            json,
+            cap,
+            bundle,
+        }) => topology_models::roundtrip(&mesh, json, cap.faces_per_edge, bundle.as_deref()),
         Command::Topology(TopologyCommand::Generate {
             mesh,
             steps,
@@ -291,6 +311,7 @@ fn run(cli: Cli) -> Result<()> {
             samples,
             json,
             output,
+            cap,
             bundle,
         }) => topology_models::generate(&topology_models::GenerateArgs {
             input: &mesh,
@@ -299,6 +320,7 @@ fn run(cli: Cli) -> Result<()> {
             samples,
             json,
             output: output.as_deref(),
+            faces_per_edge: cap.faces_per_edge,
             bundle: bundle.as_deref(),
         }),
         Command::Sample {

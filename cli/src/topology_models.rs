@@ -67,14 +67,22 @@ fn quantized_input(path: &Path, depth: u8) -> Result<(Mesh, Mesh)> {
     Ok((mesh, quantized))
 }
 
-fn decode(models: &TopologyModels, latents: &[f32], positions: &[[f32; 3]]) -> Result<Topology> {
+fn decode(
+    models: &TopologyModels,
+    latents: &[f32],
+    positions: &[[f32; 3]],
+    faces_per_edge: Option<usize>,
+) -> Result<Topology> {
     let (edge, face) = models.decode(latents, positions)?;
     decode_topology(
         &edge,
         models.dims.edge_width,
         &face,
         models.dims.face_width,
-        &DecodeOptions::default(),
+        &DecodeOptions {
+            faces_per_edge,
+            ..DecodeOptions::default()
+        },
     )
     .context("decoding the topology")
 }
@@ -100,11 +108,16 @@ fn print_report(report: Map<String, Value>, json: bool) -> Result<()> {
     Ok(())
 }
 
-pub fn roundtrip(input: &Path, json: bool, bundle: Option<&Path>) -> Result<()> {
+pub fn roundtrip(
+    input: &Path,
+    json: bool,
+    faces_per_edge: Option<usize>,
+    bundle: Option<&Path>,
+) -> Result<()> {
     let models = load_models(bundle)?;
     let (_, q) = quantized_input(input, models.dims.depth)?;
     let latents = models.encode(&q.positions, &q.faces)?;
-    let decoded = decode(&models, &latents, &q.positions)?;
+    let decoded = decode(&models, &latents, &q.positions, faces_per_edge)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     eprintln!(
         "{} vertices: {} edges, {} faces decoded ({} faces in the mesh)",
@@ -124,6 +137,8 @@ pub struct GenerateArgs<'a> {
     pub samples: usize,
     pub json: bool,
     pub output: Option<&'a Path>,
+    /// See [`DecodeOptions::faces_per_edge`].
+    pub faces_per_edge: Option<usize>,
     pub bundle: Option<&'a Path>,
 }
 
@@ -132,7 +147,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     let (mesh, q) = quantized_input(args.input, models.dims.depth)?;
     let steps = args.steps.unwrap_or(models.flow.steps);
     let latents = models.generate_latents(&q.positions, steps, models.flow.sampler, args.seed)?;
-    let decoded = decode(&models, &latents, &q.positions)?;
+    let decoded = decode(&models, &latents, &q.positions, args.faces_per_edge)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     let mut faces = decoded.faces;
     let stats = orient_faces(&q.positions, &mut faces).context("orienting the generated faces")?;

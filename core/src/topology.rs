@@ -39,6 +39,7 @@ use alloc::vec::Vec;
 use core::fmt;
 
 use crate::interval::{edge_interval, face_interval};
+use crate::math::log_sigmoid64;
 
 /// Default cap on decoded edges: 8 Mi pairs (64 MiB as `[u32; 2]`), far more
 /// than an artist mesh has (a 100k-vertex mesh has about 300k edges).
@@ -145,6 +146,12 @@ pub struct DecodeOptions {
     /// `3F/2` of largest interval are kept (a closed mesh has E = 3F/2), and
     /// of their faces the `F` of largest interval. `None`: every positive one.
     pub budget: Option<usize>,
+    /// At most this many faces on any edge (before `budget`), kept greedily
+    /// in descending order of likelihood: the intervals are the trained
+    /// logits, so a face scores `log σ(d(u,v,w)) + Σ log σ(d(edge))` over its
+    /// three edges. `Some(2)` makes the faces edge-manifold; `None` keeps
+    /// non-manifold topology (the paper's).
+    pub faces_per_edge: Option<usize>,
 }
 
 impl Default for DecodeOptions {
@@ -154,6 +161,7 @@ impl Default for DecodeOptions {
             max_faces: DEFAULT_MAX_FACES,
             tile: DEFAULT_TILE,
             budget: None,
+            faces_per_edge: None,
         }
     }
 }
@@ -490,11 +498,62 @@ pub fn decode_topology(
         });
     }
     let mut faces = decode_faces(face, face_width, &edges, opts)?;
+    if let Some(cap) = opts.faces_per_edge {
+        let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
+        let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
+        let log_p = |x: f32| log_sigmoid64(x as f64);
+        faces = cap_faces_per_edge(faces, cap, |f| {
+            let edges = [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]];
+            log_p(face_interval(zf(f[0]), zf(f[1]), zf(f[2])))
+                + edges
+                    .iter()
+                    .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
+                    .sum::<f64>()
+        });
+    }
     if let Some(budget) = opts.budget {
         let z = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
         faces = strongest(faces, budget, |f| face_interval(z(f[0]), z(f[1]), z(f[2])));
     }
     Ok(Topology { edges, faces })
+}
+
+/// The three canonical edges of a sorted face `[i, j, k]`, as `u64` keys.
+fn face_edge_keys(f: &[u32; 3]) -> [u64; 3] {
+    let key = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
+    [key(f[0], f[1]), key(f[1], f[2]), key(f[0], f[2])]
+}
+
+/// Of sorted faces, those kept by a greedy pass in descending `score` (ties:
+/// the earlier face first) that accepts a face while each of its edges has
+/// fewer than `cap` accepted faces; in their original (sorted) order.
+fn cap_faces_per_edge(
+    faces: Vec<[u32; 3]>,
+    cap: usize,
+    score: impl Fn(&[u32; 3]) -> f64,
+) -> Vec<[u32; 3]> {
+    let mut keys: Vec<u64> = faces.iter().flat_map(face_edge_keys).collect();
+    keys.sort_unstable();
+    keys.dedup();
+    let slot = |k: u64| keys.binary_search(&k).unwrap_or(0);
+    let scores: Vec<f64> = faces.iter().map(&score).collect();
+    let mut order: Vec<usize> = (0..faces.len()).collect();
+    order.sort_by(|&a, &b| {
+        scores[b]
+            .partial_cmp(&scores[a])
+            .unwrap_or(core::cmp::Ordering::Equal)
+    });
+    let mut count = alloc::vec![0usize; keys.len()];
+    let mut kept = Vec::with_capacity(faces.len());
+    for i in order {
+        let slots = face_edge_keys(&faces[i]).map(slot);
+        if slots.iter().all(|&s| count[s] < cap) {
+            slots.iter().for_each(|&s| count[s] += 1);
+            kept.push(i);
+        }
+    }
+    kept.sort_unstable();
+    kept.into_iter().map(|i| faces[i]).collect()
 }
 
 /// The `keep` items of largest score, in their original (sorted) order; on
@@ -784,6 +843,70 @@ mod tests {
         assert_eq!(decode_topology(&z, w, &z, w, &unbounded).unwrap(), all);
     }
 
+    #[test]
+    fn a_face_cap_per_edge_keeps_the_strongest_faces_of_each_edge() {
+        // every triangle of 12 vertices is a face: each edge has 10
+        let mut rng = Rng::new(5);
+        let (z, w) = all_faces_embedding(&mut rng, 12);
+        let row = |i: u32| &z[i as usize * w..(i as usize + 1) * w];
+        // the likelihood of a face under independent logistic indicators
+        let p = |x: f32| 1.0 / (1.0 + libm::exp(-(x as f64)));
+        let score = |f: &[u32; 3]| {
+            let e = |a: u32, b: u32| p(edge_interval(row(a), row(b)));
+            p(face_interval(row(f[0]), row(f[1]), row(f[2])))
+                * e(f[0], f[1])
+                * e(f[1], f[2])
+                * e(f[0], f[2])
+        };
+        let all = decode_topology(&z, w, &z, w, &DecodeOptions::default()).unwrap();
+        assert_eq!(all.faces.len(), 220);
+        for cap in [0usize, 1, 2, 3] {
+            let opts = DecodeOptions {
+                faces_per_edge: Some(cap),
+                ..DecodeOptions::default()
+            };
+            let t = decode_topology(&z, w, &z, w, &opts).unwrap();
+            assert_eq!(t.edges, all.edges, "edges are not capped");
+            assert!(t.faces.windows(2).all(|p| p[0] < p[1]), "sorted");
+            let on = |e: [u32; 2], faces: &[[u32; 3]]| -> Vec<[u32; 3]> {
+                let has = |f: &[u32; 3]| f.contains(&e[0]) && f.contains(&e[1]);
+                faces.iter().copied().filter(has).collect()
+            };
+            for e in &all.edges {
+                assert!(on(*e, &t.faces).len() <= cap, "{e:?} over {cap}");
+            }
+            // greedy: a face left out has an edge full of stronger faces
+            for f in all.faces.iter().filter(|f| !t.faces.contains(f)) {
+                let blocked = [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]].iter().any(|e| {
+                    let kept = on(*e, &t.faces);
+                    kept.len() == cap && kept.iter().all(|g| score(g) >= score(f))
+                });
+                assert!(blocked, "{f:?} left out at cap {cap}");
+            }
+            assert!(cap == 0 || !t.faces.is_empty());
+        }
+        let loose = DecodeOptions {
+            faces_per_edge: Some(10),
+            ..DecodeOptions::default()
+        };
+        assert_eq!(decode_topology(&z, w, &z, w, &loose).unwrap(), all);
+    }
+
+    #[test]
+    fn a_manifold_mesh_survives_a_cap_of_two_faces_per_edge() {
+        for (faces, v) in [(octahedron(), 6), (icosahedron(), 12)] {
+            let truth = mesh_topology(&faces);
+            let (ze, we) = realize_edges(v, &truth.edges);
+            let mut rng = Rng::new(7);
+            let (zf, wf) = all_faces_embedding(&mut rng, v);
+            let opts = DecodeOptions {
+                faces_per_edge: Some(2),
+                ..DecodeOptions::default()
+            };
+            assert_eq!(decode_topology(&ze, we, &zf, wf, &opts).unwrap(), truth);
+        }
+    }
+
     fn check_realized(faces: &[[u32; 3]], v: usize) {
         let truth = mesh_topology(faces);
         let (ze, we) = realize_edges(v, &truth.edges);
@@ -1034,6 +1157,7 @@ mod tests {
             max_faces,
             tile: 8,
             budget: None,
+            faces_per_edge: None,
         };
         assert_eq!(decode_edges(&z, w, &tight(45, 0)).map(|e| e.len()), Ok(45));
         assert_eq!(

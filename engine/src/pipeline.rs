@@ -76,6 +76,9 @@ pub struct GenerateOptions {
     pub selection: Option<Selection>,
     /// Stop the octree at this level (coarser vertices); at most the bundle's depth.
     pub depth: Option<u8>,
+    /// At most this many faces on an edge (2: edge-manifold output); `None`
+    /// keeps non-manifold faces. See [`DecodeOptions::faces_per_edge`].
+    pub faces_per_edge: Option<usize>,
 }
 
 /// The result of [`Pipeline::generate`].
@@ -241,6 +244,7 @@ impl Pipeline {
             max_faces: face_cap(faces),
             // the budget selection bounds the faces as it bounds the vertices
             budget: (selection == Selection::Budget).then_some(faces as usize),
+            faces_per_edge: options.faces_per_edge,
             ..DecodeOptions::default()
         };
         let topology = decode_topology(&edge, dims.edge_width, &face, dims.face_width, &limits)

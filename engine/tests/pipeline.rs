@@ -163,6 +163,41 @@ fn the_budget_selection_lands_on_the_face_budget() {
     }
 }
 
+/// The most faces on any one edge of `mesh`.
+fn most_faces_on_an_edge(mesh: &Mesh) -> usize {
+    let mut edges: Vec<[u32; 2]> = mesh
+        .faces
+        .iter()
+        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]])
+        .map(|[a, b]| [a.min(b), a.max(b)])
+        .collect();
+    edges.sort_unstable();
+    edges
+        .chunk_by(|a, b| a == b)
+        .map(|run| run.len())
+        .max()
+        .unwrap_or(0)
+}
+
+#[test]
+fn a_cap_of_two_faces_per_edge_gives_an_edge_manifold_mesh() {
+    let (p, n) = cloud(&rock(), 2048);
+    for faces in [102u32, 600] {
+        let capped = run(
+            &p,
+            &n,
+            &GenerateOptions {
+                faces_per_edge: Some(2),
+                ..quick(faces)
+            },
+        )
+        .unwrap();
+        assert_valid(&capped);
+        assert!(most_faces_on_an_edge(&capped) <= 2);
+        assert!(capped.faces.len() <= faces as usize);
+    }
+}
+
 #[test]
 fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
     let (p, n) = cloud(&rock(), 1000);

@@ -64,16 +64,16 @@ class Nexus:
         self.run("sample", mesh, "--count", str(count), "--seed", str(seed), "-o", out)
 
     def generate(self, points: Path, out: Path, faces: int, seed: int, bundle: Path | None = None,
-                 selection: str | None = None) -> Any:
+                 selection: str | None = None, faces_per_edge: int | None = None) -> Any:
         """`nexus generate --json`: its report (counts, seconds per stage)."""
-        extra = ["--bundle", str(bundle)] if bundle is not None else []
-        extra += ["--selection", selection] if selection is not None else []
+        extra = _options(bundle=bundle, selection=selection, faces_per_edge=faces_per_edge)
         stdout = self.run("generate", points, "-o", out, "--faces", str(faces), "--seed", str(seed), "--json", *extra)
         return parse_json_stdout(stdout)
 
-    def topology_generate(self, mesh: Path, out: Path, seed: int, bundle: Path | None = None) -> Any:
+    def topology_generate(self, mesh: Path, out: Path, seed: int, bundle: Path | None = None,
+                          faces_per_edge: int | None = None) -> Any:
         """`nexus topology generate --json`: faces for the mesh's own quantized vertices."""
-        extra = ["--bundle", str(bundle)] if bundle is not None else []
+        extra = _options(bundle=bundle, faces_per_edge=faces_per_edge)
         stdout = self.run("topology", "generate", mesh, "-o", out, "--seed", str(seed), "--json", *extra)
         return parse_json_stdout(stdout)
 
@@ -84,3 +84,8 @@ class Nexus:
         )
         report = parse_json_stdout(stdout)
         return {row["path"]: row for row in report["meshes"]}
+
+
+def _options(**given) -> list[str]:
+    """`--name value` for each option given (not None), `_` in names as `-`."""
+    return [x for k, v in given.items() if v is not None for x in (f"--{k.replace('_', '-')}", str(v))]

@@ -190,6 +190,7 @@ fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
         sampler,
         selection,
         depth: integer(options, "depth", f64::from(u8::MAX))?.map(|x| x as u8),
+        faces_per_edge: integer(options, "facesPerEdge", f64::from(u32::MAX))?.map(|x| x as usize),
     })
 }
 
@@ -215,7 +216,7 @@ impl Pipeline {
 
     /// Generates a mesh. `options`: `{ faces, seed, vertexSteps,
     /// topologySteps, sampler ("euler", "heun" or "dpm-solver-2"), selection
-    /// ("threshold" or "budget"), depth }`,
+    /// ("threshold" or "budget"), depth, facesPerEdge (2: edge-manifold) }`,
     /// each optional. `progress({ stage, level, step, steps })` is called
     /// before every model evaluation; returning `false` cancels (the error
     /// is then named `AbortError`), and an exception it throws ends the

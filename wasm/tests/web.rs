@@ -572,6 +572,23 @@ fn the_selection_option_reaches_the_vertex_stage() {
 }
 
 #[wasm_bindgen_test]
+fn faces_per_edge_caps_the_faces_on_every_edge() {
+    let pipeline = generation_pipeline();
+    let (points, normals, _, _) = rock_cloud();
+    let opts = options(&[("faces", 102.into()), ("facesPerEdge", 2.into())]);
+    let r = pipeline.generate(&points, &normals, opts, None).unwrap();
+    let mut edges: Vec<[u32; 2]> = u32s(&r, "indices")
+        .chunks(3)
+        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]])
+        .map(|[a, b]| [a.min(b), a.max(b)])
+        .collect();
+    assert!(!edges.is_empty());
+    edges.sort_unstable();
+    let most = edges.chunk_by(|a, b| a == b).map(|run| run.len()).max();
+    assert!(most <= Some(2), "{most:?} faces on an edge");
+}
+
+#[wasm_bindgen_test]
 fn generation_cancels_and_rejects_bad_input_with_errors() {
     let pipeline = generation_pipeline();
     let (points, normals, _, _) = rock_cloud();
@@ -611,6 +628,10 @@ fn generation_cancels_and_rejects_bad_input_with_errors() {
             "unknown child selection",
         ),
         (options(&[("depth", 30.into())]), "depth"),
+        (
+            options(&[("facesPerEdge", (-2).into())]),
+            "option facesPerEdge",
+        ),
         (JsValue::from(7), "options must be an object"),
     ] {
         let e = pipeline

@@ -118,8 +118,8 @@ export class NexusWorker {
   /**
    * Generates a mesh from points and normals (flat Float32Arrays).
    * `options`: the generation options (faces, seed, vertexSteps,
-   * topologySteps, sampler, selection, depth), plus `onProgress(progress)` and an
-   * AbortSignal `signal`.
+   * topologySteps, sampler, selection, depth, facesPerEdge), plus
+   * `onProgress(progress)` and an AbortSignal `signal`.
    */
   async generate(points, normals, options = {}) {
     const { onProgress, signal, ...generateOptions } = options;

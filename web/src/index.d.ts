@@ -150,6 +150,11 @@ export interface GenerateOptions {
   selection?: 'threshold' | 'budget';
   /** Stop the octree at this level (coarser vertices). */
   depth?: number;
+  /**
+   * At most this many faces on an edge, the likeliest kept: 2 gives an
+   * edge-manifold mesh (default: no cap, non-manifold faces kept).
+   */
+  facesPerEdge?: number;
 }
 
 export interface Generated {

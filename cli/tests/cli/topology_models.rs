@@ -125,6 +125,39 @@ fn generate_writes_the_mesh_it_reports() {
     assert_eq!(ok_json(&args), v, "same seed, same report");
 }
 
+#[test]
+fn a_cap_of_two_faces_per_edge_writes_an_edge_manifold_mesh() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("capped.ply");
+    let rock = rock();
+    // the shipped bundle: the random test weights may decode no face at all
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+    let generate = |extra: &[&str]| {
+        let mut args = vec![
+            "topology",
+            "generate",
+            rock.to_str().unwrap(),
+            "--samples",
+            "2000",
+        ];
+        args.extend(["--json", "--bundle", shipped.to_str().unwrap()]);
+        args.extend(extra);
+        ok_json(&args)
+    };
+    let capped = generate(&["--faces-per-edge", "2", "-o", out.to_str().unwrap()]);
+    let free = generate(&[]);
+    check_scores(&capped);
+    assert_eq!(capped["non_manifold_share"].as_f64(), Some(0.0), "{capped}");
+    let faces = capped["faces"].as_u64().unwrap();
+    assert!(faces > 0 && faces <= free["faces"].as_u64().unwrap());
+    let info = ok_json(&["info", out.to_str().unwrap()]);
+    assert_eq!(info["non_manifold_edges"].as_u64(), Some(0), "{info}");
+    assert_eq!(info["faces"].as_u64(), Some(faces));
+    let rt = ["topology", "roundtrip", rock.to_str().unwrap(), "--json"];
+    let rt_capped = ok_json(&[&rt[..], &["--faces-per-edge", "2"]].concat());
+    check_scores(&rt_capped);
+}
+
 fn copy_bundle(to: &Path) {
     for name in [
         "manifest.json",
