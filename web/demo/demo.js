@@ -22,6 +22,7 @@ const ui = {
   seed: $('seed'),
   depth: $('depth'),
   selection: $('selection'),
+  manifold: $('manifold'),
   generate: $('generate'),
   cancel: $('cancel'),
   progress: $('progress'),
@@ -294,6 +295,7 @@ ui.generate.addEventListener('click', async () => {
       seed: Number(ui.seed.value) || 0,
       depth: Number(ui.depth.value) || undefined,
       selection: ui.selection.value || undefined,
+      facesPerEdge: ui.manifold.checked ? 2 : undefined,
       onProgress,
       signal: running.signal,
     });
