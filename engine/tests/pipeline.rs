@@ -9,6 +9,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
+use nexus_core::mesh::mesh_info;
 use nexus_core::metrics::{evaluate_meshes, EvalOptions};
 use nexus_core::octree::Selection;
 use nexus_core::sample::sample_surface;
@@ -163,22 +164,6 @@ fn the_budget_selection_lands_on_the_face_budget() {
     }
 }
 
-/// The most faces on any one edge of `mesh`.
-fn most_faces_on_an_edge(mesh: &Mesh) -> usize {
-    let mut edges: Vec<[u32; 2]> = mesh
-        .faces
-        .iter()
-        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]])
-        .map(|[a, b]| [a.min(b), a.max(b)])
-        .collect();
-    edges.sort_unstable();
-    edges
-        .chunk_by(|a, b| a == b)
-        .map(|run| run.len())
-        .max()
-        .unwrap_or(0)
-}
-
 #[test]
 fn a_cap_of_two_faces_per_edge_gives_an_edge_manifold_mesh() {
     let (p, n) = cloud(&rock(), 2048);
@@ -193,7 +178,7 @@ fn a_cap_of_two_faces_per_edge_gives_an_edge_manifold_mesh() {
         )
         .unwrap();
         assert_valid(&capped);
-        assert!(most_faces_on_an_edge(&capped) <= 2);
+        assert_eq!(mesh_info(&capped).non_manifold_edges, 0);
         assert!(capped.faces.len() <= faces as usize);
     }
 }

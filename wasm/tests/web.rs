@@ -577,15 +577,9 @@ fn faces_per_edge_caps_the_faces_on_every_edge() {
     let (points, normals, _, _) = rock_cloud();
     let opts = options(&[("faces", 102.into()), ("facesPerEdge", 2.into())]);
     let r = pipeline.generate(&points, &normals, opts, None).unwrap();
-    let mut edges: Vec<[u32; 2]> = u32s(&r, "indices")
-        .chunks(3)
-        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[2], f[0]]])
-        .map(|[a, b]| [a.min(b), a.max(b)])
-        .collect();
-    assert!(!edges.is_empty());
-    edges.sort_unstable();
-    let most = edges.chunk_by(|a, b| a == b).map(|run| run.len()).max();
-    assert!(most <= Some(2), "{most:?} faces on an edge");
+    let info = mesh_info(&f32s(&r, "positions"), &u32s(&r, "indices")).unwrap();
+    assert!(get(&info, "faces").as_f64().unwrap() > 0.0);
+    assert_eq!(get(&info, "nonManifoldEdges").as_f64(), Some(0.0));
 }
 
 #[wasm_bindgen_test]
