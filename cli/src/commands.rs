@@ -120,14 +120,22 @@ pub fn octree_decode(input: &Path, output: &Path) -> Result<()> {
     )
 }
 
-pub fn topology_decode(input: &Path, output: Option<&Path>, json: bool) -> Result<()> {
+pub fn topology_decode(
+    input: &Path,
+    output: Option<&Path>,
+    json: bool,
+    faces_per_edge: Option<usize>,
+) -> Result<()> {
     let e = embeddings::read(input)?;
     let topology = decode_topology(
         &e.edge,
         e.edge_width,
         &e.face,
         e.face_width,
-        &DecodeOptions::default(),
+        &DecodeOptions {
+            faces_per_edge,
+            ..DecodeOptions::default()
+        },
     )
     .with_context(|| format!("decoding {}", input.display()))?;
     let mut faces = topology.faces;

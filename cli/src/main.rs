@@ -193,6 +193,8 @@ enum TopologyCommand {
         /// Print `{"edges": [...], "faces": [...]}` on stdout.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        cap: FaceCap,
     },
     /// Encode and decode a mesh's own topology through the autoencoder;
     /// edge and face precision, recall and F1 against the mesh.
@@ -297,7 +299,8 @@ fn run(cli: Cli) -> Result<()> {
             input,
             output,
             json,
-        }) => commands::topology_decode(&input, output.as_deref(), json),
+            cap,
+        }) => commands::topology_decode(&input, output.as_deref(), json, cap.faces_per_edge),
         Command::Topology(TopologyCommand::Roundtrip {
             mesh,
             json,

@@ -152,6 +152,29 @@ fn topology_decode_recovers_a_tetrahedron() {
 }
 
 #[test]
+fn topology_decode_caps_the_faces_per_edge() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("tetra.json");
+    std::fs::write(&input, tetra_input().to_string()).unwrap();
+    let decode = |cap: &str| {
+        ok_json(&[
+            "topology",
+            "decode",
+            s(&input),
+            "--json",
+            "--faces-per-edge",
+            cap,
+        ])
+    };
+    let count = |j: &serde_json::Value, key: &str| j[key].as_array().unwrap().len();
+    // any two faces of a tetrahedron share an edge: a cap of 1 keeps one face
+    let one = decode("1");
+    assert_eq!((count(&one, "edges"), count(&one, "faces")), (6, 1));
+    // every edge of it has exactly two faces: a cap of 2 keeps them all
+    assert_eq!(count(&decode("2"), "faces"), 4);
+}
+
+#[test]
 fn topology_decode_reads_npz() {
     use npyz::WriterBuilder;
     let dir = tempfile::tempdir().unwrap();
