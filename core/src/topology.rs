@@ -490,38 +490,49 @@ pub fn decode_topology(
     if ve != vf {
         return Err(TopologyError::VertexCountMismatch { edge: ve, face: vf });
     }
+    let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
+    let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
     let mut edges = decode_edges(edge, edge_width, opts)?;
     if let Some(budget) = opts.budget {
-        let z = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
         edges = strongest(edges, budget.saturating_mul(3) / 2, |e| {
-            edge_interval(z(e[0]), z(e[1]))
+            edge_interval(ze(e[0]), ze(e[1]))
         });
     }
     let mut faces = decode_faces(face, face_width, &edges, opts)?;
     if let Some(cap) = opts.faces_per_edge {
-        let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
-        let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
         let log_p = |x: f32| log_sigmoid64(x as f64);
         faces = cap_faces_per_edge(faces, cap, |f| {
-            let edges = [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]];
             log_p(face_interval(zf(f[0]), zf(f[1]), zf(f[2])))
-                + edges
+                + face_edges(f)
                     .iter()
                     .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
                     .sum::<f64>()
         });
     }
     if let Some(budget) = opts.budget {
-        let z = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
-        faces = strongest(faces, budget, |f| face_interval(z(f[0]), z(f[1]), z(f[2])));
+        faces = strongest(faces, budget, |f| {
+            face_interval(zf(f[0]), zf(f[1]), zf(f[2]))
+        });
     }
     Ok(Topology { edges, faces })
 }
 
-/// The three canonical edges of a sorted face `[i, j, k]`, as `u64` keys.
-fn face_edge_keys(f: &[u32; 3]) -> [u64; 3] {
-    let key = |a: u32, b: u32| ((a as u64) << 32) | b as u64;
-    [key(f[0], f[1]), key(f[1], f[2]), key(f[0], f[2])]
+/// The three edges of a face `[i, j, k]`: `[i, j]`, `[j, k]`, `[i, k]`
+/// (canonical, `i < j`, when the face is sorted).
+fn face_edges(f: &[u32; 3]) -> [[u32; 2]; 3] {
+    [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]]
+}
+
+/// Indices of `scores` from the largest score down; on equal scores (or
+/// NaN) the earlier index first.
+fn descending<S: PartialOrd>(scores: &[S]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| {
+        scores[b]
+            .partial_cmp(&scores[a])
+            .unwrap_or(core::cmp::Ordering::Equal)
+    });
+    order
 }
 
 /// Of sorted faces, those kept by a greedy pass in descending `score` (ties:
@@ -532,21 +543,15 @@ fn cap_faces_per_edge(
     cap: usize,
     score: impl Fn(&[u32; 3]) -> f64,
 ) -> Vec<[u32; 3]> {
-    let mut keys: Vec<u64> = faces.iter().flat_map(face_edge_keys).collect();
-    keys.sort_unstable();
-    keys.dedup();
-    let slot = |k: u64| keys.binary_search(&k).unwrap_or(0);
+    let mut edges: Vec<[u32; 2]> = faces.iter().flat_map(face_edges).collect();
+    edges.sort_unstable();
+    edges.dedup();
+    let slot = |e: [u32; 2]| edges.binary_search(&e).unwrap_or(0);
     let scores: Vec<f64> = faces.iter().map(&score).collect();
-    let mut order: Vec<usize> = (0..faces.len()).collect();
-    order.sort_by(|&a, &b| {
-        scores[b]
-            .partial_cmp(&scores[a])
-            .unwrap_or(core::cmp::Ordering::Equal)
-    });
-    let mut count = alloc::vec![0usize; keys.len()];
+    let mut count = alloc::vec![0usize; edges.len()];
     let mut kept = Vec::with_capacity(faces.len());
-    for i in order {
-        let slots = face_edge_keys(&faces[i]).map(slot);
+    for i in descending(&scores) {
+        let slots = face_edges(&faces[i]).map(slot);
         if slots.iter().all(|&s| count[s] < cap) {
             slots.iter().for_each(|&s| count[s] += 1);
             kept.push(i);
@@ -563,13 +568,7 @@ fn strongest<T: Copy>(items: Vec<T>, keep: usize, score: impl Fn(&T) -> f32) -> 
         return items;
     }
     let scores: Vec<f32> = items.iter().map(&score).collect();
-    let mut order: Vec<usize> = (0..items.len()).collect();
-    order.sort_by(|&a, &b| {
-        scores[b]
-            .partial_cmp(&scores[a])
-            .unwrap_or(core::cmp::Ordering::Equal)
-    });
-    let mut kept = order[..keep].to_vec();
+    let mut kept = descending(&scores)[..keep].to_vec();
     kept.sort_unstable();
     kept.into_iter().map(|i| items[i]).collect()
 }
@@ -604,10 +603,7 @@ fn canonical_edges(edges: &[[u32; 2]]) -> Vec<[u32; 2]> {
 /// faces.
 pub fn mesh_topology(faces: &[[u32; 3]]) -> Topology {
     let faces = canonical_faces(faces);
-    let mut edges: Vec<[u32; 2]> = faces
-        .iter()
-        .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]])
-        .collect();
+    let mut edges: Vec<[u32; 2]> = faces.iter().flat_map(face_edges).collect();
     edges.sort_unstable();
     edges.dedup();
     Topology { edges, faces }
@@ -877,7 +873,7 @@ mod tests {
             }
             // greedy: a face left out has an edge full of stronger faces
             for f in all.faces.iter().filter(|f| !t.faces.contains(f)) {
-                let blocked = [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]].iter().any(|e| {
+                let blocked = face_edges(f).iter().any(|e| {
                     let kept = on(*e, &t.faces);
                     kept.len() == cap && kept.iter().all(|g| score(g) >= score(f))
                 });
