@@ -9,6 +9,9 @@ fuzz_target!(|data: &[u8]| {
     if let Ok(octree) = Octree::from_bytes(data) {
         assert_eq!(octree.to_bytes(), data);
         let cells = octree.decode().expect("a parsed container decodes");
-        assert_eq!(encode_octree(&cells, octree.depth).expect("re-encode"), octree);
+        assert_eq!(
+            encode_octree(&cells, octree.depth).expect("re-encode"),
+            octree
+        );
     }
 });

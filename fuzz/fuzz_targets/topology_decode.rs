@@ -1,8 +1,8 @@
 //! Topology decoding and orientation on arbitrary bytes must never panic.
 //!
 //! Layout: byte 0 = edge half-width - 1 (mod 8; bit 7 set: a face budget of
-//! bits 3-6), byte 1 = face half-width - 1
-//! (mod 8), byte 2 = vertex count (mod 64), byte 3 = flags (bit 0: values
+//! bits 3-6), byte 1 = face half-width - 1 (mod 8; bit 7 set: at most
+//! bits 3-6 faces per edge), byte 2 = vertex count (mod 64), byte 3 = flags (bit 0: values
 //! are raw little-endian f32, else one signed byte / 16 each; bit 1: pad the
 //! face data by one value to exercise length errors), then the values: edge
 //! embeddings first, face embeddings after, truncated wherever the data ends.
@@ -41,6 +41,7 @@ fuzz_target!(|data: &[u8]| {
         max_faces: 512,
         tile: header[3] as usize >> 2,
         budget: (header[0] & 0x80 != 0).then_some((header[0] as usize >> 3) & 0x0F),
+        faces_per_edge: (header[1] & 0x80 != 0).then_some((header[1] as usize >> 3) & 0x0F),
     };
     // Orientation of an arbitrary face soup over the same bytes (indices
     // may be out of range, faces degenerate or non-manifold).
@@ -72,16 +73,27 @@ fuzz_target!(|data: &[u8]| {
         .all(|e| topo.edges.binary_search(e).is_ok()));
     let s = compare_topology(&back, &topo);
     assert!((0.0..=1.0).contains(&s.edge.f1) && s.face.f1 == 1.0);
+    // No edge carries more faces than the cap.
+    if let Some(cap) = opts.faces_per_edge {
+        let mut uses: Vec<[u32; 2]> = topo
+            .faces
+            .iter()
+            .flat_map(|f| [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]])
+            .collect();
+        uses.sort_unstable();
+        assert!(uses.chunk_by(|a, b| a == b).all(|run| run.len() <= cap));
+    }
     // Re-decoding faces from the edges in reverse order gives the same set
-    // (under a budget: a superset of at most the budget's faces).
+    // (under a budget or a cap: a superset of the kept faces).
     let reversed: Vec<[u32; 2]> = topo.edges.iter().rev().map(|e| [e[1], e[0]]).collect();
     let again = decode_faces(face, wf, &reversed, &opts).unwrap();
-    match opts.budget {
-        None => assert_eq!(again, topo.faces),
-        Some(budget) => {
-            assert!(topo.edges.len() <= budget * 3 / 2 && topo.faces.len() <= budget);
-            assert!(topo.faces.iter().all(|f| again.binary_search(f).is_ok()));
-        }
+    if let Some(budget) = opts.budget {
+        assert!(topo.edges.len() <= budget * 3 / 2 && topo.faces.len() <= budget);
+    }
+    if opts.budget.is_none() && opts.faces_per_edge.is_none() {
+        assert_eq!(again, topo.faces);
+    } else {
+        assert!(topo.faces.iter().all(|f| again.binary_search(f).is_ok()));
     }
     // Orient with positions from the first face channels (any values).
     let positions: Vec<[f32; 3]> = (0..v)
