@@ -9,6 +9,15 @@ cd "$(dirname "$0")/.."
 # Reuse builds across runs on the same machine; an empty cache works too.
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/nexus/target}"
 export CARGO_TERM_COLOR=never
+# The workspace's crates bake their own path in (env!("CARGO_MANIFEST_DIR"),
+# for fixtures and the bundle), and cargo does not rebuild them when the
+# checkout moves: rebuild them (not the dependencies) when it has.
+stamp="$CARGO_TARGET_DIR/.nexus-checkout"
+mkdir -p "$CARGO_TARGET_DIR"
+if [ "$(cat "$stamp" 2>/dev/null)" != "$PWD" ]; then
+    cargo clean -p nexus-core -p nexus-formats -p nexus-engine -p nexus-cli
+    printf '%s\n' "$PWD" > "$stamp"
+fi
 
 step() { printf '\n==> %s\n' "$*"; }
 
