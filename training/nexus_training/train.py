@@ -148,19 +148,21 @@ def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, l
     return summarize(counts)
 
 
-def load_autoencoder(path, device) -> tuple[TopologyAutoencoder, dict]:
+def load_checkpoint(path, model_class, config_class, section: str, device="cpu"):
+    """(model in eval mode on `device`, checkpoint dict): `model_class` built from the `section` of the
+    checkpoint's recorded config, with its weights."""
     ck = torch.load(path, map_location="cpu", weights_only=False)
-    cfg = C.from_dict(ck["config"])
-    model = TopologyAutoencoder(cfg.autoencoder)
+    model = model_class(config_class(**ck["config"][section]))
     model.load_state_dict(ck["model"])
     return model.to(device).eval(), ck
+
+
+def load_autoencoder(path, device="cpu") -> tuple[TopologyAutoencoder, dict]:
+    return load_checkpoint(path, TopologyAutoencoder, C.AutoencoderConfig, "autoencoder", device)
 
 
 def load_denoiser(path, device="cpu") -> tuple[TopologyDenoiser, dict]:
-    ck = torch.load(path, map_location="cpu", weights_only=False)
-    model = TopologyDenoiser(C.DenoiserConfig(**ck["config"]["denoiser"]))
-    model.load_state_dict(ck["model"])
-    return model.to(device).eval(), ck
+    return load_checkpoint(path, TopologyDenoiser, C.DenoiserConfig, "denoiser", device)
 
 
 def start_run(args, from_dict, get_config):

@@ -23,15 +23,13 @@ import torch
 from . import config as C
 from .data import MeshDataset, dataset_info, to_device
 from .models.vertex import VertexModel
-from .train import hardware, lr_at, make_loader, make_optimizer, optimizer_step, run_arguments, start_run
+from .train import (hardware, load_checkpoint, lr_at, make_loader, make_optimizer, optimizer_step, run_arguments,
+                    start_run)
 from .vertex_data import VertexCollate, collate_samples, validation_samples
 
 
 def load_vertex(path, device="cpu") -> tuple[VertexModel, dict]:
-    ck = torch.load(path, map_location="cpu", weights_only=False)
-    model = VertexModel(C.VertexConfig(**ck["config"]["vertex"]))
-    model.load_state_dict(ck["model"])
-    return model.to(device).eval(), ck
+    return load_checkpoint(path, VertexModel, C.VertexConfig, "vertex", device)
 
 
 def masked_mse(v, target, mask):
