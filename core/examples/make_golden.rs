@@ -11,6 +11,7 @@ use std::path::PathBuf;
 use nexus_core::{
     mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
     octree::{encode_octree, morton_encode},
+    topology::{decode_topology, DecodeOptions},
     Rng,
 };
 use serde_json::{json, Value};
@@ -168,6 +169,33 @@ fn intervals(rng: &mut Rng) -> Value {
     })
 }
 
+/// Core's decoding of random edge and face embeddings: at threshold 0, and
+/// with at most two faces per edge (the greedy pass by likelihood).
+fn decoding(rng: &mut Rng) -> Value {
+    let (n, width) = (24, 8);
+    let mut embeddings = || -> Vec<f32> { (0..n * width).map(|_| rng.next_normal()).collect() };
+    let (edge, face) = (embeddings(), embeddings());
+    let decode = |faces_per_edge| {
+        let opts = DecodeOptions {
+            faces_per_edge,
+            ..DecodeOptions::default()
+        };
+        decode_topology(&edge, width, &face, width, &opts).expect("valid embeddings")
+    };
+    let (plain, capped) = (decode(None), decode(Some(2)));
+    let rows = |v: &[f32]| v.chunks(width).map(|r| r.to_vec()).collect::<Vec<_>>();
+    json!({
+        "about": "decode_topology: edges with a positive 1st order interval, faces = their triangles with a positive 2nd order interval (threshold 0); faces_capped: then at most 2 faces per edge, greedily in descending log sigma(face) + sum of log sigma(edge) over its edges",
+        "tolerance": {"note": "exact sets; every interval here is at least 1e-3 away from 0 and the greedy scores of the faces are at least 1e-4 apart (the tests check both)"},
+        "width": width,
+        "edge_embeddings": rows(&edge),
+        "face_embeddings": rows(&face),
+        "edges": plain.edges,
+        "faces": plain.faces,
+        "faces_capped": capped.faces,
+    })
+}
+
 fn main() {
     std::fs::create_dir_all(golden_dir()).expect("creating tests/golden");
     let mut rng = Rng::new(20_261_214);
@@ -175,4 +203,5 @@ fn main() {
     write("normalization.json", &normalization(&mut rng));
     write("octree.json", &octree(&mut rng));
     write("intervals.json", &intervals(&mut rng));
+    write("decoding.json", &decoding(&mut rng));
 }

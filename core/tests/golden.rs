@@ -9,6 +9,7 @@ use nexus_core::{
     interval::{edge_interval, face_interval},
     mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
     octree::{encode_octree, morton_encode, Octree},
+    topology::{decode_topology, DecodeOptions},
 };
 use serde_json::Value;
 
@@ -165,4 +166,54 @@ fn intervals_match() {
             "face {u} {v} {w}"
         );
     }
+}
+
+#[test]
+fn decoding_matches() {
+    let g = load("decoding.json");
+    let width = g["width"].as_u64().unwrap() as usize;
+    let flat = |v: &Value| -> Vec<f32> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|r| r.as_array().unwrap().iter())
+            .map(|x| x.as_f64().unwrap() as f32)
+            .collect()
+    };
+    let (edge, face) = (flat(&g["edge_embeddings"]), flat(&g["face_embeddings"]));
+    let n = edge.len() / width;
+    let row = |z: &[f32], i: usize| z[i * width..(i + 1) * width].to_vec();
+    // The stated margin: no edge interval within 1e-3 of the threshold, so the
+    // sets cannot flip between float orders of summation.
+    for u in 0..n {
+        for v in u + 1..n {
+            assert!(edge_interval(&row(&edge, u), &row(&edge, v)).abs() >= 1e-3);
+        }
+    }
+    let decode = |faces_per_edge| {
+        let opts = DecodeOptions {
+            faces_per_edge,
+            ..DecodeOptions::default()
+        };
+        decode_topology(&edge, width, &face, width, &opts).unwrap()
+    };
+    let plain = decode(None);
+    assert_eq!(plain.edges, u32_rows::<2>(&g["edges"]));
+    assert_eq!(plain.faces, u32_rows::<3>(&g["faces"]));
+    // Likewise for every triangle of the decoded edges, kept or not.
+    let is_edge = |u: u32, v: u32| plain.edges.contains(&[u.min(v), u.max(v)]);
+    let mut triangles = 0;
+    for u in 0..n as u32 {
+        for v in u + 1..n as u32 {
+            for w in v + 1..n as u32 {
+                if is_edge(u, v) && is_edge(v, w) && is_edge(u, w) {
+                    let [a, b, c] = [u, v, w].map(|i| row(&face, i as usize));
+                    assert!(face_interval(&a, &b, &c).abs() >= 1e-3);
+                    triangles += 1;
+                }
+            }
+        }
+    }
+    assert!(triangles > plain.faces.len(), "some triangles are rejected");
+    assert_eq!(decode(Some(2)).faces, u32_rows::<3>(&g["faces_capped"]));
 }

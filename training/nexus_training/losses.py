@@ -224,26 +224,60 @@ def _counts(pred_keys: np.ndarray, true_keys: np.ndarray):
 
 
 @torch.no_grad()
-def topology_counts(ze, zf, faces, interval: str = "spacetime", edge_threshold=None, face_threshold=None):
-    """One mesh: ze (V,ce), zf (V,cf), true faces (F,3) -> tp/fp/fn of edges and faces at threshold 0.
-
-    Faces are the triangles of the predicted edge graph with a positive face logit (the core decoder).
-    """
+def decode_topology(ze, zf, interval: str = "spacetime", edge_threshold=None, face_threshold=None,
+                    faces_per_edge: int | None = None):
+    """core's `decode_topology` for one mesh: ze (V,ce), zf (V,cf) -> edges (E,2) with u < v and a positive edge
+    logit, and faces (F,3) with u < v < w: the triangles of those edges with a positive face logit, then with
+    `faces_per_edge` at most that many on any edge (core's `DecodeOptions::faces_per_edge`). Both sorted. A
+    degenerate prediction (more than EDGE_CAP_PER_VERTEX edges per vertex) gets no faces."""
     V = ze.shape[0]
     logits = edge_logits(ze.unsqueeze(0), interval, edge_threshold)[0]
     upper = (logits > 0) & torch.triu(torch.ones(V, V, dtype=torch.bool, device=ze.device), diagonal=1)
-    pe = upper.nonzero().cpu().numpy()
-    true_e = unique_edges(faces)
-    etp, efp, efn = _counts(pe[:, 0] * V + pe[:, 1], true_e[:, 0] * V + true_e[:, 1])
-    if len(pe) > EDGE_CAP_PER_VERTEX * V:
-        tri = upper.new_zeros((0, 3), dtype=torch.long)  # degenerate prediction: count every face as missed
-    else:
-        tri = triangles_of(upper)
+    edges = upper.nonzero()
+    if len(edges) > EDGE_CAP_PER_VERTEX * V:
+        return edges, edges.new_zeros((0, 3))
+    tri = triangles_of(upper)
     if len(tri):
         fl = face_logits(zf[tri[:, 0]], zf[tri[:, 1]], zf[tri[:, 2]], interval, face_threshold)
-        tri = tri[fl > 0]
+        tri, fl = tri[fl > 0], fl[fl > 0]
+        if faces_per_edge is not None:
+            tri = cap_faces_per_edge(tri, fl, logits, faces_per_edge)
+    order = torch.from_numpy(np.argsort(_keys(tri.cpu().numpy(), V), kind="stable")) if len(tri) else []
+    return edges, tri[order] if len(tri) else tri
+
+
+@torch.no_grad()
+def topology_counts(ze, zf, faces, interval: str = "spacetime", edge_threshold=None, face_threshold=None,
+                    faces_per_edge: int | None = None):
+    """One mesh: ze (V,ce), zf (V,cf), true faces (F,3) -> tp/fp/fn of edges and faces of `decode_topology`."""
+    V = ze.shape[0]
+    pe, tri = decode_topology(ze, zf, interval, edge_threshold, face_threshold, faces_per_edge)
+    pe = pe.cpu().numpy()
+    true_e = unique_edges(faces)
+    etp, efp, efn = _counts(pe[:, 0] * V + pe[:, 1], true_e[:, 0] * V + true_e[:, 1])
     ftp, ffp, ffn = _counts(_keys(tri.cpu().numpy(), V), _keys(np.asarray(faces).reshape(-1, 3), V))
     return {"edge_tp": etp, "edge_fp": efp, "edge_fn": efn, "face_tp": ftp, "face_fp": ffp, "face_fn": ffn}
+
+
+def cap_faces_per_edge(tri, face_logit, edge_logit, cap: int):
+    """Sorted faces (T,3) kept by core's greedy pass: in descending log sigma(face) + the log sigma of its three
+    edges (`edge_logit` (V,V)), a face is accepted while each of its edges has fewer than `cap` faces."""
+    u, v, w = tri[:, 0], tri[:, 1], tri[:, 2]
+    ls = F.logsigmoid
+    score = (ls(face_logit.double()) + ls(edge_logit[u, v].double()) + ls(edge_logit[v, w].double())
+             + ls(edge_logit[u, w].double()))
+    order = torch.sort(-score, stable=True).indices.tolist()  # ties: the earlier face first
+    t = tri.tolist()
+    count: dict[tuple[int, int], int] = {}
+    kept = []
+    for i in order:
+        a, b, c = t[i]
+        edges = ((a, b), (b, c), (a, c))
+        if all(count.get(e, 0) < cap for e in edges):
+            for e in edges:
+                count[e] = count.get(e, 0) + 1
+            kept.append(i)
+    return tri[sorted(kept)]
 
 
 def f1_from_counts(c: dict) -> dict:

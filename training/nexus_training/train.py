@@ -132,8 +132,10 @@ def summarize(counts: list[tuple[int, dict]]) -> dict:
 
 
 @torch.no_grad()
-def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, latents_fn=None) -> dict:
-    """Edge/face metrics of decoding the encoder mean (or `latents_fn(batch)`) on each val mesh."""
+def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, latents_fn=None,
+                         faces_per_edge: int | None = None) -> dict:
+    """Edge/face metrics of decoding the encoder mean (or `latents_fn(batch)`) on each val mesh (with
+    `faces_per_edge`, as core decodes with that cap)."""
     model.eval()
     collate = MeshCollate(triplets=False)
     counts = []
@@ -143,7 +145,7 @@ def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, l
         z = model.decoder(h, batch["positions"], batch["vertex_mask"])[0]
         ze, zf = model.decoder.split(z)
         counts.append((len(m["faces"]), topology_counts(ze, zf, m["faces"], model.cfg.interval, model.edge_threshold,
-                                                        model.face_threshold)))
+                                                        model.face_threshold, faces_per_edge)))
     model.train()
     return summarize(counts)
 

@@ -7,6 +7,11 @@
         generation F1 from the true vertices, decoded at threshold 0 and count-capped as the budget
         selection does (the 3F/2 strongest edges, then the F strongest faces; F = the true face count);
         steps 0 decodes zero latents (the prior's mean), the baseline of what the denoiser adds
+    python scripts/topology_probe.py candidates --autoencoder AE.pt --data SHARDS [--meshes 96] [--caps 2]
+        [--denoiser DN.pt --steps 2]
+        round-trip (with a denoiser: generation) F1 at threshold 0 and with each faces-per-edge cap, by face
+        bucket; and the face candidates (triangles of the predicted edge graph) that are not faces: how many
+        the face interval keeps, by the number of their edges that are true
     python scripts/topology_probe.py gap --autoencoder AE.pt --data SHARDS [--denoiser DN.pt] [--meshes 96]
         overfitting: round-trip (and with a denoiser, generation at --steps) F1 on train and on val meshes of
         the same size (at most 400 vertices, the training cap), every k-th mesh of each split
@@ -93,6 +98,50 @@ def capped(a) -> None:
 
 
 @torch.no_grad()
+def candidates(a) -> None:
+    ae, _ = load_autoencoder(a.autoencoder, "cpu")
+    dn, ck = load_denoiser(a.denoiser) if a.denoiser else (None, None)
+    val = val_meshes(a.data, a.meshes)
+    g = torch.Generator().manual_seed(0)
+    latents = {}
+    for m in val.meshes:  # the same latents for every decoding
+        b = COLLATE([m])
+        latents[m["id"]] = ae.encode(b)[0] if dn is None else euler_sample(
+            dn, b["positions"], b["vertex_mask"], a.steps, g) * ck["latent_scale"]
+    of = "roundtrip" if dn is None else f"generation, {a.steps} steps"
+    for cap in [None] + [int(c) for c in a.caps.split(",") if c]:
+        r = validate_autoencoder(ae, val, "cpu", lambda b: latents[b["ids"][0]], cap)
+        print(json.dumps({"of": of, "faces_per_edge": cap, "meshes": r["meshes"]}
+                         | {k: round(v, 4) for k, v in r.items() if k.endswith(("precision", "recall", "f1"))}
+                         | {"face_f1_by_bucket": {n: round(x["face_f1"], 4) for n, x in r["buckets"].items()}}),
+              flush=True)
+    kept, total = np.zeros(4, np.int64), np.zeros(4, np.int64)  # non-face candidates by their true edges (0-3)
+    for m in val.meshes:
+        b = COLLATE([m])
+        ze, zf = ae.decoder.split(ae.decoder(latents[m["id"]], b["positions"], b["vertex_mask"])[0])
+        V = ze.shape[0]
+        logits = edge_logits(ze[None], "spacetime")[0]
+        upper = torch.triu(torch.ones(V, V, dtype=torch.bool), 1) & (logits > 0)
+        if int(upper.sum()) >= 64 * V:
+            continue
+        tri = triangles_of(upper)
+        faces = np.asarray(m["faces"]).reshape(-1, 3)
+        tri = tri[~torch.from_numpy(np.isin(_keys(tri.numpy(), V), _keys(faces, V)))]
+        if not len(tri):
+            continue
+        true_e = unique_edges(faces)
+        t = tri.numpy()
+        true_edges = sum(np.isin(t[:, i] * V + t[:, j], true_e[:, 0] * V + true_e[:, 1])
+                         for i, j in ((0, 1), (1, 2), (0, 2)))
+        keep = (face_logits(zf[tri[:, 0]], zf[tri[:, 1]], zf[tri[:, 2]], "spacetime") > 0).numpy()
+        np.add.at(total, true_edges, 1)
+        np.add.at(kept, true_edges, keep.astype(np.int64))
+    print(json.dumps({"of": of, "non_face_candidates": {f"{k}_true_edges": {"count": int(total[k]),
+                      "kept_by_face_interval": round(float(kept[k] / max(total[k], 1)), 4)} for k in range(4)}}),
+          flush=True)
+
+
+@torch.no_grad()
 def gap(a) -> None:
     ae, _ = load_autoencoder(a.autoencoder, "cpu")
     dn, ck = load_denoiser(a.denoiser) if a.denoiser else (None, None)
@@ -124,14 +173,20 @@ def main(argv=None):
     o.add_argument("--denoiser", help="also the generation from the true vertices")
     o.add_argument("--steps", type=int, default=2, help="Euler steps of the generation")
     o.add_argument("--meshes", type=int, default=96, help="meshes per split")
+    d = sub.add_parser("candidates")
+    d.add_argument("--autoencoder", required=True)
+    d.add_argument("--denoiser", help="decode its samples from the true vertices instead of the encoder's latents")
+    d.add_argument("--steps", type=int, default=2, help="Euler steps of the generation")
+    d.add_argument("--caps", default="2", help="faces-per-edge caps to compare with threshold 0 (comma-separated)")
     for p in (n, c):
         p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
-    for p in (n, c, o):
+    d.add_argument("--meshes", type=int, default=96, help="the first N val meshes (at most 1000 vertices kept)")
+    for p in (n, c, o, d):
         p.add_argument("--data", required=True)
         p.add_argument("--threads", type=int, default=1)
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
-    {"noise": noise, "capped": capped, "gap": gap}[a.probe](a)
+    {"noise": noise, "capped": capped, "gap": gap, "candidates": candidates}[a.probe](a)
 
 
 if __name__ == "__main__":

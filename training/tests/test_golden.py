@@ -7,7 +7,13 @@ import torch
 
 from conftest import GOLDEN
 from nexus_training.geometry import cell_centres, morton_encode, octree_levels, quantize_mesh, quantize_points
-from nexus_training.losses import edge_interval, face_interval, pairwise_edge_interval
+from nexus_training.losses import (
+    decode_topology,
+    edge_interval,
+    face_interval,
+    pairwise_edge_interval,
+    triangles_of,
+)
 
 
 def load(name):
@@ -59,3 +65,31 @@ def test_intervals_within_tolerance():
     assert _close(face_interval(z[a], z[b], z[c]).numpy(), f[:, 3], tol)
     # symmetric in u, v, w
     assert _close(face_interval(z[c], z[a], z[b]).numpy(), f[:, 3], tol)
+
+
+def test_decoding_matches_core_exactly():
+    g = load("decoding")
+    ze = torch.tensor(g["edge_embeddings"], dtype=torch.float32)
+    zf = torch.tensor(g["face_embeddings"], dtype=torch.float32)
+    n = len(ze)
+    # the file's margin: no interval within 1e-3 of the threshold, so float order cannot flip a set
+    upper = torch.triu(torch.ones(n, n, dtype=torch.bool), diagonal=1)
+    logits = pairwise_edge_interval(ze[None])[0]
+    assert logits[upper].abs().min() >= 1e-3
+    tri = triangles_of((logits > 0) & upper)
+    assert face_interval(zf[tri[:, 0]], zf[tri[:, 1]], zf[tri[:, 2]]).abs().min() >= 1e-3
+
+    edges, faces = decode_topology(ze, zf)
+    assert sorted(map(tuple, edges.tolist())) == sorted(map(tuple, g["edges"]))
+    assert sorted(map(tuple, faces.tolist())) == sorted(map(tuple, g["faces"]))
+    assert len(g["faces"]) < len(tri), "some triangles are rejected"
+    # and the greedy order of the cap is not up to rounding: its scores are apart
+    f = faces.long()
+    ls = torch.nn.functional.logsigmoid
+    score = ls(face_interval(zf[f[:, 0]], zf[f[:, 1]], zf[f[:, 2]]).double())
+    for a, b in ((0, 1), (1, 2), (0, 2)):
+        score = score + ls(logits[f[:, a], f[:, b]].double())
+    assert torch.diff(torch.sort(score).values).min() >= 1e-4
+    _, capped = decode_topology(ze, zf, faces_per_edge=2)
+    assert sorted(map(tuple, capped.tolist())) == sorted(map(tuple, g["faces_capped"]))
+    assert len(g["faces_capped"]) < len(g["faces"]), "the cap removes faces"
