@@ -21,7 +21,6 @@ class AutoencoderConfig:
     fourier: int = 8  # sinusoidal frequencies per axis for the encoder's position features
     mlp_ratio: float = 4.0  # MLP hidden size / width in every block
     decoder_fourier: int = 0  # > 0: the decoder also reads sinusoidal position features (absolute, beside RoPE)
-    decoder_locality: bool = False  # the decoder's attention gets a learned distance bias (layers.SelfLocality)
 
 
 @dataclass

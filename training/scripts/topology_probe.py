@@ -26,7 +26,8 @@ import numpy as np
 import torch
 
 from nexus_training.data import MeshCollate, MeshDataset
-from nexus_training.losses import _counts, _keys, edge_logits, f1_from_counts, face_logits, triangles_of, unique_edges
+from nexus_training.losses import (EDGE_CAP_PER_VERTEX, _counts, _keys, edge_logits, f1_from_counts, face_logits,
+                                   triangles_of, unique_edges)
 from nexus_training.sample import euler_sample
 from nexus_training.train import load_autoencoder, load_denoiser, validate_autoencoder
 
@@ -120,9 +121,9 @@ def candidates(a) -> None:
         b = COLLATE([m])
         ze, zf = ae.decoder.split(ae.decoder(latents[m["id"]], b["positions"], b["vertex_mask"])[0])
         V = ze.shape[0]
-        logits = edge_logits(ze[None], "spacetime")[0]
+        logits = edge_logits(ze[None], ae.cfg.interval, ae.edge_threshold)[0]
         upper = torch.triu(torch.ones(V, V, dtype=torch.bool), 1) & (logits > 0)
-        if int(upper.sum()) >= 64 * V:
+        if int(upper.sum()) > EDGE_CAP_PER_VERTEX * V:  # decoded without faces
             continue
         tri = triangles_of(upper)
         faces = np.asarray(m["faces"]).reshape(-1, 3)
@@ -133,7 +134,8 @@ def candidates(a) -> None:
         t = tri.numpy()
         true_edges = sum(np.isin(t[:, i] * V + t[:, j], true_e[:, 0] * V + true_e[:, 1])
                          for i, j in ((0, 1), (1, 2), (0, 2)))
-        keep = (face_logits(zf[tri[:, 0]], zf[tri[:, 1]], zf[tri[:, 2]], "spacetime") > 0).numpy()
+        keep = (face_logits(zf[tri[:, 0]], zf[tri[:, 1]], zf[tri[:, 2]], ae.cfg.interval, ae.face_threshold)
+                > 0).numpy()
         np.add.at(total, true_edges, 1)
         np.add.at(kept, true_edges, keep.astype(np.int64))
     print(json.dumps({"of": of, "non_face_candidates": {f"{k}_true_edges": {"count": int(total[k]),

@@ -4,7 +4,6 @@ from nexus_training.config import AutoencoderConfig, DenoiserConfig
 from nexus_training.data import MeshCollate, MeshDataset
 from nexus_training.models.autoencoder import TopologyAutoencoder
 from nexus_training.models.denoiser import TopologyDenoiser
-from nexus_training.models.layers import Attention, locality_bias
 
 AE = AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8, face_width=6, latent=4)
 DN = DenoiserConfig(width=24, heads=2, layers=2, latent=4)
@@ -90,27 +89,3 @@ def test_rope_makes_attention_depend_on_relative_position():
         b = model(x, t, pos + 10 / 256)
         c = model(x, t, pos * 0.5)
     assert torch.allclose(a, b, atol=1e-4) and not torch.allclose(a, c, atol=1e-4)
-
-
-def test_locality_bias_is_relative_ignores_padding_and_localizes_attention():
-    torch.manual_seed(0)
-    dec = TopologyAutoencoder(AutoencoderConfig(**{**AE.__dict__, "decoder_locality": True})).decoder.eval()
-    x, pos = torch.randn(1, 7, 4), torch.rand(1, 7, 3) * 2 - 1
-    xp, pp = torch.cat([x, torch.randn(1, 3, 4)], 1), torch.cat([pos, torch.rand(1, 3, 3)], 1)
-    mask = torch.tensor([[True] * 7 + [False] * 3])
-    with torch.no_grad():
-        a = dec(x, pos)
-        assert torch.allclose(a, dec(x, pos + 0.25), atol=1e-4)  # the bias depends on distances only
-        assert torch.allclose(a, dec(xp, pp, mask)[:, :7], atol=1e-5)  # padded keys stay masked out
-        assert not torch.allclose(a, dec(x, pos * 0.5), atol=1e-4)
-        dec.locality = None
-        assert not torch.allclose(a, dec(x, pos), atol=1e-4)  # the bias does change the output
-    # a tiny radius leaves each token attending to itself alone: the output is proj(v) of the token
-    attn = Attention(24, 2).eval()
-    far = torch.rand(1, 5, 3) * 2 - 1
-    bias = locality_bias(far, far, torch.full((1, 2), 30.0))
-    h = torch.randn(1, 5, 24)
-    with torch.no_grad():
-        v = attn.qkv(h)[..., 48:]
-        assert torch.allclose(attn(h, bias=bias), attn.proj(v), atol=1e-5)
-        assert not torch.allclose(attn(h), attn.proj(v), atol=1e-3)

@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from ..config import AutoencoderConfig
-from .layers import Block, Rope3d, SageConv, SelfLocality, fourier_features, rope_coordinates
+from .layers import Block, Rope3d, SageConv, fourier_features, rope_coordinates
 
 LOGVAR_RANGE = (-20.0, 10.0)  # clamp of the bottleneck log-variance, for numerical safety
 LOGVAR_INIT = -6.0  # initial log-variance: start nearly deterministic so the decoder is not drowned in noise
@@ -54,7 +54,6 @@ class TopologyDecoder(nn.Module):
         self.position_in = nn.Linear(3 + 6 * cfg.decoder_fourier, cfg.width) if cfg.decoder_fourier else None
         self.blocks = nn.ModuleList(Block(cfg.width, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.decoder_layers))
         self.rope = Rope3d(cfg.width // cfg.heads)
-        self.locality = SelfLocality(cfg.decoder_layers, cfg.heads) if cfg.decoder_locality else None
         self.norm = nn.LayerNorm(cfg.width)
         out = cfg.edge_width if cfg.shared else cfg.edge_width + cfg.face_width
         self.head = nn.Linear(cfg.width, out)
@@ -65,9 +64,8 @@ class TopologyDecoder(nn.Module):
         if self.position_in is not None:
             x = x + self.position_in(fourier_features(positions, self.cfg.decoder_fourier))
         rope = self.rope.angles(rope_coordinates(positions, self.cfg.depth))
-        biases = self.locality(positions) if self.locality is not None else [None] * len(self.blocks)
-        for block, bias in zip(self.blocks, biases):
-            x = block(x, rope, vertex_mask, bias)
+        for block in self.blocks:
+            x = block(x, rope, vertex_mask)
         z = self.head(self.norm(x))  # (B,V,ce[+cf])
         if self.cfg.shared:
             z = torch.cat([z, z], dim=-1)  # the face embedding is the edge embedding

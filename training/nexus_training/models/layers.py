@@ -58,17 +58,13 @@ class Attention(nn.Module):
         self.qkv = nn.Linear(width, 3 * width)
         self.proj = nn.Linear(width, width)
 
-    def forward(self, x, rope=None, mask=None, bias=None):
-        """bias: optional additive attention logits (B,H,N,N), combined with the key mask."""
+    def forward(self, x, rope=None, mask=None):
         B, N, C = x.shape
         qkv = self.qkv(x).reshape(B, N, 3, self.heads, C // self.heads).permute(2, 0, 3, 1, 4)
         q, k, v = qkv[0], qkv[1], qkv[2]  # (B,H,N,Dh)
         if rope is not None:
             q, k = apply_rope(q, *rope), apply_rope(k, *rope)
-        attn_mask = key_mask(mask)
-        if bias is not None:
-            attn_mask = bias if mask is None else bias.masked_fill(~attn_mask, float("-inf"))
-        y = F.scaled_dot_product_attention(q, k, v, attn_mask=attn_mask)  # (B,H,N,Dh)
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=key_mask(mask))  # (B,H,N,Dh)
         return self.proj(y.transpose(1, 2).reshape(B, N, C))
 
 
@@ -103,34 +99,6 @@ def squared_distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return ((a * a).sum(-1, keepdim=True) - 2.0 * ab + (b * b).sum(-1).unsqueeze(1)).clamp(min=0.0)
 
 
-def locality_bias(a, b, log_gain):
-    """-|a_i - b_j|^2 * exp(log_gain) as attention logits: a (B,N,3), b (B,M,3), log_gain (B,H) -> (B,H,N,M).
-
-    With log_gain = -log(2 r^2) a head weighs its keys by a Gaussian of radius r around the query."""
-    return -squared_distances(a, b).unsqueeze(1) * torch.exp(log_gain)[:, :, None, None]
-
-
-class SelfLocality(nn.Module):
-    """A learned Gaussian locality bias of the tokens' self-attention, per layer and head (ours, not the paper's).
-
-    RoPE alone gives relative positions only through a few frequencies per axis; a bias that decays with the
-    distance lets a small model read a vertex's neighbourhood from the first step. The radii start geometric
-    from `RADII[0]` to `RADII[1]` over the heads (positions in [-1, 1]), the same in every layer, and are learned.
-    """
-
-    RADII = (0.05, 0.8)
-
-    def __init__(self, layers: int, heads: int):
-        super().__init__()
-        radius = torch.logspace(math.log10(self.RADII[0]), math.log10(self.RADII[1]), heads)
-        self.log_gain = nn.Parameter(-torch.log(2 * radius ** 2).expand(layers, -1).clone())  # (layers,H)
-
-    def forward(self, positions):
-        """positions (B,N,3) -> one (B,H,N,N) bias per layer."""
-        B = positions.shape[0]
-        return [locality_bias(positions, positions, g.expand(B, -1)) for g in self.log_gain]
-
-
 def mlp(width: int, ratio: float) -> nn.Sequential:
     hidden = int(width * ratio)
     return nn.Sequential(nn.Linear(width, hidden), nn.GELU(approximate="tanh"), nn.Linear(hidden, width))
@@ -146,8 +114,8 @@ class Block(nn.Module):
         self.norm2 = nn.LayerNorm(width)
         self.mlp = mlp(width, mlp_ratio)
 
-    def forward(self, x, rope=None, mask=None, bias=None):
-        x = x + self.attn(self.norm1(x), rope, mask, bias)
+    def forward(self, x, rope=None, mask=None):
+        x = x + self.attn(self.norm1(x), rope, mask)
         return x + self.mlp(self.norm2(x))
 
 

@@ -12,8 +12,8 @@ import torch
 from torch import nn
 
 from ..config import VertexConfig
-from .layers import AdaBlock, Block, CrossAttention, Rope3d, fourier_features, locality_bias, mlp, \
-    rope_coordinates, timestep_embedding
+from .layers import AdaBlock, Block, CrossAttention, Rope3d, fourier_features, mlp, rope_coordinates, \
+    squared_distances, timestep_embedding
 
 FACES_LOG_MEAN = 6.0  # log(faces) is fed as (log(faces) - 6) / 2: about [-2, 2] for 20..20000 faces
 FACES_LOG_SCALE = 2.0
@@ -22,6 +22,11 @@ ENCODER_RADIUS = 0.1  # initial radius of the queries' locality bias over the po
 CONDITION_RADIUS = 0.15  # smallest initial radius of the parents' locality bias over the condition tokens
 NEAR_MAX = 16.0  # `near` (child distance to the points, in child cells) is clipped here
 NEAR_SCALES = (4.0, 1.0, 0.25)  # exp(-s * near) features: sharp at the cell, and one and four cells out
+
+
+def locality_bias(a, b, log_gain):
+    """-|a_i - b_j|^2 * exp(log_gain) as attention logits: a (B,N,3), b (B,M,3), log_gain (B,H) -> (B,H,N,M)."""
+    return -squared_distances(a, b).unsqueeze(1) * torch.exp(log_gain)[:, :, None, None]
 
 
 class PointEmbed(nn.Module):
