@@ -228,7 +228,8 @@ def decode_topology(ze, zf, interval: str = "spacetime", edge_threshold=None, fa
                     faces_per_edge: int | None = None):
     """core's `decode_topology` for one mesh: ze (V,ce), zf (V,cf) -> edges (E,2) with u < v and a positive edge
     logit, and faces (F,3) with u < v < w: the triangles of those edges with a positive face logit, then with
-    `faces_per_edge` at most that many on any edge (core's `DecodeOptions::faces_per_edge`). Both sorted. A
+    `faces_per_edge` at most that many on any edge (core's `DecodeOptions::faces_per_edge`). Both in lexicographic
+    order (`nonzero` and `triangles_of` emit it, and the filters keep it). A
     degenerate prediction (more than EDGE_CAP_PER_VERTEX edges per vertex) gets no faces."""
     V = ze.shape[0]
     logits = edge_logits(ze.unsqueeze(0), interval, edge_threshold)[0]
@@ -242,8 +243,7 @@ def decode_topology(ze, zf, interval: str = "spacetime", edge_threshold=None, fa
         tri, fl = tri[fl > 0], fl[fl > 0]
         if faces_per_edge is not None:
             tri = cap_faces_per_edge(tri, fl, logits, faces_per_edge)
-    order = torch.from_numpy(np.argsort(_keys(tri.cpu().numpy(), V), kind="stable")) if len(tri) else []
-    return edges, tri[order] if len(tri) else tri
+    return edges, tri
 
 
 @torch.no_grad()
@@ -260,7 +260,7 @@ def topology_counts(ze, zf, faces, interval: str = "spacetime", edge_threshold=N
 
 
 def cap_faces_per_edge(tri, face_logit, edge_logit, cap: int):
-    """Sorted faces (T,3) kept by core's greedy pass: in descending log sigma(face) + the log sigma of its three
+    """The faces of `tri` (T,3) kept by core's greedy pass, in their order: in descending log sigma(face) + the log sigma of its three
     edges (`edge_logit` (V,V)), a face is accepted while each of its edges has fewer than `cap` faces."""
     u, v, w = tri[:, 0], tri[:, 1], tri[:, 2]
     ls = F.logsigmoid
