@@ -118,6 +118,7 @@ pub struct GenerateArgs<'a> {
     pub seed: u64,
     pub steps: Option<usize>,
     pub topology_steps: Option<usize>,
+    pub topology_samples: Option<usize>,
     pub sampler: Option<&'a str>,
     pub selection: Option<&'a str>,
     pub depth: Option<u8>,
@@ -142,6 +143,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         seed: args.seed,
         vertex_steps: args.steps,
         topology_steps: args.topology_steps,
+        topology_samples: args.topology_samples,
         sampler: args.sampler.map(parse_sampler).transpose()?,
         selection: args.selection.map(parse_selection).transpose()?,
         depth: args.depth,
@@ -156,7 +158,8 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     let levels = usize::from(args.depth.unwrap_or(pipeline.vertex.depth));
     let total = 3
         + levels * evaluations(args.steps, pipeline.vertex.flow)
-        + evaluations(args.topology_steps, pipeline.topology.flow);
+        + args.topology_samples.unwrap_or(pipeline.topology.samples)
+            * evaluations(args.topology_steps, pipeline.topology.flow);
     let bar = progress_bar(total, args.json);
     let mut on_progress = |p: &Progress| {
         bar.inc(1);

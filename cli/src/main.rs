@@ -51,6 +51,10 @@ enum Command {
         /// Flow steps of the topology latents (default: the bundle's).
         #[arg(long)]
         topology_steps: Option<usize>,
+        /// Topology samples whose decoded edge intervals are averaged, 1 to
+        /// 64 (default: the bundle's).
+        #[arg(long, value_name = "K")]
+        topology_samples: Option<usize>,
         /// euler, heun or dpm-solver-2 (default: the bundle's).
         #[arg(long)]
         sampler: Option<String>,
@@ -220,6 +224,10 @@ enum TopologyCommand {
         /// Surface samples per mesh for CD and HD (as `nexus eval`).
         #[arg(long, default_value_t = 50_000)]
         samples: usize,
+        /// Generated latents whose decoded edge intervals are averaged, 1 to
+        /// 64 (default: the bundle's).
+        #[arg(long, value_name = "K")]
+        topology_samples: Option<usize>,
         #[arg(long)]
         json: bool,
         /// Write the generated mesh (normalized frame; .glb, .obj or .ply).
@@ -242,6 +250,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             steps,
             topology_steps,
+            topology_samples,
             sampler,
             selection,
             depth,
@@ -256,6 +265,7 @@ fn run(cli: Cli) -> Result<()> {
             seed,
             steps,
             topology_steps,
+            topology_samples,
             sampler: sampler.as_deref(),
             selection: selection.as_deref(),
             depth,
@@ -312,6 +322,7 @@ fn run(cli: Cli) -> Result<()> {
             steps,
             seed,
             samples,
+            topology_samples,
             json,
             output,
             cap,
@@ -321,6 +332,7 @@ fn run(cli: Cli) -> Result<()> {
             steps,
             seed,
             samples,
+            topology_samples,
             json,
             output: output.as_deref(),
             faces_per_edge: cap.faces_per_edge,

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use nexus_core::{
+    flow::FlowOptions,
     mesh::quantize_mesh,
     metrics::{evaluate_meshes, EvalOptions},
     orient::orient_faces,
@@ -67,18 +68,19 @@ fn quantized_input(path: &Path, depth: u8) -> Result<(Mesh, Mesh)> {
     Ok((mesh, quantized))
 }
 
+/// Decodes one latent (the encoder's) or several generated ones, pooled.
 fn decode(
     models: &TopologyModels,
-    latents: &[f32],
+    latents: &[Vec<f32>],
     positions: &[[f32; 3]],
     faces_per_edge: Option<usize>,
 ) -> Result<Topology> {
-    let (edge, face) = models.decode(latents, positions)?;
+    let e = models.decode_samples(latents, positions)?;
     decode_topology(
-        &edge,
-        models.dims.edge_width,
-        &face,
-        models.dims.face_width,
+        &e.edge,
+        e.edge_width,
+        &e.face,
+        e.face_width,
         &DecodeOptions {
             faces_per_edge,
             ..DecodeOptions::default()
@@ -117,7 +119,7 @@ pub fn roundtrip(
     let models = load_models(bundle)?;
     let (_, q) = quantized_input(input, models.dims.depth)?;
     let latents = models.encode(&q.positions, &q.faces)?;
-    let decoded = decode(&models, &latents, &q.positions, faces_per_edge)?;
+    let decoded = decode(&models, &[latents], &q.positions, faces_per_edge)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     eprintln!(
         "{} vertices: {} edges, {} faces decoded ({} faces in the mesh)",
@@ -135,6 +137,8 @@ pub struct GenerateArgs<'a> {
     pub seed: u64,
     /// Surface samples for CD and HD.
     pub samples: usize,
+    /// Generated latents pooled into one decoding (default: the bundle's).
+    pub topology_samples: Option<usize>,
     pub json: bool,
     pub output: Option<&'a Path>,
     /// See [`DecodeOptions::faces_per_edge`].
@@ -146,7 +150,12 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     let models = load_models(args.bundle)?;
     let (mesh, q) = quantized_input(args.input, models.dims.depth)?;
     let steps = args.steps.unwrap_or(models.flow.steps);
-    let latents = models.generate_latents(&q.positions, steps, models.flow.sampler, args.seed)?;
+    let samples = args.topology_samples.unwrap_or(models.samples);
+    let flow = FlowOptions {
+        steps,
+        sampler: models.flow.sampler,
+    };
+    let latents = models.sample_latents(&q.positions, flow, args.seed, samples, &mut |_| true)?;
     let decoded = decode(&models, &latents, &q.positions, args.faces_per_edge)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     let mut faces = decoded.faces;
@@ -181,8 +190,9 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         json!(stats.non_manifold_edges as f64 / edges.max(1) as f64),
     );
     eprintln!(
-        "{} vertices, {} steps ({:?}): {} faces generated",
+        "{} vertices, {} samples of {} steps ({:?}): {} faces generated",
         generated.positions.len(),
+        samples,
         steps,
         models.flow.sampler,
         generated.faces.len()

@@ -134,9 +134,16 @@ pub(crate) fn sym(s: &str) -> Dim {
 pub struct SamplerEntry {
     pub steps: usize,
     pub sampler: String,
+    /// Topology samples pooled into one decoding (1 when absent).
+    #[serde(default = "one_sample")]
+    pub samples: usize,
     /// The vertex stage's defaults (steps per level), when they differ.
     #[serde(default)]
     pub vertex: Option<StageSampler>,
+}
+
+fn one_sample() -> usize {
+    1
 }
 
 /// Sampling settings of one stage.

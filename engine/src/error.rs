@@ -93,6 +93,8 @@ pub enum EngineError {
     Depth { depth: u8, max: u8 },
     /// A face budget outside `1..=max`.
     FaceBudget { faces: u64, max: u32 },
+    /// A topology sample count outside `1..=max`.
+    TopologySamples { samples: usize, max: usize },
     /// The models generated too few vertices or no face.
     NothingGenerated { vertices: usize },
     /// Decoding or orienting the generated topology failed (a cap was hit).
@@ -187,6 +189,9 @@ impl fmt::Display for EngineError {
             }
             EngineError::FaceBudget { faces, max } => {
                 write!(f, "face budget {faces} is outside 1..={max}")
+            }
+            EngineError::TopologySamples { samples, max } => {
+                write!(f, "{samples} topology samples is outside 1..={max}")
             }
             EngineError::NothingGenerated { vertices } => write!(
                 f,

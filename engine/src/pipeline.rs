@@ -23,7 +23,7 @@
 //! nodes per octree level at most [`MAX_LEVEL_TOKENS`](crate::vertex::MAX_LEVEL_TOKENS), vertices at most
 //! [`MAX_VERTICES`], faces at most [`face_cap`] of the budget.
 
-use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler};
+use nexus_core::flow::{FlowOptions, Sampler};
 use nexus_core::mesh::{check_finite, dequantize_point, Bounds, Normalization};
 use nexus_core::octree::Selection;
 use nexus_core::orient::orient_faces;
@@ -33,8 +33,8 @@ use web_time::Instant;
 
 use crate::bundle::Bundle;
 use crate::error::EngineError;
-use crate::progress::{report, Progress, ProgressFn, Stage, Watched};
-use crate::topology::{TopologyModels, MAX_VERTICES};
+use crate::progress::{report, Progress, ProgressFn, Stage};
+use crate::topology::{TopologyModels, MAX_TOPOLOGY_SAMPLES, MAX_VERTICES};
 use crate::vertex::{GrowOptions, VertexModels};
 
 /// Fewest input points: below this a point cloud says too little of a shape.
@@ -69,6 +69,10 @@ pub struct GenerateOptions {
     pub vertex_steps: Option<usize>,
     /// Flow steps of the topology latents.
     pub topology_steps: Option<usize>,
+    /// Topology samples whose decoded intervals are averaged, `1..=`
+    /// [`MAX_TOPOLOGY_SAMPLES`](crate::topology::MAX_TOPOLOGY_SAMPLES)
+    /// (default: the bundle's); see [`TopologyModels::decode_samples`].
+    pub topology_samples: Option<usize>,
     /// Sampler of both flows.
     pub sampler: Option<Sampler>,
     /// How child bits become octree nodes; [`Selection::Budget`] also keeps
@@ -154,6 +158,13 @@ impl Pipeline {
                 return Err(EngineError::Flow(nexus_core::flow::FlowError::ZeroSteps));
             }
         }
+        let samples = options.topology_samples.unwrap_or(self.topology.samples);
+        if samples == 0 || samples > MAX_TOPOLOGY_SAMPLES {
+            return Err(EngineError::TopologySamples {
+                samples,
+                max: MAX_TOPOLOGY_SAMPLES,
+            });
+        }
         let PreparedPoints {
             normalization,
             points,
@@ -219,27 +230,17 @@ impl Pipeline {
             .map(|&q| dequantize_point(q, level))
             .collect();
 
-        let field = self.topology.velocity_field(&positions)?;
-        let latent = self.topology.dims.latent;
-        let mut latents = vec![0.0f32; positions.len() * latent];
-        Rng::new(options.seed ^ TOPOLOGY_STREAM).fill_normal(&mut latents);
-        let mut watched = Watched {
-            field,
-            stage: Stage::Topology,
-            level: None,
-            step: 0,
-            steps: topology_flow.sampler.evaluations(topology_flow.steps),
-            callback: progress,
-        };
-        sample_flow(&mut watched, &mut latents, &topology_flow).map_err(|e| match e {
-            FlowSampleError::Flow(e) => EngineError::Flow(e),
-            FlowSampleError::Field(e) => e,
-        })?;
+        let latents = self.topology.sample_latents(
+            &positions,
+            topology_flow,
+            options.seed ^ TOPOLOGY_STREAM,
+            samples,
+            progress,
+        )?;
         lap(Stage::Topology, &mut stage_seconds);
 
         report(progress, one_step(Stage::Decode))?;
-        let (edge, face) = self.topology.decode(&latents, &positions)?;
-        let dims = &self.topology.dims;
+        let e = self.topology.decode_samples(&latents, &positions)?;
         let limits = DecodeOptions {
             max_faces: face_cap(faces),
             // the budget selection bounds the faces as it bounds the vertices
@@ -247,7 +248,7 @@ impl Pipeline {
             faces_per_edge: options.faces_per_edge,
             ..DecodeOptions::default()
         };
-        let topology = decode_topology(&edge, dims.edge_width, &face, dims.face_width, &limits)
+        let topology = decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits)
             .map_err(|e| EngineError::Decode(e.to_string()))?;
         lap(Stage::Decode, &mut stage_seconds);
 

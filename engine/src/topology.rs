@@ -15,17 +15,23 @@
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler, VelocityField};
 use nexus_core::mesh::{check_faces, check_finite};
+use nexus_core::topology::ensemble_embeddings;
 use nexus_core::Rng;
 
 use crate::bundle::{sym, Bundle, Dim, Dims, Io};
 use crate::error::EngineError;
 use crate::model::{matrix, values, OnnxModel, Tensor};
+use crate::progress::{ProgressFn, Stage, Watched};
 
 /// Most entries of each dense incidence matrix (V * F): 2^24 f32 is 64 MiB.
 pub const MAX_INCIDENCE_ENTRIES: usize = 1 << 24;
 
 /// Most vertices the models are run on (attention memory grows as V^2).
 pub const MAX_VERTICES: usize = 16_384;
+
+/// Most topology samples pooled into one decoding (each costs a full
+/// denoising and a decoder run).
+pub const MAX_TOPOLOGY_SAMPLES: usize = 64;
 
 pub const ENCODER: &str = "topology_encoder";
 pub const DECODER: &str = "topology_decoder";
@@ -71,6 +77,18 @@ pub struct TopologyModels {
     pub dims: Dims,
     /// The bundle's sampling defaults (Euler, 20 steps without a `sampler`).
     pub flow: FlowOptions,
+    /// Generated samples pooled into one decoding by default (the bundle's
+    /// `sampler.samples`, 1 without it): see [`TopologyModels::decode_samples`].
+    pub samples: usize,
+}
+
+/// Edge and face embeddings (vertex-major) and their widths.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Embeddings {
+    pub edge: Vec<f32>,
+    pub edge_width: usize,
+    pub face: Vec<f32>,
+    pub face_width: usize,
 }
 
 /// Parses a manifest sampler name.
@@ -179,19 +197,30 @@ impl TopologyModels {
         };
         let decoder = load_checked(bundle, DECODER, &dims)?;
         let denoiser = load_checked(bundle, DENOISER, &dims)?;
-        let flow = match &bundle.manifest().sampler {
-            Some(s) => FlowOptions {
-                steps: s.steps,
-                sampler: parse_sampler(&s.sampler)?,
-            },
-            None => FlowOptions::default(),
+        let (flow, samples) = match &bundle.manifest().sampler {
+            Some(s) => (
+                FlowOptions {
+                    steps: s.steps,
+                    sampler: parse_sampler(&s.sampler)?,
+                },
+                s.samples,
+            ),
+            None => (FlowOptions::default(), 1),
         };
+        if samples == 0 || samples > MAX_TOPOLOGY_SAMPLES {
+            return Err(EngineError::InvalidManifest {
+                message: format!(
+                    "sampler.samples is {samples}, outside 1..={MAX_TOPOLOGY_SAMPLES}"
+                ),
+            });
+        }
         Ok(TopologyModels {
             encoder,
             decoder,
             denoiser,
             dims,
             flow,
+            samples,
         })
     }
 
@@ -279,14 +308,79 @@ impl TopologyModels {
         sampler: Sampler,
         seed: u64,
     ) -> Result<Vec<f32>, EngineError> {
-        let mut field = self.velocity_field(positions)?;
-        let mut x = vec![0.0f32; positions.len() * self.dims.latent];
-        Rng::new(seed).fill_normal(&mut x);
-        sample_flow(&mut field, &mut x, &FlowOptions { steps, sampler }).map_err(|e| match e {
-            FlowSampleError::Flow(e) => EngineError::Flow(e),
-            FlowSampleError::Field(e) => e,
-        })?;
-        Ok(x)
+        let mut latents = self.sample_latents(
+            positions,
+            FlowOptions { steps, sampler },
+            seed,
+            1,
+            &mut |_| true,
+        )?;
+        Ok(latents.remove(0))
+    }
+
+    /// `samples` latents `[V, L]` for these vertices, their noise drawn one
+    /// after the other from `Rng::new(seed)` (so the first is
+    /// [`generate_latents`](Self::generate_latents)'s); `progress` sees every
+    /// denoiser evaluation (stage [`Stage::Topology`]) and may cancel.
+    pub fn sample_latents(
+        &self,
+        positions: &[[f32; 3]],
+        flow: FlowOptions,
+        seed: u64,
+        samples: usize,
+        progress: &mut ProgressFn<'_>,
+    ) -> Result<Vec<Vec<f32>>, EngineError> {
+        if samples == 0 || samples > MAX_TOPOLOGY_SAMPLES {
+            return Err(EngineError::TopologySamples {
+                samples,
+                max: MAX_TOPOLOGY_SAMPLES,
+            });
+        }
+        let mut watched = Watched {
+            field: self.velocity_field(positions)?,
+            stage: Stage::Topology,
+            level: None,
+            step: 0,
+            steps: samples * flow.sampler.evaluations(flow.steps),
+            callback: progress,
+        };
+        let mut rng = Rng::new(seed);
+        let mut out = Vec::with_capacity(samples);
+        for _ in 0..samples {
+            let mut x = vec![0.0f32; positions.len() * self.dims.latent];
+            rng.fill_normal(&mut x);
+            sample_flow(&mut watched, &mut x, &flow).map_err(|e| match e {
+                FlowSampleError::Flow(e) => EngineError::Flow(e),
+                FlowSampleError::Field(e) => e,
+            })?;
+            out.push(x);
+        }
+        Ok(out)
+    }
+
+    /// The embeddings of several latents `[V, L]` of these vertices, pooled
+    /// by [`ensemble_embeddings`]: the edge intervals are the mean of the
+    /// samples' (one latent: its embeddings as they are).
+    pub fn decode_samples(
+        &self,
+        latents: &[Vec<f32>],
+        positions: &[[f32; 3]],
+    ) -> Result<Embeddings, EngineError> {
+        let decoded = latents
+            .iter()
+            .map(|x| self.decode(x, positions))
+            .collect::<Result<Vec<_>, _>>()?;
+        let (ce, cf) = (self.dims.edge_width, self.dims.face_width);
+        let pool = |part: &dyn Fn(&(Vec<f32>, Vec<f32>)) -> &[f32], width| {
+            let parts: Vec<&[f32]> = decoded.iter().map(part).collect();
+            ensemble_embeddings(&parts, width).map_err(|e| EngineError::Decode(e.to_string()))
+        };
+        Ok(Embeddings {
+            edge: pool(&|d| &d.0, ce)?,
+            edge_width: ce * latents.len(),
+            face: pool(&|d| &d.1, cf)?,
+            face_width: cf * latents.len(),
+        })
     }
 
     fn check_len(

@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use nexus_core::flow::{Sampler, VelocityField};
+use nexus_core::interval::edge_interval;
 use nexus_core::Rng;
 use nexus_engine::bundle::{sha256_hex, MANIFEST_FILE};
 use nexus_engine::model::Tensor;
@@ -233,6 +234,65 @@ fn one_euler_step_is_noise_minus_velocity_at_one() {
 }
 
 #[test]
+fn pooled_samples_average_the_edge_intervals() {
+    let io = read_npz(DENOISER, "io");
+    let positions = positions_of(&io["positions"].1);
+    let m = models();
+    let flow = nexus_core::flow::FlowOptions {
+        steps: 2,
+        sampler: Sampler::Euler,
+    };
+    let mut evaluations = Vec::new();
+    let latents = m
+        .sample_latents(&positions, flow, 7, 3, &mut |p| {
+            evaluations.push((p.step, p.steps));
+            true
+        })
+        .unwrap();
+    assert_eq!(evaluations, (0..6).map(|i| (i, 6)).collect::<Vec<_>>());
+    assert_eq!(latents.len(), 3);
+    assert_eq!(
+        latents[0],
+        m.generate_latents(&positions, 2, Sampler::Euler, 7)
+            .unwrap(),
+        "the first sample is generate_latents'"
+    );
+    assert_ne!(latents[0], latents[1]);
+    let ce = m.dims.edge_width;
+    let pooled = m.decode_samples(&latents, &positions).unwrap();
+    assert_eq!(
+        (pooled.edge_width, pooled.face_width),
+        (3 * ce, 3 * m.dims.face_width)
+    );
+    let each: Vec<Vec<f32>> = latents
+        .iter()
+        .map(|x| m.decode(x, &positions).unwrap().0)
+        .collect();
+    let row = |z: &[f32], w: usize, i: usize| z[i * w..(i + 1) * w].to_vec();
+    for (i, j) in [(0, 1), (2, 30), (5, 36)] {
+        let mean = each
+            .iter()
+            .map(|z| edge_interval(&row(z, ce, i), &row(z, ce, j)))
+            .sum::<f32>()
+            / 3.0;
+        let got = edge_interval(&row(&pooled.edge, 3 * ce, i), &row(&pooled.edge, 3 * ce, j));
+        assert!(
+            (got - mean).abs() <= 1e-4 * (1.0 + mean.abs()),
+            "{i} {j}: {got} {mean}"
+        );
+    }
+    let one = m.decode_samples(&latents[..1], &positions).unwrap();
+    let (edge, face) = m.decode(&latents[0], &positions).unwrap();
+    assert_eq!((one.edge, one.face), (edge, face));
+    for k in [0, nexus_engine::topology::MAX_TOPOLOGY_SAMPLES + 1] {
+        assert!(matches!(
+            m.sample_latents(&positions, flow, 7, k, &mut |_| true),
+            Err(EngineError::TopologySamples { .. })
+        ));
+    }
+}
+
+#[test]
 fn wrong_shapes_are_errors_not_panics() {
     let m = models();
     let io = read_npz(DECODER, "io");
@@ -387,6 +447,23 @@ fn an_unknown_child_selection_is_refused() {
         matches!(&e, EngineError::UnknownSelection { name } if name == "median"),
         "{e}"
     );
+}
+
+#[test]
+fn a_sample_count_out_of_range_is_refused() {
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+    for samples in [0, 65] {
+        let mut files = files_of(&shipped);
+        edit_manifest(&mut files, |m| {
+            m["sampler"]["samples"] = samples.into();
+        });
+        let bundle = Bundle::from_files(files).unwrap();
+        let e = TopologyModels::from_bundle(&bundle).unwrap_err();
+        assert!(
+            matches!(&e, EngineError::InvalidManifest { message } if message.contains("sampler.samples")),
+            "{e}"
+        );
+    }
 }
 
 #[test]

@@ -184,6 +184,35 @@ fn a_cap_of_two_faces_per_edge_gives_an_edge_manifold_mesh() {
 }
 
 #[test]
+fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
+    let (p, n) = cloud(&rock(), 1000);
+    let flow = pipeline().topology.flow;
+    let mut topology_steps = Vec::new();
+    let options = GenerateOptions {
+        topology_samples: Some(3),
+        ..quick(300)
+    };
+    let pooled = pipeline()
+        .generate(&p, &n, &options, &mut |p| {
+            if p.stage == Stage::Topology {
+                topology_steps.push((p.step, p.steps));
+            }
+            true
+        })
+        .unwrap()
+        .mesh;
+    assert_valid(&pooled);
+    let evaluations = 3 * flow.sampler.evaluations(flow.steps);
+    let want: Vec<_> = (0..evaluations).map(|i| (i, evaluations)).collect();
+    assert_eq!(topology_steps, want);
+    let one = GenerateOptions {
+        topology_samples: Some(1),
+        ..quick(300)
+    };
+    assert_ne!(run(&p, &n, &one).unwrap().faces, pooled.faces);
+}
+
+#[test]
 fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
     let (p, n) = cloud(&rock(), 1000);
     let mut seen: Vec<Progress> = Vec::new();
@@ -300,6 +329,16 @@ fn out_of_range_options_get_clear_errors() {
         ..quick(300)
     };
     assert!(matches!(run(&p, &n, &o), Err(EngineError::Flow(_))));
+    for samples in [0, 65] {
+        let o = GenerateOptions {
+            topology_samples: Some(samples),
+            ..quick(300)
+        };
+        assert!(matches!(
+            run(&p, &n, &o),
+            Err(EngineError::TopologySamples { .. })
+        ));
+    }
 }
 
 /// Points on a line or a plane: a mesh or a clear error, never a panic.

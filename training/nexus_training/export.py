@@ -164,7 +164,7 @@ def training_record(ck: dict) -> dict:
 
 def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=None, seed: int = 0,
                   val_split: str = "val", sample_steps: int | None = None, evaluate: bool = True,
-                  note: str | None = None) -> dict:
+                  note: str | None = None, samples: int = 1) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ae, ae_ck = load_autoencoder(autoencoder_ckpt, "cpu")
@@ -208,8 +208,9 @@ def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=Non
         metrics["val"]["roundtrip"] = validate_autoencoder(ae, val, "cpu")
         if dn is not None:
             gen = torch.Generator().manual_seed(seed)
-            fn = lambda b: euler_sample(dn, b["positions"], b["vertex_mask"], steps, gen) * latent_scale  # noqa: E731
-            metrics["val"]["generation"] = validate_autoencoder(ae, val, "cpu", fn)
+            fn = lambda b: [euler_sample(dn, b["positions"], b["vertex_mask"], steps, gen) * latent_scale  # noqa: E731
+                            for _ in range(samples)]
+            metrics["val"]["generation"] = validate_autoencoder(ae, val, "cpu", fn) | {"samples": samples}
         metrics["val"]["meshes"] = [x["id"] for x in val.meshes]
         metrics["val"]["max_vertices"] = cfg.train.val_max_vertices
     ds_info = next(iter(ae_ck.get("dataset", {}).values()), {})
@@ -228,7 +229,8 @@ def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=Non
                  "denoiser_width": dn.cfg.width if dn else None, "denoiser_layers": dn.cfg.layers if dn else None},
         "models": models,
         "checks": checks,
-        "sampler": {"steps": steps, "sampler": "euler", "flow": "rectified, x_t = (1-t) x0 + t e, v = e - x0, t 1->0"},
+        "sampler": {"steps": steps, "sampler": "euler", "samples": samples,
+                    "flow": "rectified, x_t = (1-t) x0 + t e, v = e - x0, t 1->0"},
         "dataset": {"dataset_json_sha256": ds_info.get("dataset_json_sha256"),
                     "manifest_sha256": ds_info.get("manifest_sha256"), "meshes": ds_info.get("meshes"),
                     "data_dir": ds_info.get("data_dir")},
@@ -251,11 +253,15 @@ def main(argv=None):
     ap.add_argument("--out", required=True)
     ap.add_argument("--name")
     ap.add_argument("--steps", type=int, help="sampler steps (default: the config's sample_steps)")
+    ap.add_argument("--samples", type=int, default=1,
+                    help="topology samples pooled per decoding by default (the manifest's sampler.samples)")
     ap.add_argument("--no-eval", action="store_true", help="skip the val metrics")
     ap.add_argument("--note", help="free text stored in the manifest (e.g. how far training got)")
     a = ap.parse_args(argv)
+    if not 1 <= a.samples <= 64:
+        raise SystemExit(f"--samples {a.samples} is outside 1..64 (the engine's MAX_TOPOLOGY_SAMPLES)")
     m = export_bundle(a.autoencoder, a.out, a.denoiser, a.data, a.name, sample_steps=a.steps, evaluate=not a.no_eval,
-                      note=a.note)
+                      note=a.note, samples=a.samples)
     size = sum(p.stat().st_size for p in Path(a.out).iterdir() if p.is_file())
     print(json.dumps({"out": a.out, "bytes": size, "checks": m["checks"],
                       "val": {k: {kk: v[kk] for kk in ("edge_f1", "face_f1")} for k, v in m["metrics"]["val"].items()

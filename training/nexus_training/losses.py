@@ -246,6 +246,15 @@ def decode_topology(ze, zf, interval: str = "spacetime", edge_threshold=None, fa
     return edges, tri
 
 
+def ensemble_embeddings(zs: list[torch.Tensor]) -> torch.Tensor:
+    """core's `ensemble_embeddings`: K embeddings (V,c) with [s, t] halves -> (V, K c) = [s_1..s_K, t_1..t_K] / sqrt(K).
+    Its edge interval is the mean of the samples' edge intervals; K identical samples pool to the intervals of one."""
+    if len(zs) == 1:
+        return zs[0]
+    h = zs[0].shape[-1] // 2
+    return torch.cat([z[..., :h] for z in zs] + [z[..., h:] for z in zs], -1) / len(zs) ** 0.5
+
+
 @torch.no_grad()
 def topology_counts(ze, zf, faces, interval: str = "spacetime", edge_threshold=None, face_threshold=None,
                     faces_per_edge: int | None = None):

@@ -28,7 +28,7 @@ from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
 
 from . import config as C
 from .data import MeshCollate, MeshDataset, dataset_info, symmetry_matrices, to_device
-from .losses import autoencoder_loss, f1_from_counts, topology_counts, topology_loss
+from .losses import autoencoder_loss, ensemble_embeddings, f1_from_counts, topology_counts, topology_loss
 from .models.autoencoder import TopologyAutoencoder
 from .models.denoiser import TopologyDenoiser
 from .sample import euler_sample
@@ -134,16 +134,18 @@ def summarize(counts: list[tuple[int, dict]]) -> dict:
 @torch.no_grad()
 def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, latents_fn=None,
                          faces_per_edge: int | None = None) -> dict:
-    """Edge/face metrics of decoding the encoder mean (or `latents_fn(batch)`) on each val mesh (with
-    `faces_per_edge`, as core decodes with that cap)."""
+    """Edge/face metrics of decoding the encoder mean (or `latents_fn(batch)`: latents, or a list of generated
+    ones whose embeddings are pooled as core's `ensemble_embeddings`) on each val mesh (with `faces_per_edge`,
+    as core decodes with that cap)."""
     model.eval()
     collate = MeshCollate(triplets=False)
     counts = []
     for m in val.meshes:
         batch = to_device(collate([m]), device)
         h = latents_fn(batch) if latents_fn else model.encode(batch)[0]
-        z = model.decoder(h, batch["positions"], batch["vertex_mask"])[0]
-        ze, zf = model.decoder.split(z)
+        decoded = [model.decoder.split(model.decoder(x, batch["positions"], batch["vertex_mask"])[0])
+                   for x in (h if isinstance(h, list) else [h])]
+        ze, zf = ensemble_embeddings([e for e, _ in decoded]), ensemble_embeddings([f for _, f in decoded])
         counts.append((len(m["faces"]), topology_counts(ze, zf, m["faces"], model.cfg.interval, model.edge_threshold,
                                                         model.face_threshold, faces_per_edge)))
     model.train()

@@ -3,10 +3,12 @@
     python scripts/topology_probe.py noise --autoencoder AE.pt --data SHARDS [--meshes 48]
         round-trip edge/face F1 when the encoder mean gets Gaussian noise of sigma x the latents' std
     python scripts/topology_probe.py capped --denoiser DN.pt --data SHARDS [--meshes 32] [--steps 2,8]
-        [--autoencoder AE.pt]
+        [--samples 1,4] [--autoencoder AE.pt]
         generation F1 from the true vertices, decoded at threshold 0 and count-capped as the budget
         selection does (the 3F/2 strongest edges, then the F strongest faces; F = the true face count);
-        steps 0 decodes zero latents (the prior's mean), the baseline of what the denoiser adds
+        steps 0 decodes zero latents (the prior's mean), the baseline of what the denoiser adds; with K
+        samples, the decoded embeddings of K generated latents pooled (`ensemble_embeddings`, as
+        `--topology-samples K` in the CLI)
     python scripts/topology_probe.py candidates --autoencoder AE.pt --data SHARDS [--meshes 96] [--caps 2]
         [--denoiser DN.pt --steps 2]
         round-trip (with a denoiser: generation) F1 at threshold 0 and with each faces-per-edge cap, by face
@@ -26,8 +28,8 @@ import numpy as np
 import torch
 
 from nexus_training.data import MeshCollate, MeshDataset
-from nexus_training.losses import (EDGE_CAP_PER_VERTEX, _counts, _keys, edge_logits, f1_from_counts, face_logits,
-                                   triangles_of, unique_edges)
+from nexus_training.losses import (EDGE_CAP_PER_VERTEX, _counts, _keys, edge_logits, ensemble_embeddings,
+                                   f1_from_counts, face_logits, triangles_of, unique_edges)
 from nexus_training.sample import euler_sample
 from nexus_training.train import load_autoencoder, load_denoiser, validate_autoencoder
 
@@ -79,23 +81,28 @@ def capped(a) -> None:
     dn, ck = load_denoiser(a.denoiser)
     ae, _ = load_autoencoder(a.autoencoder or ck["autoencoder_path"], "cpu")
     val = val_meshes(a.data, a.meshes)
+    counts = [int(k) for k in a.samples.split(",")]
     for steps in (int(s) for s in a.steps.split(",")):
         g = torch.Generator().manual_seed(0)
-        totals = {mode: {} for mode in ("threshold", "capped")}
+        totals = {(k, mode): {} for k in counts for mode in ("threshold", "capped")}
         for m in val.meshes:
             b = COLLATE([m])
-            if steps == 0:  # the prior's mean: what the decoder makes of the positions alone
-                h = torch.zeros(*b["positions"].shape[:2], dn.cfg.latent)
-            else:
-                h = euler_sample(dn, b["positions"], b["vertex_mask"], steps, g) * ck["latent_scale"]
-            ze, zf = ae.decoder.split(ae.decoder(h, b["positions"], b["vertex_mask"])[0])
+            decoded = []
+            for _ in range(max(counts) if steps else 1):  # the first k of these for k samples
+                if steps == 0:  # the prior's mean: what the decoder makes of the positions alone
+                    h = torch.zeros(*b["positions"].shape[:2], dn.cfg.latent)
+                else:
+                    h = euler_sample(dn, b["positions"], b["vertex_mask"], steps, g) * ck["latent_scale"]
+                decoded.append(ae.decoder.split(ae.decoder(h, b["positions"], b["vertex_mask"])[0]))
             faces = np.asarray(m["faces"]).reshape(-1, 3)
-            for mode in totals:
-                for k, v in decode_counts(ze, zf, faces, mode == "capped").items():
-                    totals[mode][k] = totals[mode].get(k, 0) + v
-        for mode, c in totals.items():
-            print(json.dumps({"steps": steps, "decode": mode}
-                             | {k: round(v, 4) for k, v in f1_from_counts(c).items()}), flush=True)
+            for k, mode in totals:
+                pooled = decoded[:k] if steps else decoded
+                ze, zf = ensemble_embeddings([e for e, _ in pooled]), ensemble_embeddings([f for _, f in pooled])
+                for key, v in decode_counts(ze, zf, faces, mode == "capped").items():
+                    totals[k, mode][key] = totals[k, mode].get(key, 0) + v
+        for (k, mode), c in totals.items():
+            print(json.dumps({"steps": steps, "samples": k, "decode": mode}
+                             | {key: round(v, 4) for key, v in f1_from_counts(c).items()}), flush=True)
 
 
 @torch.no_grad()
@@ -168,6 +175,7 @@ def main(argv=None):
     c = sub.add_parser("capped")
     c.add_argument("--denoiser", required=True, help="denoiser checkpoint (names its autoencoder)")
     c.add_argument("--steps", default="2,8", help="Euler steps to compare; 0 = zero latents")
+    c.add_argument("--samples", default="1", help="generated latents pooled per decoding, to compare (comma-separated)")
     c.add_argument("--autoencoder", help="decode with this autoencoder checkpoint instead of the one the denoiser "
                                          "was trained on")
     o = sub.add_parser("gap")

@@ -30,7 +30,7 @@ def bundle(shards, tmp_path_factory):
             "dataset": {"dataset.json": {"dataset_json_sha256": "ab", "manifest_sha256": "cd", "meshes": 9}}}
     torch.save(base | {"model": ae.state_dict()}, d / "ae.pt")
     torch.save(base | {"model": dn.state_dict(), "latent_scale": 2.0}, d / "dn.pt")
-    man = export_bundle(d / "ae.pt", d / "out", d / "dn.pt", shards, evaluate=True)
+    man = export_bundle(d / "ae.pt", d / "out", d / "dn.pt", shards, evaluate=True, samples=2)
     return d / "out", man, ae, dn
 
 
@@ -75,6 +75,7 @@ def test_manifest_records_dims_hashes_and_training(bundle):
     assert disk["dataset"]["manifest_sha256"] == "cd"
     assert disk["training"]["steps"] == 6 and disk["training"]["hardware"] == "test"
     assert "edge_f1" in disk["metrics"]["val"]["roundtrip"]
+    assert disk["sampler"]["samples"] == 2 and disk["metrics"]["val"]["generation"]["samples"] == 2
     assert disk["models"]["topology_encoder"]["inputs"][2]["shape"] == ["V", "F"]
 
 

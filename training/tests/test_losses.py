@@ -4,8 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from nexus_training.losses import (HARD_GRAPH, HARD_KNN, POSITIVE, RANDOM, balanced_bce, graph_triangles,
-                                   sample_face_triplets, topology_counts, f1_from_counts)
+from nexus_training.losses import (HARD_GRAPH, HARD_KNN, POSITIVE, RANDOM, balanced_bce, edge_interval,
+                                   ensemble_embeddings, face_interval, graph_triangles, sample_face_triplets,
+                                   topology_counts, f1_from_counts)
 from shardwriter import icosphere
 
 
@@ -92,6 +93,21 @@ def test_topology_counts_on_a_hand_built_embedding():
     zf_t = torch.tensor([[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
     c = topology_counts(ze, zf_t, np.array([[0, 1, 2]]))
     assert (c["face_tp"], c["face_fn"]) == (0, 1)
+
+
+def test_an_ensemble_averages_the_edge_intervals_and_keeps_one_sample_as_it_is():
+    g = torch.Generator().manual_seed(0)
+    zs = [torch.randn(9, 6, generator=g, dtype=torch.float64) for _ in range(3)]
+    pooled = ensemble_embeddings(zs)
+    assert pooled.shape == (9, 18)
+    i, j = torch.triu_indices(9, 9, 1)
+    mean = sum(edge_interval(z[i], z[j]) for z in zs) / 3
+    assert torch.allclose(edge_interval(pooled[i], pooled[j]), mean)
+    four = ensemble_embeddings([zs[0]] * 4)
+    u, v, w = torch.tensor([0, 3, 4]), torch.tensor([1, 5, 7]), torch.tensor([2, 8, 6])
+    assert torch.allclose(face_interval(four[u], four[v], four[w]), face_interval(zs[0][u], zs[0][v], zs[0][w]))
+    assert torch.allclose(edge_interval(four[i], four[j]), edge_interval(zs[0][i], zs[0][j]))
+    assert ensemble_embeddings(zs[:1]) is zs[0]
 
 
 def test_flow_loss_adds_the_frozen_decoders_topology_loss():

@@ -187,6 +187,8 @@ fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
         seed: integer(options, "seed", MAX_SEED)?.map_or(0, |x| x as u64),
         vertex_steps: integer(options, "vertexSteps", MAX_STEPS)?.map(|x| x as usize),
         topology_steps: integer(options, "topologySteps", MAX_STEPS)?.map(|x| x as usize),
+        topology_samples: integer(options, "topologySamples", f64::from(u32::MAX))?
+            .map(|x| x as usize),
         sampler,
         selection,
         depth: integer(options, "depth", f64::from(u8::MAX))?.map(|x| x as u8),
@@ -215,7 +217,7 @@ impl Pipeline {
     }
 
     /// Generates a mesh. `options`: `{ faces, seed, vertexSteps,
-    /// topologySteps, sampler ("euler", "heun" or "dpm-solver-2"), selection
+    /// topologySteps, topologySamples, sampler ("euler", "heun" or "dpm-solver-2"), selection
     /// ("threshold" or "budget"), depth, facesPerEdge (2: edge-manifold) }`,
     /// each optional. `progress({ stage, level, step, steps })` is called
     /// before every model evaluation; returning `false` cancels (the error

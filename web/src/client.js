@@ -118,7 +118,7 @@ export class NexusWorker {
   /**
    * Generates a mesh from points and normals (flat Float32Arrays).
    * `options`: the generation options (faces, seed, vertexSteps,
-   * topologySteps, sampler, selection, depth, facesPerEdge), plus
+   * topologySteps, topologySamples, sampler, selection, depth, facesPerEdge), plus
    * `onProgress(progress)` and an AbortSignal `signal`.
    */
   async generate(points, normals, options = {}) {

@@ -142,6 +142,11 @@ export interface GenerateOptions {
   vertexSteps?: number;
   /** Flow steps of the topology latents (default: the bundle's). */
   topologySteps?: number;
+  /**
+   * Topology samples whose decoded edge intervals are averaged, 1 to 64
+   * (default: the bundle's): more cost time, and give fewer stray edges.
+   */
+  topologySamples?: number;
   sampler?: 'euler' | 'heun' | 'dpm-solver-2';
   /**
    * Children kept per octree level: 'threshold' (bits above 0) or 'budget'
