@@ -366,19 +366,21 @@ impl TopologyModels {
         latents: &[Vec<f32>],
         positions: &[[f32; 3]],
     ) -> Result<Embeddings, EngineError> {
-        let decoded = latents
+        let (edges, faces): (Vec<_>, Vec<_>) = latents
             .iter()
             .map(|x| self.decode(x, positions))
-            .collect::<Result<Vec<_>, _>>()?;
+            .collect::<Result<Vec<_>, _>>()?
+            .into_iter()
+            .unzip();
         let (ce, cf) = (self.dims.edge_width, self.dims.face_width);
-        let pool = |part: &dyn Fn(&(Vec<f32>, Vec<f32>)) -> &[f32], width| {
-            let parts: Vec<&[f32]> = decoded.iter().map(part).collect();
+        let pool = |parts: &[Vec<f32>], width| {
+            let parts: Vec<&[f32]> = parts.iter().map(Vec::as_slice).collect();
             ensemble_embeddings(&parts, width).map_err(|e| EngineError::Decode(e.to_string()))
         };
         Ok(Embeddings {
-            edge: pool(&|d| &d.0, ce)?,
+            edge: pool(&edges, ce)?,
             edge_width: ce * latents.len(),
-            face: pool(&|d| &d.1, cf)?,
+            face: pool(&faces, cf)?,
             face_width: cf * latents.len(),
         })
     }
