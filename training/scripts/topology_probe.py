@@ -8,7 +8,7 @@
         selection does (the 3F/2 strongest edges, then the F strongest faces; F = the true face count);
         steps 0 decodes zero latents (the prior's mean), the baseline of what the denoiser adds; with K
         samples, the decoded embeddings of K generated latents pooled (`ensemble_embeddings`, as
-        `--topology-samples K` in the CLI)
+        `--topology-samples K` in the CLI; `--pool latents`: their mean latent, decoded once)
     python scripts/topology_probe.py candidates --autoencoder AE.pt --data SHARDS [--meshes 96] [--caps 2]
         [--denoiser DN.pt --steps 2]
         round-trip (with a denoiser: generation) F1 at threshold 0 and with each faces-per-edge cap, by face
@@ -87,17 +87,20 @@ def capped(a) -> None:
         totals = {(k, mode): {} for k in counts for mode in ("threshold", "capped")}
         for m in val.meshes:
             b = COLLATE([m])
-            decoded = []
-            for _ in range(max(counts) if steps else 1):  # the first k of these for k samples
-                if steps == 0:  # the prior's mean: what the decoder makes of the positions alone
-                    h = torch.zeros(*b["positions"].shape[:2], dn.cfg.latent)
-                else:
-                    h = euler_sample(dn, b["positions"], b["vertex_mask"], steps, g) * ck["latent_scale"]
-                decoded.append(ae.decoder.split(ae.decoder(h, b["positions"], b["vertex_mask"])[0]))
+            if steps == 0:  # the prior's mean: what the decoder makes of the positions alone
+                hs = [torch.zeros(*b["positions"].shape[:2], dn.cfg.latent)]
+            else:  # the first k of these for k samples
+                hs = [euler_sample(dn, b["positions"], b["vertex_mask"], steps, g) * ck["latent_scale"]
+                      for _ in range(max(counts))]
+            decode = lambda h: ae.decoder.split(ae.decoder(h, b["positions"], b["vertex_mask"])[0])  # noqa: E731
+            if a.pool == "latents":  # their mean, decoded once
+                pooled = {k: [decode(torch.stack(hs[:k]).mean(0))] for k in counts}
+            else:
+                decoded = [decode(h) for h in hs]
+                pooled = {k: decoded[:k] for k in counts}
             faces = np.asarray(m["faces"]).reshape(-1, 3)
             for k, mode in totals:
-                pooled = decoded[:k] if steps else decoded
-                ze, zf = ensemble_embeddings([e for e, _ in pooled]), ensemble_embeddings([f for _, f in pooled])
+                ze, zf = ensemble_embeddings([e for e, _ in pooled[k]]), ensemble_embeddings([f for _, f in pooled[k]])
                 for key, v in decode_counts(ze, zf, faces, mode == "capped").items():
                     totals[k, mode][key] = totals[k, mode].get(key, 0) + v
         for (k, mode), c in totals.items():
@@ -176,6 +179,8 @@ def main(argv=None):
     c.add_argument("--denoiser", required=True, help="denoiser checkpoint (names its autoencoder)")
     c.add_argument("--steps", default="2,8", help="Euler steps to compare; 0 = zero latents")
     c.add_argument("--samples", default="1", help="generated latents pooled per decoding, to compare (comma-separated)")
+    c.add_argument("--pool", choices=("embeddings", "latents"), default="embeddings",
+                   help="pool the samples' decoded embeddings (as the CLI) or average their latents and decode once")
     c.add_argument("--autoencoder", help="decode with this autoencoder checkpoint instead of the one the denoiser "
                                          "was trained on")
     o = sub.add_parser("gap")

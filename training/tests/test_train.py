@@ -43,3 +43,10 @@ def test_the_gap_probe_reports_train_and_val(shards, tmp_path, capsys):
     assert [(r["split"], r["of"]) for r in rows] == [("train", "roundtrip"), ("train", "generation"),
                                                       ("val", "roundtrip"), ("val", "generation")]
     assert [r["meshes"] for r in rows] == [6, 6, 3, 3] and all(0 <= r["face_f1"] <= 1 for r in rows)
+    for pool in ("embeddings", "latents"):
+        probe(["capped", "--denoiser", str(tmp_path / "dn" / "ckpt.pt"), "--data", str(shards), "--steps", "1",
+               "--samples", "1,2", "--pool", pool])
+        rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+        assert [(r["samples"], r["decode"]) for r in rows] == [(1, "threshold"), (1, "capped"), (2, "threshold"),
+                                                                (2, "capped")]
+        assert all(0 <= r["face_f1"] <= 1 and 0 <= r["edge_f1"] <= 1 for r in rows)
