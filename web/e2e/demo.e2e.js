@@ -58,6 +58,7 @@ try {
   await page.getByTestId('seed').fill('1');
   await page.getByTestId('depth').fill('9');
   await page.getByTestId('selection').selectOption('budget');
+  await page.getByTestId('topology-samples').fill('2');
   await page.getByTestId('manifold').check();
   await page.getByTestId('generate').click();
   await page.waitForFunction(

@@ -191,5 +191,8 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
     message: 'generation cancelled',
   });
   assert.throws(() => pipeline.generate(input, { faces: 0 }), { message: /face budget/ });
+  const pooled = pipeline.generate(input, { ...quick, topologySamples: 2 });
+  assert.ok(pooled.indices.length > 0 && pooled.indices.every((i) => i < pooled.positions.length / 3));
+  assert.throws(() => pipeline.generate(input, { ...quick, topologySamples: 0 }), { message: /topology samples/ });
   assert.throws(() => pipeline.generate({ points: new Float32Array(9), normals: new Float32Array(9) }, quick), Error);
 });
