@@ -34,7 +34,7 @@ use web_time::Instant;
 use crate::bundle::Bundle;
 use crate::error::EngineError;
 use crate::progress::{report, Progress, ProgressFn, Stage};
-use crate::topology::{TopologyModels, MAX_TOPOLOGY_SAMPLES, MAX_VERTICES};
+use crate::topology::{pool_embeddings, TopologyModels, MAX_TOPOLOGY_SAMPLES, MAX_VERTICES};
 use crate::vertex::{GrowOptions, VertexModels};
 
 /// Fewest input points: below this a point cloud says too little of a shape.
@@ -72,6 +72,9 @@ pub struct GenerateOptions {
     /// Topology samples whose decoded intervals are averaged, `1..=`
     /// [`MAX_TOPOLOGY_SAMPLES`](crate::topology::MAX_TOPOLOGY_SAMPLES)
     /// (default: the bundle's); see [`TopologyModels::decode_samples`].
+    /// Under [`Selection::Budget`], when the pooled decoding keeps fewer faces
+    /// than the budget and the first sample alone keeps more, the first
+    /// sample's decoding is used.
     pub topology_samples: Option<usize>,
     /// Sampler of both flows.
     pub sampler: Option<Sampler>,
@@ -240,7 +243,11 @@ impl Pipeline {
         lap(Stage::Topology, &mut stage_seconds);
 
         report(progress, one_step(Stage::Decode))?;
-        let e = self.topology.decode_samples(&latents, &positions)?;
+        let decoded = latents
+            .iter()
+            .map(|x| self.topology.decode(x, &positions))
+            .collect::<Result<Vec<_>, _>>()?;
+        let dims = &self.topology.dims;
         let limits = DecodeOptions {
             max_faces: face_cap(faces),
             // the budget selection bounds the faces as it bounds the vertices
@@ -248,8 +255,21 @@ impl Pipeline {
             faces_per_edge: options.faces_per_edge,
             ..DecodeOptions::default()
         };
-        let topology = decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits)
-            .map_err(|e| EngineError::Decode(e.to_string()))?;
+        let decode = |samples: &[(Vec<f32>, Vec<f32>)]| {
+            let e = pool_embeddings(samples, dims.edge_width, dims.face_width)?;
+            decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits)
+                .map_err(|e| EngineError::Decode(e.to_string()))
+        };
+        let mut topology = decode(&decoded)?;
+        // Pooling thins the graph where the samples disagree (the smallest
+        // meshes most): under a budget, the first sample alone is kept when
+        // it comes closer to the budget.
+        if limits.budget.is_some_and(|b| topology.faces.len() < b) && decoded.len() > 1 {
+            let first = decode(&decoded[..1])?;
+            if first.faces.len() > topology.faces.len() {
+                topology = first;
+            }
+        }
         lap(Stage::Decode, &mut stage_seconds);
 
         report(progress, one_step(Stage::Orient))?;

@@ -359,30 +359,18 @@ impl TopologyModels {
     }
 
     /// The embeddings of several latents `[V, L]` of these vertices, pooled
-    /// by [`ensemble_embeddings`]: the edge intervals are the mean of the
+    /// by [`pool_embeddings`]: the edge intervals are the mean of the
     /// samples' (one latent: its embeddings as they are).
     pub fn decode_samples(
         &self,
         latents: &[Vec<f32>],
         positions: &[[f32; 3]],
     ) -> Result<Embeddings, EngineError> {
-        let (edges, faces): (Vec<_>, Vec<_>) = latents
+        let decoded = latents
             .iter()
             .map(|x| self.decode(x, positions))
-            .collect::<Result<Vec<_>, _>>()?
-            .into_iter()
-            .unzip();
-        let (ce, cf) = (self.dims.edge_width, self.dims.face_width);
-        let pool = |parts: &[Vec<f32>], width| {
-            let parts: Vec<&[f32]> = parts.iter().map(Vec::as_slice).collect();
-            ensemble_embeddings(&parts, width).map_err(|e| EngineError::Decode(e.to_string()))
-        };
-        Ok(Embeddings {
-            edge: pool(&edges, ce)?,
-            edge_width: ce * latents.len(),
-            face: pool(&faces, cf)?,
-            face_width: cf * latents.len(),
-        })
+            .collect::<Result<Vec<_>, _>>()?;
+        pool_embeddings(&decoded, self.dims.edge_width, self.dims.face_width)
     }
 
     fn check_len(
@@ -400,6 +388,26 @@ impl TopologyModels {
         }
         Ok(())
     }
+}
+
+/// Pools the `(edge, face)` embeddings of several samples (each as
+/// [`TopologyModels::decode`] returns them) with [`ensemble_embeddings`].
+pub fn pool_embeddings(
+    decoded: &[(Vec<f32>, Vec<f32>)],
+    edge_width: usize,
+    face_width: usize,
+) -> Result<Embeddings, EngineError> {
+    let edges: Vec<&[f32]> = decoded.iter().map(|d| d.0.as_slice()).collect();
+    let faces: Vec<&[f32]> = decoded.iter().map(|d| d.1.as_slice()).collect();
+    let pool = |parts: &[&[f32]], width| {
+        ensemble_embeddings(parts, width).map_err(|e| EngineError::Decode(e.to_string()))
+    };
+    Ok(Embeddings {
+        edge: pool(&edges, edge_width)?,
+        edge_width: edge_width * decoded.len(),
+        face: pool(&faces, face_width)?,
+        face_width: face_width * decoded.len(),
+    })
 }
 
 /// [`TopologyModels::velocity_field`]: the denoiser at fixed vertices.

@@ -209,7 +209,30 @@ fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
         topology_samples: Some(1),
         ..quick(300)
     };
-    assert_ne!(run(&p, &n, &one).unwrap().faces, pooled.faces);
+    let single = run(&p, &n, &one).unwrap();
+    assert_ne!(single.faces, pooled.faces);
+    // Under the budget the pooled decoding never keeps fewer faces than its
+    // first sample alone (the one-sample run of the same seed); at budgets
+    // near the rock's 34 faces, pooling alone keeps far fewer (8 against 20
+    // for budget 34 and seed 0).
+    for (faces, seed) in [(34, 0), (34, 2), (40, 0), (60, 3)] {
+        let with = |k| GenerateOptions {
+            seed,
+            topology_samples: Some(k),
+            selection: Some(nexus_core::octree::Selection::Budget),
+            ..quick(faces)
+        };
+        let (one, four) = (
+            run(&p, &n, &with(1)).unwrap(),
+            run(&p, &n, &with(4)).unwrap(),
+        );
+        assert!(
+            four.faces.len() >= one.faces.len(),
+            "{} < {}",
+            four.faces.len(),
+            one.faces.len()
+        );
+    }
 }
 
 #[test]
