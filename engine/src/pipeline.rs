@@ -34,7 +34,7 @@ use web_time::Instant;
 use crate::bundle::Bundle;
 use crate::error::EngineError;
 use crate::progress::{report, Progress, ProgressFn, Stage};
-use crate::topology::{pool_embeddings, TopologyModels, MAX_TOPOLOGY_SAMPLES, MAX_VERTICES};
+use crate::topology::{check_topology_samples, pool_embeddings, TopologyModels, MAX_VERTICES};
 use crate::vertex::{GrowOptions, VertexModels};
 
 /// Fewest input points: below this a point cloud says too little of a shape.
@@ -162,12 +162,7 @@ impl Pipeline {
             }
         }
         let samples = options.topology_samples.unwrap_or(self.topology.samples);
-        if samples == 0 || samples > MAX_TOPOLOGY_SAMPLES {
-            return Err(EngineError::TopologySamples {
-                samples,
-                max: MAX_TOPOLOGY_SAMPLES,
-            });
-        }
+        check_topology_samples(samples)?; // before the vertex stage runs
         let PreparedPoints {
             normalization,
             points,

@@ -330,12 +330,7 @@ impl TopologyModels {
         samples: usize,
         progress: &mut ProgressFn<'_>,
     ) -> Result<Vec<Vec<f32>>, EngineError> {
-        if samples == 0 || samples > MAX_TOPOLOGY_SAMPLES {
-            return Err(EngineError::TopologySamples {
-                samples,
-                max: MAX_TOPOLOGY_SAMPLES,
-            });
-        }
+        check_topology_samples(samples)?;
         let mut watched = Watched {
             field: self.velocity_field(positions)?,
             stage: Stage::Topology,
@@ -388,6 +383,18 @@ impl TopologyModels {
         }
         Ok(())
     }
+}
+
+/// [`EngineError::TopologySamples`] unless `samples` is in
+/// `1..=MAX_TOPOLOGY_SAMPLES`.
+pub fn check_topology_samples(samples: usize) -> Result<(), EngineError> {
+    if samples == 0 || samples > MAX_TOPOLOGY_SAMPLES {
+        return Err(EngineError::TopologySamples {
+            samples,
+            max: MAX_TOPOLOGY_SAMPLES,
+        });
+    }
+    Ok(())
 }
 
 /// Pools the `(edge, face)` embeddings of several samples (each as
