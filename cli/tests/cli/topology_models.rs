@@ -158,6 +158,34 @@ fn a_cap_of_two_faces_per_edge_writes_an_edge_manifold_mesh() {
     check_scores(&rt_capped);
 }
 
+#[test]
+fn pooled_topology_samples_report_scores_and_refuse_zero() {
+    let rock = rock();
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+    let (rock, shipped) = (rock.to_str().unwrap(), shipped.to_str().unwrap());
+    let args = |k| {
+        vec![
+            "topology",
+            "generate",
+            rock,
+            "--samples",
+            "2000",
+            "--json",
+            "--bundle",
+            shipped,
+            "--topology-samples",
+            k,
+        ]
+    };
+    let (one, four) = (ok_json(&args("1")), ok_json(&args("4")));
+    check_scores(&four);
+    assert_ne!(
+        one["edge_f1"], four["edge_f1"],
+        "four samples decode other edges"
+    );
+    fails_with(&args("0"), "0 topology samples is outside 1..=64");
+}
+
 fn copy_bundle(to: &Path) {
     for name in [
         "manifest.json",
