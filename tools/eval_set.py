@@ -80,6 +80,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--faces-per-edge", type=int, help="`--faces-per-edge` of ours and topology (default: no cap)")
     p.add_argument("--topology-samples", type=int,
                    help="`--topology-samples` of ours and topology (default: the bundle's)")
+    p.add_argument("--topology-steps", type=int,
+                   help="flow steps of the topology latents in ours and topology (default: the bundle's)")
     p.add_argument("--timeout", type=float, default=600.0, help="seconds per `nexus generate`")
     p.add_argument("--renders", type=int, default=4, help="render N meshes spread over face counts")
     p.add_argument("--render-ids", help="comma-separated ids to render instead")
@@ -174,11 +176,11 @@ def run_method(
         try:
             if method == "ours":
                 record["report"] = nexus.generate(points, out, faces, args.seed, args.bundle, args.selection,
-                                                   args.faces_per_edge, args.topology_samples)
+                                                   args.faces_per_edge, args.topology_samples, args.topology_steps)
             elif method == "topology":
                 gt = args.out / "gt" / f"{item.id}.ply"
                 record["report"] = nexus.topology_generate(gt, out, args.seed, args.bundle, args.faces_per_edge,
-                                                            args.topology_samples)
+                                                            args.topology_samples, args.topology_steps)
             else:
                 pc = o3d.io.read_point_cloud(str(points))
                 if not pc.has_normals() or len(pc.points) == 0:
