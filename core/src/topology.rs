@@ -756,6 +756,20 @@ mod tests {
             .sum()
     }
 
+    /// `edges` (sorted) holds exactly the pairs `i < j < v` of positive
+    /// `d(i, j)`, wherever `d` is clear of 0.
+    fn assert_edges_follow_the_sign(edges: &[[u32; 2]], v: usize, d: impl Fn(usize, usize) -> f64) {
+        for i in 0..v {
+            for j in i + 1..v {
+                let d = d(i, j);
+                if d.abs() > 1e-3 {
+                    let found = edges.binary_search(&[i as u32, j as u32]).is_ok();
+                    assert_eq!(found, d > 0.0, "pair {i} {j}: {d}");
+                }
+            }
+        }
+    }
+
     /// Brute-force O(V^3) faces: triangles of the edge set with a positive
     /// interval.
     fn brute_faces(z: &[f32], w: usize, edges: &[[u32; 2]]) -> Vec<[u32; 3]> {
@@ -1045,15 +1059,7 @@ mod tests {
             }
             // Against the f64 direct formula wherever it is clear of 0.
             let got = decode_edges(&z, w, &DecodeOptions::default()).unwrap();
-            for i in 0..v {
-                for j in i + 1..v {
-                    let d = edge64(&z, w, i, j);
-                    if d.abs() > 1e-3 {
-                        let found = got.binary_search(&[i as u32, j as u32]).is_ok();
-                        assert_eq!(found, d > 0.0, "pair {i} {j}: {d}");
-                    }
-                }
-            }
+            assert_edges_follow_the_sign(&got, v, |i, j| edge64(&z, w, i, j));
         }
     }
 
@@ -1121,15 +1127,9 @@ mod tests {
         }
         // The decoded edges are those of a positive mean interval.
         let edges = decode_edges(&pooled, 3 * w, &DecodeOptions::default()).unwrap();
-        for i in 0..v {
-            for j in i + 1..v {
-                let sum = samples.iter().map(|z| edge64(z, w, i, j)).sum::<f64>();
-                if sum.abs() > 1e-3 {
-                    let found = edges.binary_search(&[i as u32, j as u32]).is_ok();
-                    assert_eq!(found, sum > 0.0, "pair {i} {j}");
-                }
-            }
-        }
+        assert_edges_follow_the_sign(&edges, v, |i, j| {
+            samples.iter().map(|z| edge64(z, w, i, j)).sum::<f64>()
+        });
     }
 
     #[test]
