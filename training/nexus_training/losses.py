@@ -15,7 +15,7 @@ TRIANGLE_CHUNK = 4096  # edges per chunk when enumerating triangles of a graph
 EDGE_CAP_PER_VERTEX = 64  # metrics skip face enumeration when a prediction has more edges than this per vertex
 
 # triplet kinds returned by `sample_face_triplets`
-POSITIVE, HARD_GRAPH, HARD_KNN, RANDOM = 0, 1, 2, 3
+POSITIVE, HARD_GRAPH, HARD_KNN, RANDOM, HARD_WEDGE = 0, 1, 2, 3, 4
 
 
 def _halves(z):
@@ -150,9 +150,30 @@ def _keys(tri: np.ndarray, v: int) -> np.ndarray:
     return (s[:, 0] * v + s[:, 1]) * v + s[:, 2]
 
 
+def wedges(faces: np.ndarray, num_vertices: int, per_vertex: int, rng: np.random.Generator) -> np.ndarray:
+    """`per_vertex` random wedges (a, b, c) per vertex b of degree >= 2: a and c two distinct neighbours of b in
+    the edge graph of `faces`. Such a triplet has two true edges, and is a face candidate as soon as the decoder
+    predicts the third (a quad's diagonal, most often)."""
+    e = unique_edges(faces)
+    if per_vertex <= 0 or len(e) == 0:
+        return np.zeros((0, 3), np.int64)
+    both = np.concatenate([e, e[:, ::-1]])
+    both = both[np.lexsort((both[:, 1], both[:, 0]))]  # by centre, then neighbour
+    degree = np.bincount(both[:, 0], minlength=num_vertices)
+    start = np.concatenate([[0], np.cumsum(degree)[:-1]])
+    centre = np.repeat(np.flatnonzero(degree >= 2), per_vertex)
+    d = degree[centre]
+    i = (rng.random(len(centre)) * d).astype(np.int64)
+    j = (rng.random(len(centre)) * (d - 1)).astype(np.int64)
+    j += j >= i  # a second neighbour, distinct from the first
+    nb = both[:, 1]
+    return np.stack([nb[start[centre] + i], centre, nb[start[centre] + j]], axis=1)
+
+
 def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 8, knn_per_vertex: int = 2,
-                         random_per_vertex: int = 2):
-    """All faces plus negatives: graph triangles that are not faces, nearby-vertex triplets and random ones.
+                         random_per_vertex: int = 2, wedge_per_vertex: int = 0):
+    """All faces plus negatives: graph triangles that are not faces, nearby-vertex triplets, random ones and
+    (with `wedge_per_vertex`, ours, not the paper's) wedges of the edge graph ([`wedges`]).
 
     Returns (triplets (T,3) int64, labels (T,) float32, kinds (T,) int8). A sampled triplet that is a
     face is labelled positive (and dropped as a duplicate of the face).
@@ -174,6 +195,7 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
         parts.append((tri, HARD_KNN))
         rnd = rng.integers(0, v, size=(v * random_per_vertex, 3))
         parts.append((rnd, RANDOM))
+        parts.append((wedges(faces, v, wedge_per_vertex, rng), HARD_WEDGE))
     tri = np.concatenate([p for p, _ in parts])
     kinds = np.concatenate([np.full(len(p), k, dtype=np.int8) for p, k in parts])
     distinct = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])

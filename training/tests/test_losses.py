@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from nexus_training.losses import (HARD_GRAPH, HARD_KNN, POSITIVE, RANDOM, balanced_bce, edge_interval,
+from nexus_training.losses import (HARD_GRAPH, HARD_KNN, HARD_WEDGE, POSITIVE, RANDOM, balanced_bce, edge_interval,
                                    ensemble_embeddings, face_interval, graph_triangles, sample_face_triplets,
-                                   topology_counts, f1_from_counts)
+                                   topology_counts, f1_from_counts, unique_edges)
 from shardwriter import icosphere
 
 
@@ -80,6 +80,24 @@ def test_nearby_triplets_are_made_of_nearest_neighbours():
     for a, b, c in knn.tolist():
         # some vertex of the triplet (the centre) has the other two among its 8 nearest
         assert any({y, z} <= near[x] for x, y, z in ((a, b, c), (b, a, c), (c, a, b)))
+
+
+def test_wedge_triplets_have_two_true_edges_and_are_labelled():
+    v, f = icosphere(2)
+    edges = {tuple(e) for e in unique_edges(f).tolist()}
+    faces = {tuple(sorted(t)) for t in f.tolist()}
+    tri, labels, kinds = sample_face_triplets(f, v, np.random.default_rng(2), wedge_per_vertex=3)
+    wedge = tri[kinds == HARD_WEDGE]
+    assert len(wedge) > len(v)  # 3 per vertex, less the faces and repeats among them
+    for t, lbl in zip(tri.tolist(), labels):
+        assert lbl == (tuple(t) in faces)
+    for a, b, c in wedge.tolist():
+        pairs = [(a, b) in edges, (b, c) in edges, (a, c) in edges]
+        assert sum(pairs) >= 2 and (a, b, c) not in faces  # a face drawn as a wedge stays a positive
+    # without wedges the sampler draws the same triplets as before the option existed
+    plain = sample_face_triplets(f, v, np.random.default_rng(3))
+    zero = sample_face_triplets(f, v, np.random.default_rng(3), wedge_per_vertex=0)
+    assert all(np.array_equal(x, y) for x, y in zip(plain, zero)) and not (plain[2] == HARD_WEDGE).any()
 
 
 def test_topology_counts_on_a_hand_built_embedding():
