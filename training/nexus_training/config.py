@@ -153,13 +153,18 @@ def _tiny() -> RunConfig:
     return RunConfig()
 
 
+# The GPU sizes train with what lifted the CPU round trip at equal steps (training/README.md: augmentation,
+# wedge negatives); `tiny` keeps the paper's negatives so that the shipped bundle reproduces.
+_GPU_RECIPE = dict(augment="yaw8", wedge_negatives=4)
+
+
 def _small() -> RunConfig:
     return RunConfig(
         AutoencoderConfig(width=192, heads=8, encoder_blocks=3, decoder_layers=6,
                           edge_width=64, face_width=64, latent=16),
         DenoiserConfig(width=192, heads=4, layers=8, latent=16),
         TrainConfig(steps=20000, batch_size=16, lr=5e-4, max_vertices=2000, val_every=1000, ckpt_every=1000,
-                    workers=4, threads=4),
+                    workers=4, threads=4, **_GPU_RECIPE),
     )
 
 
@@ -169,7 +174,7 @@ def _base() -> RunConfig:
                           latent=16),
         DenoiserConfig(width=384, heads=8, layers=12, latent=16),
         TrainConfig(steps=100000, batch_size=16, lr=3e-4, warmup=2000, max_vertices=4000, val_every=2000,
-                    ckpt_every=2000, workers=8, threads=8),
+                    ckpt_every=2000, workers=8, threads=8, **_GPU_RECIPE),
     )
 
 

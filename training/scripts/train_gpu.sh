@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Bounded GPU run of the "small" config: autoencoder, then denoiser, then export.
+# Bounded GPU run of the "small" config (augmented, with wedge negatives): autoencoder, then denoiser, then export.
 # Usage: training/scripts/train_gpu.sh SHARDS [OUT_BUNDLE] [MAX_MINUTES]
 # Every stage runs under `timeout`, so the whole script stops within about MAX_MINUTES
 # (default 30: 18 for the autoencoder, 9 for the denoiser, 3 for export). A stage
