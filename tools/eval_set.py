@@ -78,6 +78,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--bundle", type=Path, help="model bundle of `nexus generate` (default: its own)")
     p.add_argument("--selection", choices=("threshold", "budget"), help="`nexus generate --selection` (default: the bundle's)")
     p.add_argument("--faces-per-edge", type=int, help="`--faces-per-edge` of ours and topology (default: no cap)")
+    p.add_argument("--min-face-probability", type=float,
+                   help="`--min-face-probability` of ours and topology (default: the paper's rule)")
     p.add_argument("--topology-samples", type=int,
                    help="`--topology-samples` of ours and topology (default: the bundle's)")
     p.add_argument("--topology-steps", type=int,
@@ -176,11 +178,13 @@ def run_method(
         try:
             if method == "ours":
                 record["report"] = nexus.generate(points, out, faces, args.seed, args.bundle, args.selection,
-                                                   args.faces_per_edge, args.topology_samples, args.topology_steps)
+                                                   args.faces_per_edge, args.topology_samples, args.topology_steps,
+                                                   args.min_face_probability)
             elif method == "topology":
                 gt = args.out / "gt" / f"{item.id}.ply"
                 record["report"] = nexus.topology_generate(gt, out, args.seed, args.bundle, args.faces_per_edge,
-                                                            args.topology_samples, args.topology_steps)
+                                                            args.topology_samples, args.topology_steps,
+                                                            args.min_face_probability)
             else:
                 pc = o3d.io.read_point_cloud(str(points))
                 if not pc.has_normals() or len(pc.points) == 0:

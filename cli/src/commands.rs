@@ -124,20 +124,11 @@ pub fn topology_decode(
     input: &Path,
     output: Option<&Path>,
     json: bool,
-    faces_per_edge: Option<usize>,
+    opts: &DecodeOptions,
 ) -> Result<()> {
     let e = embeddings::read(input)?;
-    let topology = decode_topology(
-        &e.edge,
-        e.edge_width,
-        &e.face,
-        e.face_width,
-        &DecodeOptions {
-            faces_per_edge,
-            ..DecodeOptions::default()
-        },
-    )
-    .with_context(|| format!("decoding {}", input.display()))?;
+    let topology = decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, opts)
+        .with_context(|| format!("decoding {}", input.display()))?;
     let mut faces = topology.faces;
     orient_faces(&e.positions, &mut faces)?;
     if json {

@@ -126,6 +126,8 @@ pub struct GenerateArgs<'a> {
     pub points: Option<usize>,
     /// See [`nexus_core::topology::DecodeOptions::faces_per_edge`].
     pub faces_per_edge: Option<usize>,
+    /// See [`nexus_core::topology::DecodeOptions::min_face_probability`].
+    pub min_face_probability: Option<f64>,
     pub json: bool,
     pub bundle: Option<&'a Path>,
 }
@@ -148,6 +150,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         selection: args.selection.map(parse_selection).transpose()?,
         depth: args.depth,
         faces_per_edge: args.faces_per_edge,
+        min_face_probability: args.min_face_probability,
     };
     let evaluations = |steps: Option<usize>, flow: FlowOptions| {
         options

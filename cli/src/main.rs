@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use nexus_core::topology::DecodeOptions;
 
 mod commands;
 mod embeddings;
@@ -70,7 +71,7 @@ enum Command {
         #[arg(long)]
         points: Option<usize>,
         #[command(flatten)]
-        cap: FaceCap,
+        rule: FaceRule,
         /// Print counts and seconds per stage as JSON on stdout.
         #[arg(long)]
         json: bool,
@@ -153,13 +154,30 @@ enum Command {
     Prepare(prepare::PrepareArgs),
 }
 
-/// `--faces-per-edge`, shared by the commands that decode faces.
+/// `--faces-per-edge` and `--min-face-probability`, shared by the commands
+/// that decode faces.
 #[derive(Args)]
-struct FaceCap {
+struct FaceRule {
     /// At most N faces on an edge, the likeliest kept (2: edge-manifold
     /// output); default: no cap, non-manifold faces kept.
     #[arg(long, value_name = "N")]
     faces_per_edge: Option<usize>,
+    /// Keep a face when σ(face) times the σ of its three edges exceeds P,
+    /// in (0, 1), instead of when all four intervals are positive; an edge
+    /// a kept face needs comes back with it. 0.0625 keeps every default
+    /// face; meant with --faces-per-edge 2. Default: the paper's rule.
+    #[arg(long, value_name = "P")]
+    min_face_probability: Option<f64>,
+}
+
+impl FaceRule {
+    fn decode_options(&self) -> DecodeOptions {
+        DecodeOptions {
+            faces_per_edge: self.faces_per_edge,
+            min_face_probability: self.min_face_probability,
+            ..DecodeOptions::default()
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -198,7 +216,7 @@ enum TopologyCommand {
         #[arg(long)]
         json: bool,
         #[command(flatten)]
-        cap: FaceCap,
+        rule: FaceRule,
     },
     /// Encode and decode a mesh's own topology through the autoencoder;
     /// edge and face precision, recall and F1 against the mesh.
@@ -207,7 +225,7 @@ enum TopologyCommand {
         #[arg(long)]
         json: bool,
         #[command(flatten)]
-        cap: FaceCap,
+        rule: FaceRule,
         /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
@@ -234,7 +252,7 @@ enum TopologyCommand {
         #[arg(short, long)]
         output: Option<PathBuf>,
         #[command(flatten)]
-        cap: FaceCap,
+        rule: FaceRule,
         /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
@@ -255,7 +273,7 @@ fn run(cli: Cli) -> Result<()> {
             selection,
             depth,
             points,
-            cap,
+            rule,
             json,
             bundle,
         } => generate::generate(&generate::GenerateArgs {
@@ -270,7 +288,8 @@ fn run(cli: Cli) -> Result<()> {
             selection: selection.as_deref(),
             depth,
             points,
-            faces_per_edge: cap.faces_per_edge,
+            faces_per_edge: rule.faces_per_edge,
+            min_face_probability: rule.min_face_probability,
             json,
             bundle: bundle.as_deref(),
         }),
@@ -309,14 +328,14 @@ fn run(cli: Cli) -> Result<()> {
             input,
             output,
             json,
-            cap,
-        }) => commands::topology_decode(&input, output.as_deref(), json, cap.faces_per_edge),
+            rule,
+        }) => commands::topology_decode(&input, output.as_deref(), json, &rule.decode_options()),
         Command::Topology(TopologyCommand::Roundtrip {
             mesh,
             json,
-            cap,
+            rule,
             bundle,
-        }) => topology_models::roundtrip(&mesh, json, cap.faces_per_edge, bundle.as_deref()),
+        }) => topology_models::roundtrip(&mesh, json, &rule.decode_options(), bundle.as_deref()),
         Command::Topology(TopologyCommand::Generate {
             mesh,
             steps,
@@ -325,7 +344,7 @@ fn run(cli: Cli) -> Result<()> {
             topology_samples,
             json,
             output,
-            cap,
+            rule,
             bundle,
         }) => topology_models::generate(&topology_models::GenerateArgs {
             input: &mesh,
@@ -335,7 +354,7 @@ fn run(cli: Cli) -> Result<()> {
             topology_samples,
             json,
             output: output.as_deref(),
-            faces_per_edge: cap.faces_per_edge,
+            decode: rule.decode_options(),
             bundle: bundle.as_deref(),
         }),
         Command::Sample {

@@ -73,20 +73,11 @@ fn decode(
     models: &TopologyModels,
     latents: &[Vec<f32>],
     positions: &[[f32; 3]],
-    faces_per_edge: Option<usize>,
+    opts: &DecodeOptions,
 ) -> Result<Topology> {
     let e = models.decode_samples(latents, positions)?;
-    decode_topology(
-        &e.edge,
-        e.edge_width,
-        &e.face,
-        e.face_width,
-        &DecodeOptions {
-            faces_per_edge,
-            ..DecodeOptions::default()
-        },
-    )
-    .context("decoding the topology")
+    decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, opts)
+        .context("decoding the topology")
 }
 
 fn scores_json(s: &TopologyScores) -> Map<String, Value> {
@@ -113,13 +104,13 @@ fn print_report(report: Map<String, Value>, json: bool) -> Result<()> {
 pub fn roundtrip(
     input: &Path,
     json: bool,
-    faces_per_edge: Option<usize>,
+    opts: &DecodeOptions,
     bundle: Option<&Path>,
 ) -> Result<()> {
     let models = load_models(bundle)?;
     let (_, q) = quantized_input(input, models.dims.depth)?;
     let latents = models.encode(&q.positions, &q.faces)?;
-    let decoded = decode(&models, &[latents], &q.positions, faces_per_edge)?;
+    let decoded = decode(&models, &[latents], &q.positions, opts)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     eprintln!(
         "{} vertices: {} edges, {} faces decoded ({} faces in the mesh)",
@@ -141,8 +132,8 @@ pub struct GenerateArgs<'a> {
     pub topology_samples: Option<usize>,
     pub json: bool,
     pub output: Option<&'a Path>,
-    /// See [`DecodeOptions::faces_per_edge`].
-    pub faces_per_edge: Option<usize>,
+    /// The faces-per-edge cap and the minimum face probability.
+    pub decode: DecodeOptions,
     pub bundle: Option<&'a Path>,
 }
 
@@ -156,7 +147,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         sampler: models.flow.sampler,
     };
     let latents = models.sample_latents(&q.positions, flow, args.seed, samples, &mut |_| true)?;
-    let decoded = decode(&models, &latents, &q.positions, args.faces_per_edge)?;
+    let decoded = decode(&models, &latents, &q.positions, &args.decode)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     let mut faces = decoded.faces;
     let stats = orient_faces(&q.positions, &mut faces).context("orienting the generated faces")?;

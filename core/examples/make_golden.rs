@@ -169,23 +169,26 @@ fn intervals(rng: &mut Rng) -> Value {
     })
 }
 
-/// Core's decoding of random edge and face embeddings: at threshold 0, and
-/// with at most two faces per edge (the greedy pass by likelihood).
+/// Core's decoding of random edge and face embeddings: at threshold 0, with
+/// at most two faces per edge (the greedy pass by likelihood), and by a
+/// minimum face probability of 1/16.
 fn decoding(rng: &mut Rng) -> Value {
     let (n, width) = (24, 8);
     let mut embeddings = || -> Vec<f32> { (0..n * width).map(|_| rng.next_normal()).collect() };
     let (edge, face) = (embeddings(), embeddings());
-    let decode = |faces_per_edge| {
+    let decode = |faces_per_edge, min_face_probability| {
         let opts = DecodeOptions {
             faces_per_edge,
+            min_face_probability,
             ..DecodeOptions::default()
         };
         decode_topology(&edge, width, &face, width, &opts).expect("valid embeddings")
     };
-    let (plain, capped) = (decode(None), decode(Some(2)));
+    let (plain, capped) = (decode(None, None), decode(Some(2), None));
+    let probable = decode(None, Some(1.0 / 16.0));
     let rows = |v: &[f32]| v.chunks(width).map(|r| r.to_vec()).collect::<Vec<_>>();
     json!({
-        "about": "decode_topology: edges with a positive 1st order interval, faces = their triangles with a positive 2nd order interval (threshold 0); faces_capped: then at most 2 faces per edge, greedily in descending log sigma(face) + sum of log sigma(edge) over its edges",
+        "about": "decode_topology: edges with a positive 1st order interval, faces = their triangles with a positive 2nd order interval (threshold 0); faces_capped: then at most 2 faces per edge, greedily in descending log sigma(face) + sum of log sigma(edge) over its edges; edges_probable / faces_probable: min_face_probability 1/16, faces = triangles of the pairs with sigma(d) > 1/16 whose sigma(face) * prod sigma(edge) > 1/16, edges = the positive ones plus those of these faces",
         "tolerance": {"note": "exact sets; every interval here is at least 1e-3 away from 0 and the greedy scores of the faces are at least 1e-4 apart (the tests check both)"},
         "width": width,
         "edge_embeddings": rows(&edge),
@@ -193,6 +196,8 @@ fn decoding(rng: &mut Rng) -> Value {
         "edges": plain.edges,
         "faces": plain.faces,
         "faces_capped": capped.faces,
+        "edges_probable": probable.edges,
+        "faces_probable": probable.faces,
     })
 }
 

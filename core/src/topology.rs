@@ -91,6 +91,8 @@ pub enum TopologyError {
         len: usize,
         expected: usize,
     },
+    /// [`DecodeOptions::min_face_probability`] is not in `(0, 1)`.
+    InvalidFaceProbability(f64),
 }
 
 impl fmt::Display for TopologyError {
@@ -133,6 +135,10 @@ impl fmt::Display for TopologyError {
                 write!(f, "more than {limit} faces decoded (the limit)")
             }
             TopologyError::NoSamples => write!(f, "no embedding sample to ensemble"),
+            TopologyError::InvalidFaceProbability(p) => write!(
+                f,
+                "the minimum face probability {p} is not strictly between 0 and 1"
+            ),
             TopologyError::SampleLengthMismatch {
                 sample,
                 len,
@@ -148,7 +154,7 @@ impl fmt::Display for TopologyError {
 impl core::error::Error for TopologyError {}
 
 /// Caps and tuning of the decoders.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DecodeOptions {
     /// Most edges [`decode_edges`] may return before failing with
     /// [`TopologyError::TooManyEdges`].
@@ -169,6 +175,15 @@ pub struct DecodeOptions {
     /// three edges. `Some(2)` makes the faces edge-manifold; `None` keeps
     /// non-manifold topology (the paper's).
     pub faces_per_edge: Option<usize>,
+    /// Keep a triangle when its probability `σ(d(u,v,w)) Π σ(d(edge))` (the
+    /// score of `faces_per_edge`, as a probability) exceeds this, instead of
+    /// requiring all four intervals positive; its edges then come from every
+    /// pair with `σ(d) >` this, and an edge of negative interval is returned
+    /// when a kept face uses it. All four positive means a probability above
+    /// `1/16`, so `Some(1.0 / 16.0)` keeps every face the default keeps and
+    /// recovers faces that one missed edge would lose (ours, not the paper's:
+    /// `training/README.md`, "Face probability"). `None`: the paper's rule.
+    pub min_face_probability: Option<f64>,
 }
 
 impl Default for DecodeOptions {
@@ -179,6 +194,7 @@ impl Default for DecodeOptions {
             tile: DEFAULT_TILE,
             budget: None,
             faces_per_edge: None,
+            min_face_probability: None,
         }
     }
 }
@@ -356,6 +372,17 @@ pub fn decode_edges(
     width: usize,
     opts: &DecodeOptions,
 ) -> Result<Vec<[u32; 2]>, TopologyError> {
+    edges_above(edge, width, 0.0, opts)
+}
+
+/// All pairs `i < j` with `edge_interval(z_i, z_j) > threshold` (finite),
+/// sorted: [`decode_edges`] at another threshold.
+fn edges_above(
+    edge: &[f32],
+    width: usize,
+    threshold: f32,
+    opts: &DecodeOptions,
+) -> Result<Vec<[u32; 2]>, TopologyError> {
     let v = vertex_count(edge.len(), width)?;
     check_finite(edge, width)?;
     let prep = prepare_edges(edge, width, v)?;
@@ -385,7 +412,7 @@ pub fn decode_edges(
                     let mut mask = 0u32;
                     for r in 0..MR {
                         for c in 0..NR {
-                            let hit = acc[r][c] < nba[r] + nbb[c];
+                            let hit = acc[r][c] < (nba[r] + nbb[c]) - threshold;
                             mask |= (hit as u32) << (r * NR + c);
                         }
                     }
@@ -396,7 +423,8 @@ pub fn decode_edges(
                         if j <= i || j >= v {
                             continue;
                         }
-                        if edge_positive(&prep, edge, width, i, j, acc[bit / NR][bit % NR]) {
+                        let dot2 = acc[bit / NR][bit % NR];
+                        if edge_above(&prep, edge, width, threshold, (i, j), dot2) {
                             if edges.len() + pending.len() >= opts.max_edges {
                                 return Err(TopologyError::TooManyEdges {
                                     limit: opts.max_edges,
@@ -417,11 +445,18 @@ pub fn decode_edges(
 }
 
 /// Whether the candidate pair `(i, j)` with product `2 z_i^T J z_j = dot2`
-/// is an edge: decided by the product form when it is clear of the error
-/// bound, by the direct formula otherwise.
+/// has an interval above `threshold`: decided by the product form when it is
+/// clear of the error bound, by the direct formula otherwise.
 #[inline]
-fn edge_positive(prep: &EdgePrep, z: &[f32], width: usize, i: usize, j: usize, dot2: f32) -> bool {
-    let d = (prep.n[i] + prep.n[j]) - dot2;
+fn edge_above(
+    prep: &EdgePrep,
+    z: &[f32],
+    width: usize,
+    threshold: f32,
+    (i, j): (usize, usize),
+    dot2: f32,
+) -> bool {
+    let d = (prep.n[i] + prep.n[j]) - dot2 - threshold;
     let bound = prep.b[i] + prep.b[j];
     if d > bound {
         true
@@ -430,7 +465,7 @@ fn edge_positive(prep: &EdgePrep, z: &[f32], width: usize, i: usize, j: usize, d
     } else {
         let zi = &z[i * width..(i + 1) * width];
         let zj = &z[j * width..(j + 1) * width];
-        edge_interval(zi, zj) > 0.0
+        edge_interval(zi, zj) > threshold
     }
 }
 
@@ -445,6 +480,21 @@ pub fn decode_faces(
     width: usize,
     edges: &[[u32; 2]],
     opts: &DecodeOptions,
+) -> Result<Vec<[u32; 3]>, TopologyError> {
+    let z = |q: u32| &face[q as usize * width..(q as usize + 1) * width];
+    triangles_where(face, width, edges, opts, |t| {
+        face_interval(z(t[0]), z(t[1]), z(t[2])) > 0.0
+    })
+}
+
+/// The sorted triangles of the graph `edges` (checked against the vertices
+/// of `face`) for which `keep` holds.
+fn triangles_where(
+    face: &[f32],
+    width: usize,
+    edges: &[[u32; 2]],
+    opts: &DecodeOptions,
+    keep: impl Fn(&[u32; 3]) -> bool,
 ) -> Result<Vec<[u32; 3]>, TopologyError> {
     let v = vertex_count(face.len(), width)?;
     check_finite(face, width)?;
@@ -513,8 +563,7 @@ pub fn decode_faces(
                     core::cmp::Ordering::Equal => {
                         let mut tri = [u as u32, w, fu[x]];
                         tri.sort_unstable();
-                        let z = |q: u32| &face[q as usize * width..(q as usize + 1) * width];
-                        if face_interval(z(tri[0]), z(tri[1]), z(tri[2])) > 0.0 {
+                        if keep(&tri) {
                             if faces.len() >= opts.max_faces {
                                 return Err(TopologyError::TooManyFaces {
                                     limit: opts.max_faces,
@@ -549,29 +598,62 @@ pub fn decode_topology(
     }
     let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
     let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
-    let mut edges = decode_edges(edge, edge_width, opts)?;
+    let log_p = |x: f32| log_sigmoid64(x as f64);
+    // log σ(d(u,v,w)) + Σ log σ(d(edge)): the log-probability of a face.
+    let face_log_p = |f: &[u32; 3]| {
+        log_p(face_interval(zf(f[0]), zf(f[1]), zf(f[2])))
+            + face_edges(f)
+                .iter()
+                .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
+                .sum::<f64>()
+    };
+    let min_probability = match opts.min_face_probability {
+        Some(p) if !(p > 0.0 && p < 1.0) => return Err(TopologyError::InvalidFaceProbability(p)),
+        p => p,
+    };
+    let mut edges = match min_probability {
+        None => decode_edges(edge, edge_width, opts)?,
+        Some(p) => edges_above(edge, edge_width, candidate_threshold(p), opts)?,
+    };
     if let Some(budget) = opts.budget {
         edges = strongest(edges, budget.saturating_mul(3) / 2, |e| {
             edge_interval(ze(e[0]), ze(e[1]))
         });
     }
-    let mut faces = decode_faces(face, face_width, &edges, opts)?;
+    let mut faces = match min_probability {
+        None => decode_faces(face, face_width, &edges, opts)?,
+        Some(p) => {
+            let min_log_p = libm::log(p);
+            triangles_where(face, face_width, &edges, opts, |f| {
+                face_log_p(f) > min_log_p
+            })?
+        }
+    };
     if let Some(cap) = opts.faces_per_edge {
-        let log_p = |x: f32| log_sigmoid64(x as f64);
-        faces = cap_faces_per_edge(faces, cap, |f| {
-            log_p(face_interval(zf(f[0]), zf(f[1]), zf(f[2])))
-                + face_edges(f)
-                    .iter()
-                    .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
-                    .sum::<f64>()
-        });
+        faces = cap_faces_per_edge(faces, cap, face_log_p);
     }
     if let Some(budget) = opts.budget {
         faces = strongest(faces, budget, |f| {
             face_interval(zf(f[0]), zf(f[1]), zf(f[2]))
         });
     }
+    if min_probability.is_some() {
+        // A candidate below 0 stays only as the edge of a kept face.
+        let mut used: Vec<[u32; 2]> = faces.iter().flat_map(face_edges).collect();
+        used.sort_unstable();
+        used.dedup();
+        edges.retain(|e| edge_interval(ze(e[0]), ze(e[1])) > 0.0 || used.binary_search(e).is_ok());
+    }
     Ok(Topology { edges, faces })
+}
+
+/// The candidate edges' interval threshold for [`DecodeOptions::min_face_probability`]
+/// `p`: each factor of a face probability above `p` is above `p`, so its
+/// edges have `d > logit(p)`; a little below that, so that rounding loses no
+/// candidate (the faces are then tested exactly).
+fn candidate_threshold(p: f64) -> f32 {
+    let logit = libm::log(p) - libm::log1p(-p);
+    (logit - 1e-3 * (1.0 + logit.abs())) as f32
 }
 
 /// The three edges of a face `[i, j, k]`: `[i, j]`, `[j, k]`, `[i, k]`
@@ -1106,6 +1188,82 @@ mod tests {
     }
 
     #[test]
+    fn edges_above_a_threshold_match_brute_force() {
+        let mut rng = Rng::new(11);
+        let z = random_embeddings(&mut rng, 70, 8, 1.1, 0.0);
+        for threshold in [-3.0f32, -0.5, 0.0, 1.5] {
+            let got = edges_above(&z, 8, threshold, &DecodeOptions::default()).unwrap();
+            assert_edges_follow_the_sign(&got, 70, |i, j| edge64(&z, 8, i, j) - threshold as f64);
+        }
+    }
+
+    #[test]
+    fn a_face_probability_matches_brute_force_and_keeps_the_default_faces() {
+        let mut rng = Rng::new(13);
+        let (v, we, wf) = (40, 8, 6);
+        let ze = random_embeddings(&mut rng, v, we, 1.1, 0.0);
+        let zf = random_embeddings(&mut rng, v, wf, 0.9, 0.0);
+        let row = |z: &[f32], w: usize, i: usize| z[i * w..(i + 1) * w].to_vec();
+        let sigma = |x: f32| 1.0 / (1.0 + libm::exp(-(x as f64)));
+        let d = |i: usize, j: usize| edge_interval(&row(&ze, we, i), &row(&ze, we, j));
+        let min = 1.0 / 16.0;
+        // every triangle of every pair, tested by its probability directly
+        let mut faces = Vec::new();
+        for i in 0..v {
+            for j in i + 1..v {
+                for k in j + 1..v {
+                    let f = face_interval(&row(&zf, wf, i), &row(&zf, wf, j), &row(&zf, wf, k));
+                    if sigma(f) * sigma(d(i, j)) * sigma(d(j, k)) * sigma(d(i, k)) > min {
+                        faces.push([i as u32, j as u32, k as u32]);
+                    }
+                }
+            }
+        }
+        let mut edges = brute_edges(&ze, we);
+        edges.extend(faces.iter().flat_map(face_edges));
+        edges.sort_unstable();
+        edges.dedup();
+        let opts = DecodeOptions {
+            min_face_probability: Some(min),
+            ..DecodeOptions::default()
+        };
+        let got = decode_topology(&ze, we, &zf, wf, &opts).unwrap();
+        assert_eq!(got, Topology { edges, faces });
+        let plain = decode_topology(&ze, we, &zf, wf, &DecodeOptions::default()).unwrap();
+        assert!(plain.faces.iter().all(|f| got.faces.contains(f)));
+        let recovered = got
+            .edges
+            .iter()
+            .filter(|e| d(e[0] as usize, e[1] as usize) <= 0.0);
+        assert!(recovered.count() > 0 && got.faces.len() > plain.faces.len() + 5);
+        // the cap then keeps a subset, at most two faces an edge
+        let capped = DecodeOptions {
+            faces_per_edge: Some(2),
+            ..opts
+        };
+        let c = decode_topology(&ze, we, &zf, wf, &capped).unwrap();
+        assert!(c.faces.iter().all(|f| got.faces.contains(f)) && !c.faces.is_empty());
+        for e in &c.edges {
+            let on = c
+                .faces
+                .iter()
+                .filter(|f| f.contains(&e[0]) && f.contains(&e[1]));
+            assert!(on.count() <= 2, "{e:?}");
+        }
+        for bad in [0.0, 1.0, -0.5, 2.0, f64::NAN] {
+            let opts = DecodeOptions {
+                min_face_probability: Some(bad),
+                ..DecodeOptions::default()
+            };
+            let err = decode_topology(&ze, we, &zf, wf, &opts).unwrap_err();
+            assert!(
+                matches!(err, TopologyError::InvalidFaceProbability(_)),
+                "{bad}"
+            );
+        }
+    }
+
+    #[test]
     fn an_ensemble_averages_the_edge_intervals() {
         let mut rng = Rng::new(5);
         let (v, w) = (23, 8);
@@ -1293,8 +1451,7 @@ mod tests {
             max_edges,
             max_faces,
             tile: 8,
-            budget: None,
-            faces_per_edge: None,
+            ..DecodeOptions::default()
         };
         assert_eq!(decode_edges(&z, w, &tight(45, 0)).map(|e| e.len()), Ok(45));
         assert_eq!(

@@ -190,14 +190,15 @@ fn decoding_matches() {
             assert!(edge_interval(&row(&edge, u), &row(&edge, v)).abs() >= 1e-3);
         }
     }
-    let decode = |faces_per_edge| {
+    let decode = |faces_per_edge, min_face_probability| {
         let opts = DecodeOptions {
             faces_per_edge,
+            min_face_probability,
             ..DecodeOptions::default()
         };
         decode_topology(&edge, width, &face, width, &opts).unwrap()
     };
-    let plain = decode(None);
+    let plain = decode(None, None);
     assert_eq!(plain.edges, u32_rows::<2>(&g["edges"]));
     assert_eq!(plain.faces, u32_rows::<3>(&g["faces"]));
     // Likewise for every triangle of the decoded edges, kept or not.
@@ -215,5 +216,30 @@ fn decoding_matches() {
         }
     }
     assert!(triangles > plain.faces.len(), "some triangles are rejected");
-    assert_eq!(decode(Some(2)).faces, u32_rows::<3>(&g["faces_capped"]));
+    assert_eq!(
+        decode(Some(2), None).faces,
+        u32_rows::<3>(&g["faces_capped"])
+    );
+    // By probability: no triangle's log-probability within 1e-4 of log(1/16).
+    let log_sigma = |x: f32| -(1.0 + (-(x as f64)).exp()).ln();
+    let d = |u: u32, v: u32| edge_interval(&row(&edge, u as usize), &row(&edge, v as usize));
+    for u in 0..n as u32 {
+        for v in u + 1..n as u32 {
+            for w in v + 1..n as u32 {
+                let [a, b, c] = [u, v, w].map(|i| row(&face, i as usize));
+                let lp = log_sigma(face_interval(&a, &b, &c))
+                    + log_sigma(d(u, v))
+                    + log_sigma(d(v, w))
+                    + log_sigma(d(u, w));
+                assert!((lp - (1.0f64 / 16.0).ln()).abs() >= 1e-4, "{u} {v} {w}");
+            }
+        }
+    }
+    let probable = decode(None, Some(1.0 / 16.0));
+    assert_eq!(probable.edges, u32_rows::<2>(&g["edges_probable"]));
+    assert_eq!(probable.faces, u32_rows::<3>(&g["faces_probable"]));
+    assert!(
+        probable.faces.len() > plain.faces.len(),
+        "faces are recovered"
+    );
 }

@@ -95,6 +95,8 @@ pub enum EngineError {
     FaceBudget { faces: u64, max: u32 },
     /// A topology sample count outside `1..=max`.
     TopologySamples { samples: usize, max: usize },
+    /// A minimum face probability outside `(0, 1)`.
+    FaceProbability { probability: f64 },
     /// The models generated too few vertices or no face.
     NothingGenerated { vertices: usize },
     /// Decoding or orienting the generated topology failed (a cap was hit).
@@ -193,6 +195,10 @@ impl fmt::Display for EngineError {
             EngineError::TopologySamples { samples, max } => {
                 write!(f, "{samples} topology samples is outside 1..={max}")
             }
+            EngineError::FaceProbability { probability } => write!(
+                f,
+                "the minimum face probability {probability} is not strictly between 0 and 1"
+            ),
             EngineError::NothingGenerated { vertices } => write!(
                 f,
                 "the models generated no faces ({vertices} vertices); try another seed or a larger face budget"

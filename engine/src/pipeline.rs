@@ -86,6 +86,10 @@ pub struct GenerateOptions {
     /// At most this many faces on an edge (2: edge-manifold output); `None`
     /// keeps non-manifold faces. See [`DecodeOptions::faces_per_edge`].
     pub faces_per_edge: Option<usize>,
+    /// Keep the faces whose probability exceeds this, in `(0, 1)`, instead
+    /// of those with all four intervals positive; meant with
+    /// `faces_per_edge`. See [`DecodeOptions::min_face_probability`].
+    pub min_face_probability: Option<f64>,
 }
 
 /// The result of [`Pipeline::generate`].
@@ -163,6 +167,12 @@ impl Pipeline {
         }
         let samples = options.topology_samples.unwrap_or(self.topology.samples);
         check_topology_samples(samples)?; // before the vertex stage runs
+        if let Some(p) = options
+            .min_face_probability
+            .filter(|p| !(*p > 0.0 && *p < 1.0))
+        {
+            return Err(EngineError::FaceProbability { probability: p });
+        }
         let PreparedPoints {
             normalization,
             points,
@@ -248,6 +258,7 @@ impl Pipeline {
             // the budget selection bounds the faces as it bounds the vertices
             budget: (selection == Selection::Budget).then_some(faces as usize),
             faces_per_edge: options.faces_per_edge,
+            min_face_probability: options.min_face_probability,
             ..DecodeOptions::default()
         };
         let decode = |samples: &[(Vec<f32>, Vec<f32>)]| {

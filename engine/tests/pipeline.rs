@@ -184,6 +184,34 @@ fn a_cap_of_two_faces_per_edge_gives_an_edge_manifold_mesh() {
 }
 
 #[test]
+fn a_minimum_face_probability_decodes_a_valid_mesh_and_refuses_bad_values() {
+    let (p, n) = cloud(&rock(), 2048);
+    let options = GenerateOptions {
+        faces_per_edge: Some(2),
+        min_face_probability: Some(1.0 / 16.0),
+        ..quick(300)
+    };
+    let mesh = run(&p, &n, &options).unwrap();
+    assert_valid(&mesh);
+    assert_eq!(mesh_info(&mesh).non_manifold_edges, 0);
+    for bad in [0.0, 1.0, -1.0, f64::NAN] {
+        let options = GenerateOptions {
+            min_face_probability: Some(bad),
+            ..quick(300)
+        };
+        let mut evaluations = 0;
+        let err = pipeline()
+            .generate(&p, &n, &options, &mut |_| {
+                evaluations += 1;
+                true
+            })
+            .unwrap_err();
+        assert!(matches!(err, EngineError::FaceProbability { .. }), "{err}");
+        assert_eq!(evaluations, 0, "refused before any model runs");
+    }
+}
+
+#[test]
 fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
     let (p, n) = cloud(&rock(), 1000);
     let flow = pipeline().topology.flow;

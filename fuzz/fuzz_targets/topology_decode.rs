@@ -2,7 +2,8 @@
 //!
 //! Layout: byte 0 = edge half-width - 1 (mod 8; bit 7 set: a face budget of
 //! bits 3-6), byte 1 = face half-width - 1 (mod 8; bit 7 set: at most
-//! bits 3-6 faces per edge), byte 2 = vertex count (mod 64), byte 3 = flags (bit 0: values
+//! bits 3-6 faces per edge), byte 2 = vertex count (mod 64; bits 6-7: no
+//! minimum face probability, 1/16, 1/2, or 0, which must fail), byte 3 = flags (bit 0: values
 //! are raw little-endian f32, else one signed byte / 16 each; bit 1: pad the
 //! face data by one value to exercise length errors), then the values: edge
 //! embeddings first, face embeddings after, truncated wherever the data ends.
@@ -42,6 +43,8 @@ fuzz_target!(|data: &[u8]| {
         tile: header[3] as usize >> 2,
         budget: (header[0] & 0x80 != 0).then_some((header[0] as usize >> 3) & 0x0F),
         faces_per_edge: (header[1] & 0x80 != 0).then_some((header[1] as usize >> 3) & 0x0F),
+        min_face_probability: [None, Some(1.0 / 16.0), Some(0.5), Some(0.0)]
+            [header[2] as usize >> 6],
     };
     // Orientation of an arbitrary face soup over the same bytes (indices
     // may be out of range, faces degenerate or non-manifold).
@@ -55,7 +58,9 @@ fuzz_target!(|data: &[u8]| {
         &soup_positions[..soup_positions.len().min(v + 1)],
         &mut soup,
     );
-    let Ok(mut topo) = decode_topology(edge, we, face, wf, &opts) else {
+    let decoded = decode_topology(edge, we, face, wf, &opts);
+    assert!(opts.min_face_probability != Some(0.0) || decoded.is_err());
+    let Ok(mut topo) = decoded else {
         return;
     };
     // Decoded lists are canonical and sorted; faces lie on decoded edges.
@@ -90,7 +95,9 @@ fuzz_target!(|data: &[u8]| {
     if let Some(budget) = opts.budget {
         assert!(topo.edges.len() <= budget * 3 / 2 && topo.faces.len() <= budget);
     }
-    if opts.budget.is_none() && opts.faces_per_edge.is_none() {
+    if opts.min_face_probability.is_some() {
+        // faces by probability, not by their own interval: nothing to compare
+    } else if opts.budget.is_none() && opts.faces_per_edge.is_none() {
         assert_eq!(again, topo.faces);
     } else {
         assert!(topo.faces.iter().all(|f| again.binary_search(f).is_ok()));

@@ -7,6 +7,8 @@ logit is the interval itself (no bias); the Euclidean ablation uses
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -247,25 +249,54 @@ def _counts(pred_keys: np.ndarray, true_keys: np.ndarray):
 
 @torch.no_grad()
 def decode_topology(ze, zf, interval: str = "spacetime", edge_threshold=None, face_threshold=None,
-                    faces_per_edge: int | None = None):
+                    faces_per_edge: int | None = None, min_face_probability: float | None = None):
     """core's `decode_topology` for one mesh: ze (V,ce), zf (V,cf) -> edges (E,2) with u < v and a positive edge
     logit, and faces (F,3) with u < v < w: the triangles of those edges with a positive face logit, then with
-    `faces_per_edge` at most that many on any edge (core's `DecodeOptions::faces_per_edge`). Both in lexicographic
-    order (`nonzero` and `triangles_of` emit it, and the filters keep it). A
-    degenerate prediction (more than EDGE_CAP_PER_VERTEX edges per vertex) gets no faces."""
+    `faces_per_edge` at most that many on any edge (core's `DecodeOptions::faces_per_edge`). With
+    `min_face_probability` p (core's option of that name), the triangles of the pairs with sigma(logit) > p whose
+    sigma(face) * prod sigma(edge) > p instead, and the edges of those faces join the positive ones. Both in
+    lexicographic order (`nonzero` and `triangles_of` emit it, and the filters keep it). A degenerate prediction
+    (more than EDGE_CAP_PER_VERTEX candidate edges per vertex) gets no faces."""
     V = ze.shape[0]
     logits = edge_logits(ze.unsqueeze(0), interval, edge_threshold)[0]
-    upper = (logits > 0) & torch.triu(torch.ones(V, V, dtype=torch.bool, device=ze.device), diagonal=1)
+    triu = torch.triu(torch.ones(V, V, dtype=torch.bool, device=ze.device), diagonal=1)
+    if min_face_probability is not None and not 0 < min_face_probability < 1:
+        raise ValueError(f"the minimum face probability {min_face_probability} is not strictly between 0 and 1")
+    floor = 0.0 if min_face_probability is None else candidate_threshold(min_face_probability)
+    upper = (logits > floor) & triu
     edges = upper.nonzero()
     if len(edges) > EDGE_CAP_PER_VERTEX * V:
-        return edges, edges.new_zeros((0, 3))
+        return edges[logits[edges[:, 0], edges[:, 1]] > 0], edges.new_zeros((0, 3))
     tri = triangles_of(upper)
     if len(tri):
         fl = face_logits(zf[tri[:, 0]], zf[tri[:, 1]], zf[tri[:, 2]], interval, face_threshold)
-        tri, fl = tri[fl > 0], fl[fl > 0]
+        keep = fl > 0 if min_face_probability is None else face_log_probability(tri, fl, logits) > math.log(
+            min_face_probability)
+        tri, fl = tri[keep], fl[keep]
         if faces_per_edge is not None:
             tri = cap_faces_per_edge(tri, fl, logits, faces_per_edge)
+    if min_face_probability is not None:  # a candidate below 0 stays only as the edge of a kept face
+        used = torch.zeros_like(upper)
+        for a, b in ((0, 1), (1, 2), (0, 2)):
+            used[tri[:, a], tri[:, b]] = True
+        edges = edges[(logits[edges[:, 0], edges[:, 1]] > 0) | used[edges[:, 0], edges[:, 1]]]
     return edges, tri
+
+
+def candidate_threshold(p: float) -> float:
+    """core's `candidate_threshold`: the edge logit below which no edge of a face of probability > p lies
+    (logit(p)), lowered a little so that rounding loses no candidate, as float32."""
+    logit = math.log(p) - math.log1p(-p)
+    return float(np.float32(logit - 1e-3 * (1.0 + abs(logit))))
+
+
+def face_log_probability(tri, face_logit, edge_logit):
+    """log sigma(face) + the log sigma of its three edges (`edge_logit` (V,V)) for faces `tri` (T,3), in float64:
+    the score of core's faces-per-edge cap and of its minimum face probability."""
+    u, v, w = tri[:, 0], tri[:, 1], tri[:, 2]
+    ls = F.logsigmoid
+    return (ls(face_logit.double()) + ls(edge_logit[u, v].double()) + ls(edge_logit[v, w].double())
+            + ls(edge_logit[u, w].double()))
 
 
 def ensemble_embeddings(zs: list[torch.Tensor]) -> torch.Tensor:
@@ -279,10 +310,10 @@ def ensemble_embeddings(zs: list[torch.Tensor]) -> torch.Tensor:
 
 @torch.no_grad()
 def topology_counts(ze, zf, faces, interval: str = "spacetime", edge_threshold=None, face_threshold=None,
-                    faces_per_edge: int | None = None):
+                    faces_per_edge: int | None = None, min_face_probability: float | None = None):
     """One mesh: ze (V,ce), zf (V,cf), true faces (F,3) -> tp/fp/fn of edges and faces of `decode_topology`."""
     V = ze.shape[0]
-    pe, tri = decode_topology(ze, zf, interval, edge_threshold, face_threshold, faces_per_edge)
+    pe, tri = decode_topology(ze, zf, interval, edge_threshold, face_threshold, faces_per_edge, min_face_probability)
     pe = pe.cpu().numpy()
     true_e = unique_edges(faces)
     etp, efp, efn = _counts(pe[:, 0] * V + pe[:, 1], true_e[:, 0] * V + true_e[:, 1])
@@ -293,10 +324,7 @@ def topology_counts(ze, zf, faces, interval: str = "spacetime", edge_threshold=N
 def cap_faces_per_edge(tri, face_logit, edge_logit, cap: int):
     """The faces of `tri` (T,3) kept by core's greedy pass, in their order: in descending log sigma(face) + the log sigma of its three
     edges (`edge_logit` (V,V)), a face is accepted while each of its edges has fewer than `cap` faces."""
-    u, v, w = tri[:, 0], tri[:, 1], tri[:, 2]
-    ls = F.logsigmoid
-    score = (ls(face_logit.double()) + ls(edge_logit[u, v].double()) + ls(edge_logit[v, w].double())
-             + ls(edge_logit[u, w].double()))
+    score = face_log_probability(tri, face_logit, edge_logit)
     order = torch.sort(-score, stable=True).indices.tolist()  # ties: the earlier face first
     t = tri.tolist()
     count: dict[tuple[int, int], int] = {}

@@ -133,10 +133,10 @@ def summarize(counts: list[tuple[int, dict]]) -> dict:
 
 @torch.no_grad()
 def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, latents_fn=None,
-                         faces_per_edge: int | None = None) -> dict:
+                         faces_per_edge: int | None = None, min_face_probability: float | None = None) -> dict:
     """Edge/face metrics of decoding the encoder mean (or `latents_fn(batch)`: latents, or a list of generated
-    ones whose embeddings are pooled as core's `ensemble_embeddings`) on each val mesh (with `faces_per_edge`,
-    as core decodes with that cap)."""
+    ones whose embeddings are pooled as core's `ensemble_embeddings`) on each val mesh (with `faces_per_edge`
+    and `min_face_probability`, as core decodes with those options)."""
     model.eval()
     collate = MeshCollate(triplets=False)
     counts = []
@@ -147,7 +147,7 @@ def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, l
                    for x in (h if isinstance(h, list) else [h])]
         ze, zf = ensemble_embeddings([e for e, _ in decoded]), ensemble_embeddings([f for _, f in decoded])
         counts.append((len(m["faces"]), topology_counts(ze, zf, m["faces"], model.cfg.interval, model.edge_threshold,
-                                                        model.face_threshold, faces_per_edge)))
+                                                        model.face_threshold, faces_per_edge, min_face_probability)))
     model.train()
     return summarize(counts)
 

@@ -11,8 +11,9 @@
         `--topology-samples K` in the CLI; `--pool latents`: their mean latent, decoded once)
     python scripts/topology_probe.py candidates --autoencoder AE.pt --data SHARDS [--meshes 96] [--caps 2]
         [--denoiser DN.pt --steps 2]
-        round-trip (with a denoiser: generation) F1 at threshold 0 and with each faces-per-edge cap, by face
-        bucket; and the face candidates (triangles of the predicted edge graph) that are not faces: how many
+        [--min-face-probability 0.0625]
+        round-trip (with a denoiser: generation) F1 at threshold 0 and with each faces-per-edge cap (and each
+        minimum face probability), by face bucket; and the face candidates (triangles of the predicted edge graph) that are not faces: how many
         the face interval keeps, by the number of their edges that are true
     python scripts/topology_probe.py gap --autoencoder AE.pt --data SHARDS [--denoiser DN.pt] [--meshes 96]
         overfitting: round-trip (and with a denoiser, generation at --steps) F1 on train and on val meshes of
@@ -22,6 +23,7 @@
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 
 import numpy as np
@@ -120,9 +122,10 @@ def candidates(a) -> None:
         latents[m["id"]] = ae.encode(b)[0] if dn is None else euler_sample(
             dn, b["positions"], b["vertex_mask"], a.steps, g) * ck["latent_scale"]
     of = "roundtrip" if dn is None else f"generation, {a.steps} steps"
-    for cap in [None] + [int(c) for c in a.caps.split(",") if c]:
-        r = validate_autoencoder(ae, val, "cpu", lambda b: latents[b["ids"][0]], cap)
-        print(json.dumps({"of": of, "faces_per_edge": cap, "meshes": r["meshes"]}
+    probabilities = [None] + [float(p) for p in a.min_face_probability.split(",") if p]
+    for cap, p in itertools.product([None] + [int(c) for c in a.caps.split(",") if c], probabilities):
+        r = validate_autoencoder(ae, val, "cpu", lambda b: latents[b["ids"][0]], cap, p)
+        print(json.dumps({"of": of, "faces_per_edge": cap, "min_face_probability": p, "meshes": r["meshes"]}
                          | {k: round(v, 4) for k, v in r.items() if k.endswith(("precision", "recall", "f1"))}
                          | {"face_f1_by_bucket": {n: round(x["face_f1"], 4) for n, x in r["buckets"].items()}}),
               flush=True)
@@ -193,6 +196,8 @@ def main(argv=None):
     d.add_argument("--denoiser", help="decode its samples from the true vertices instead of the encoder's latents")
     d.add_argument("--steps", type=int, default=2, help="Euler steps of the generation")
     d.add_argument("--caps", default="2", help="faces-per-edge caps to compare with threshold 0 (comma-separated)")
+    d.add_argument("--min-face-probability", default="", help="minimum face probabilities to compare with the "
+                   "paper's rule, at each cap (comma-separated; core's `DecodeOptions::min_face_probability`)")
     for p in (n, c):
         p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
     d.add_argument("--meshes", type=int, default=96, help="the first N val meshes (at most 1000 vertices kept)")

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 import torch
 
 from conftest import GOLDEN
@@ -93,3 +94,11 @@ def test_decoding_matches_core_exactly():
     _, capped = decode_topology(ze, zf, faces_per_edge=2)
     assert sorted(map(tuple, capped.tolist())) == sorted(map(tuple, g["faces_capped"]))
     assert len(g["faces_capped"]) < len(g["faces"]), "the cap removes faces"
+    # by probability: faces whose edge is missed come back, with that edge
+    edges_p, faces_p = decode_topology(ze, zf, min_face_probability=1 / 16)
+    assert sorted(map(tuple, edges_p.tolist())) == sorted(map(tuple, g["edges_probable"]))
+    assert sorted(map(tuple, faces_p.tolist())) == sorted(map(tuple, g["faces_probable"]))
+    assert set(map(tuple, g["faces"])) < set(map(tuple, g["faces_probable"]))
+    for bad in (0.0, 1.0, float("nan")):
+        with pytest.raises(ValueError, match="strictly between 0 and 1"):
+            decode_topology(ze, zf, min_face_probability=bad)

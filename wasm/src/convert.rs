@@ -73,6 +73,19 @@ pub fn integer(options: &JsValue, key: &str, max: f64) -> Result<Option<f64>, Js
     }
 }
 
+/// An optional number option (its range is checked where it is used).
+pub fn number(options: &JsValue, key: &str) -> Result<Option<f64>, JsError> {
+    let Some(value) = property(options, key)? else {
+        return Ok(None);
+    };
+    value.as_f64().map(Some).ok_or_else(|| {
+        JsError::new(&format!(
+            "option {key} must be a number, got {}",
+            describe(&value)
+        ))
+    })
+}
+
 /// An optional string option.
 pub fn string(options: &JsValue, key: &str) -> Result<Option<String>, JsError> {
     let Some(value) = property(options, key)? else {

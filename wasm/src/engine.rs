@@ -10,7 +10,7 @@ use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress};
 use wasm_bindgen::prelude::*;
 
 use crate::convert::{
-    bytes, flat_f32, flat_u32, integer, object, points, seed, string, triangles, MAX_SEED,
+    bytes, flat_f32, flat_u32, integer, number, object, points, seed, string, triangles, MAX_SEED,
 };
 
 /// A checked model bundle: `manifest.json` and the single-file ONNX models
@@ -193,6 +193,7 @@ fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
         selection,
         depth: integer(options, "depth", f64::from(u8::MAX))?.map(|x| x as u8),
         faces_per_edge: integer(options, "facesPerEdge", f64::from(u32::MAX))?.map(|x| x as usize),
+        min_face_probability: number(options, "minFaceProbability")?,
     })
 }
 
@@ -218,7 +219,8 @@ impl Pipeline {
 
     /// Generates a mesh. `options`: `{ faces, seed, vertexSteps,
     /// topologySteps, topologySamples, sampler ("euler", "heun" or "dpm-solver-2"), selection
-    /// ("threshold" or "budget"), depth, facesPerEdge (2: edge-manifold) }`,
+    /// ("threshold" or "budget"), depth, facesPerEdge (2: edge-manifold),
+    /// minFaceProbability (in (0, 1), with facesPerEdge) }`,
     /// each optional. `progress({ stage, level, step, steps })` is called
     /// before every model evaluation; returning `false` cancels (the error
     /// is then named `AbortError`), and an exception it throws ends the

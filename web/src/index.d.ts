@@ -160,6 +160,13 @@ export interface GenerateOptions {
    * edge-manifold mesh (default: no cap, non-manifold faces kept).
    */
   facesPerEdge?: number;
+  /**
+   * Keep a face when σ(face) times the σ of its three edges exceeds this, in
+   * (0, 1), instead of when all four intervals are positive (0.0625 keeps
+   * every default face and adds those one missed edge would lose); meant
+   * with `facesPerEdge: 2`.
+   */
+  minFaceProbability?: number;
 }
 
 export interface Generated {

@@ -159,6 +159,40 @@ fn a_cap_of_two_faces_per_edge_writes_an_edge_manifold_mesh() {
 }
 
 #[test]
+fn a_minimum_face_probability_keeps_the_default_faces_and_refuses_bad_values() {
+    let rock = rock();
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+    let rt = |extra: &[&str]| {
+        let mut args = vec!["topology", "roundtrip", rock.to_str().unwrap(), "--json"];
+        args.extend(["--bundle", shipped.to_str().unwrap()]);
+        args.extend(extra);
+        ok_json(&args)
+    };
+    let plain = rt(&[]);
+    let probable = rt(&["--min-face-probability", "0.0625"]);
+    check_scores(&probable);
+    // every face of the paper's rule has a probability above 1/16, so none is lost
+    for key in ["edge_recall", "face_recall"] {
+        let (a, b) = (
+            plain[key].as_f64().unwrap(),
+            probable[key].as_f64().unwrap(),
+        );
+        assert!(b >= a, "{key}: {b} < {a}");
+    }
+    check_scores(&rt(&[
+        "--min-face-probability",
+        "0.0625",
+        "--faces-per-edge",
+        "2",
+    ]));
+    for bad in ["0", "1.5", "NaN"] {
+        let args = ["topology", "roundtrip", rock.to_str().unwrap()];
+        let args = [&args[..], &["--min-face-probability", bad]].concat();
+        fails_with(&args, "is not strictly between 0 and 1");
+    }
+}
+
+#[test]
 fn pooled_topology_samples_report_scores_and_refuse_zero() {
     let rock = rock();
     let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
