@@ -10,11 +10,11 @@
         samples, the decoded embeddings of K generated latents pooled (`ensemble_embeddings`, as
         `--topology-samples K` in the CLI; `--pool latents`: their mean latent, decoded once)
     python scripts/topology_probe.py candidates --autoencoder AE.pt --data SHARDS [--meshes 96] [--caps 2]
-        [--denoiser DN.pt --steps 2]
-        [--min-face-probability 0.0625]
+        [--denoiser DN.pt --steps 2] [--min-face-probability 0.0625]
         round-trip (with a denoiser: generation) F1 at threshold 0 and with each faces-per-edge cap (and each
-        minimum face probability), by face bucket; and the face candidates (triangles of the predicted edge graph) that are not faces: how many
-        the face interval keeps, by the number of their edges that are true
+        minimum face probability), by face bucket; the face candidates (triangles of the predicted edge graph)
+        that are not faces: how many the face interval keeps, by the number of their edges that are true; and
+        for each minimum face probability under the first cap, the faces that decoding misses and keeps wrongly
     python scripts/topology_probe.py gap --autoencoder AE.pt --data SHARDS [--denoiser DN.pt] [--meshes 96]
         overfitting: round-trip (and with a denoiser, generation at --steps) F1 on train and on val meshes of
         the same size (at most 400 vertices, the training cap), every k-th mesh of each split
@@ -25,13 +25,15 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import math
 
 import numpy as np
 import torch
 
 from nexus_training.data import MeshCollate, MeshDataset
-from nexus_training.losses import (EDGE_CAP_PER_VERTEX, _counts, _keys, edge_logits, ensemble_embeddings,
-                                   f1_from_counts, face_logits, triangles_of, unique_edges)
+from nexus_training.losses import (EDGE_CAP_PER_VERTEX, _counts, _keys, candidate_threshold, decode_topology,
+                                   edge_logits, ensemble_embeddings, f1_from_counts, face_log_probability,
+                                   face_logits, triangles_of, unique_edges)
 from nexus_training.sample import euler_sample
 from nexus_training.train import load_autoencoder, load_denoiser, validate_autoencoder
 
@@ -154,6 +156,57 @@ def candidates(a) -> None:
     print(json.dumps({"of": of, "non_face_candidates": {f"{k}_true_edges": {"count": int(total[k]),
                       "kept_by_face_interval": round(float(kept[k] / max(total[k], 1)), 4)} for k in range(4)}}),
           flush=True)
+    caps = [int(c) for c in a.caps.split(",") if c]
+    for p in probabilities[1:]:  # what the decoding by probability still gets wrong, under the first cap
+        print(json.dumps({"of": of, "faces_per_edge": caps[0] if caps else None, "min_face_probability": p}
+                         | errors_by_probability(ae, val, latents, caps[0] if caps else None, p)), flush=True)
+
+
+def errors_by_probability(ae, val, latents, cap, p) -> dict:
+    """The true faces `decode_topology(..., faces_per_edge=cap, min_face_probability=p)` misses, by why (an edge
+    with sigma <= p, a probability <= p, or left out by the cap: then whether a kept false face shares an edge), and
+    the false faces it keeps by their true edges; of those with two, how many have as their false edge the other
+    diagonal of a quad of two true faces."""
+    out = {"missed": {"edge_below_p": 0, "probability_below_p": 0, "capped": 0, "capped_by_a_false_face": 0},
+           "false_faces_by_true_edges": [0, 0, 0, 0], "false_quad_diagonals": 0}
+    sides = ((0, 1), (1, 2), (0, 2))
+    for m in val.meshes:
+        b = COLLATE([m])
+        ze, zf = ae.decoder.split(ae.decoder(latents[m["id"]], b["positions"], b["vertex_mask"])[0])
+        logits = edge_logits(ze[None], ae.cfg.interval, ae.edge_threshold)[0]
+        _, tri = decode_topology(ze, zf, ae.cfg.interval, ae.edge_threshold, ae.face_threshold, cap, p)
+        faces = np.sort(np.asarray(m["faces"]).reshape(-1, 3), 1)
+        truth, kept = set(map(tuple, faces.tolist())), set(map(tuple, tri.tolist()))
+        faces_on = {}  # true edge -> its true faces
+        for f in truth:
+            for i, j in sides:
+                faces_on.setdefault((f[i], f[j]), []).append(f)
+        false_edges_used = set()
+        for f in kept - truth:
+            true_sides = [(f[i], f[j]) in faces_on for i, j in sides]
+            out["false_faces_by_true_edges"][sum(true_sides)] += 1
+            false_edges_used.update((f[i], f[j]) for i, j in sides)
+            if sum(true_sides) == 2:
+                (i, j), k = next(((s, 3 - s[0] - s[1]) for s, t in zip(sides, true_sides) if not t))
+                x, y, u = f[i], f[j], f[k]  # the false edge x-y, both faces on u-x and u-y sharing an edge at u
+                out["false_quad_diagonals"] += any(u in set(g) & set(h) and len(set(g) & set(h)) == 2
+                                                   for g in faces_on[tuple(sorted((u, x)))]
+                                                   for h in faces_on[tuple(sorted((u, y)))])
+        missed = sorted(truth - kept)
+        if not missed:
+            continue
+        t = torch.tensor(missed)
+        fl = face_logits(zf[t[:, 0]], zf[t[:, 1]], zf[t[:, 2]], ae.cfg.interval, ae.face_threshold)
+        log_p = face_log_probability(t, fl, logits).tolist()
+        for f, lp in zip(missed, log_p):
+            if min(float(logits[f[i], f[j]]) for i, j in sides) <= candidate_threshold(p):
+                out["missed"]["edge_below_p"] += 1
+            elif lp <= math.log(p):
+                out["missed"]["probability_below_p"] += 1
+            else:
+                out["missed"]["capped"] += 1
+                out["missed"]["capped_by_a_false_face"] += any((f[i], f[j]) in false_edges_used for i, j in sides)
+    return out
 
 
 @torch.no_grad()

@@ -50,3 +50,26 @@ def test_the_gap_probe_reports_train_and_val(shards, tmp_path, capsys):
         assert [(r["samples"], r["decode"]) for r in rows] == [(1, "threshold"), (1, "capped"), (2, "threshold"),
                                                                 (2, "capped")]
         assert all(0 <= r["face_f1"] <= 1 and 0 <= r["edge_f1"] <= 1 for r in rows)
+
+
+def test_the_candidates_probe_accounts_for_every_missed_face(shards, tmp_path, capsys):
+    from nexus_training.data import MeshDataset
+    from scripts.topology_probe import main as probe
+
+    _run(shards, tmp_path / "ae", "autoencoder", 2)
+    capsys.readouterr()
+    probe(["candidates", "--autoencoder", str(tmp_path / "ae" / "ckpt.pt"), "--data", str(shards), "--caps", "2",
+           "--min-face-probability", "0.0625"])
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    decoded = [r for r in rows if "face_f1" in r]
+    assert [(r["faces_per_edge"], r["min_face_probability"]) for r in decoded] == [
+        (None, None), (None, 0.0625), (2, None), (2, 0.0625)]
+    errors = rows[-1]
+    assert (errors["faces_per_edge"], errors["min_face_probability"]) == (2, 0.0625)
+    missed = errors["missed"]
+    # every true face the decoding misses has exactly one reason
+    faces = sum(len(m["faces"]) for m in MeshDataset(str(shards), "val").meshes)
+    lost = missed["edge_below_p"] + missed["probability_below_p"] + missed["capped"]
+    assert abs(lost - (1 - decoded[3]["face_recall"]) * faces) < 0.5
+    assert missed["capped_by_a_false_face"] <= missed["capped"]
+    assert errors["false_quad_diagonals"] <= errors["false_faces_by_true_edges"][2]
