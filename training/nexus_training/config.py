@@ -60,6 +60,8 @@ class TrainConfig:
     knn: int = 8  # neighbourhood size for the nearby-vertex negatives
     wedge_negatives: int = 0  # wedge triplets per vertex (two true edges, not a face: losses.wedges), the
     # candidates a false diagonal makes at decoding; ours, not the paper's (0 = the paper's negatives)
+    flip_negatives: bool = False  # both triangles of each edge's flipped diagonal among the face negatives
+    # (losses.flips): the commonest false faces of the decoding; ours, not the paper's
     val_every: int = 250  # steps between validation passes
     val_meshes: int = 96  # at most this many validation meshes per pass
     val_max_vertices: int = 1000  # validation skips meshes above this size (the CPU decodes all pairs)

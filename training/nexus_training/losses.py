@@ -17,7 +17,7 @@ TRIANGLE_CHUNK = 4096  # edges per chunk when enumerating triangles of a graph
 EDGE_CAP_PER_VERTEX = 64  # metrics skip face enumeration when a prediction has more edges than this per vertex
 
 # triplet kinds returned by `sample_face_triplets`
-POSITIVE, HARD_GRAPH, HARD_KNN, RANDOM, HARD_WEDGE = 0, 1, 2, 3, 4
+POSITIVE, HARD_GRAPH, HARD_KNN, RANDOM, HARD_WEDGE, HARD_FLIP = 0, 1, 2, 3, 4, 5
 
 
 def _halves(z):
@@ -172,10 +172,31 @@ def wedges(faces: np.ndarray, num_vertices: int, per_vertex: int, rng: np.random
     return np.stack([nb[start[centre] + i], centre, nb[start[centre] + j]], axis=1)
 
 
+def flips(faces: np.ndarray) -> np.ndarray:
+    """The two triangles of each edge's flipped diagonal: for faces (u, w, x) and (u, w, y) on the edge u-w, the
+    triplets (u, x, y) and (w, x, y). The decoder's commonest false faces are these (training/README.md, "Face
+    probability"): the quad split the other way."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if len(f) < 2:
+        return np.zeros((0, 3), np.int64)
+    # each face's three sides as (edge key, opposite vertex), grouped by edge
+    sides = np.concatenate([np.stack([np.minimum(f[:, a], f[:, b]), np.maximum(f[:, a], f[:, b]), f[:, c]], 1)
+                            for a, b, c in ((0, 1, 2), (1, 2, 0), (0, 2, 1))])
+    sides = sides[np.lexsort((sides[:, 2], sides[:, 1], sides[:, 0]))]
+    same = np.all(sides[1:, :2] == sides[:-1, :2], axis=1)
+    # pairs of consecutive sides on one edge (an edge of more than two faces gives each consecutive pair)
+    first, second = sides[:-1][same], sides[1:][same]
+    x, y = first[:, 2], second[:, 2]
+    keep = x != y
+    u, w, x, y = first[keep, 0], first[keep, 1], x[keep], y[keep]
+    return np.concatenate([np.stack([u, x, y], 1), np.stack([w, x, y], 1)])
+
+
 def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 8, knn_per_vertex: int = 2,
-                         random_per_vertex: int = 2, wedge_per_vertex: int = 0):
+                         random_per_vertex: int = 2, wedge_per_vertex: int = 0, flip: bool = False):
     """All faces plus negatives: graph triangles that are not faces, nearby-vertex triplets, random ones and
-    (with `wedge_per_vertex`, ours, not the paper's) wedges of the edge graph ([`wedges`]).
+    (with `wedge_per_vertex`, ours, not the paper's) wedges of the edge graph ([`wedges`]), and (with `flip`,
+    ours) the flipped diagonals of every edge ([`flips`]).
 
     Returns (triplets (T,3) int64, labels (T,) float32, kinds (T,) int8). A sampled triplet that is a
     face is labelled positive (and dropped as a duplicate of the face).
@@ -198,6 +219,8 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
         rnd = rng.integers(0, v, size=(v * random_per_vertex, 3))
         parts.append((rnd, RANDOM))
         parts.append((wedges(faces, v, wedge_per_vertex, rng), HARD_WEDGE))
+        if flip:
+            parts.append((flips(faces), HARD_FLIP))
     tri = np.concatenate([p for p, _ in parts])
     kinds = np.concatenate([np.full(len(p), k, dtype=np.int8) for p, k in parts])
     distinct = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])

@@ -269,7 +269,7 @@ def train(args) -> dict:
     collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
                           random_negatives=t.random_negatives, triplets=args.stage == "autoencoder" or decoder_loss,
                           augment=t.augment if args.stage == "autoencoder" else "none",
-                          wedge_negatives=t.wedge_negatives)
+                          wedge_negatives=t.wedge_negatives, flip_negatives=t.flip_negatives)
     dn_collate = functools.partial(_stack_x0, topology=collate if decoder_loss else None)
     info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
     last_val = resume.get("val") if resume else None

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from nexus_training.losses import (HARD_GRAPH, HARD_KNN, HARD_WEDGE, POSITIVE, RANDOM, balanced_bce, edge_interval,
-                                   ensemble_embeddings, face_interval, graph_triangles, sample_face_triplets,
-                                   topology_counts, f1_from_counts, unique_edges)
+from nexus_training.losses import (HARD_FLIP, HARD_GRAPH, HARD_KNN, HARD_WEDGE, POSITIVE, RANDOM, balanced_bce,
+                                   edge_interval, ensemble_embeddings, face_interval, flips, graph_triangles,
+                                   sample_face_triplets, topology_counts, f1_from_counts, unique_edges)
 from shardwriter import icosphere
 
 
@@ -80,6 +80,25 @@ def test_nearby_triplets_are_made_of_nearest_neighbours():
     for a, b, c in knn.tolist():
         # some vertex of the triplet (the centre) has the other two among its 8 nearest
         assert any({y, z} <= near[x] for x, y, z in ((a, b, c), (b, a, c), (c, a, b)))
+
+
+def test_flip_triplets_are_the_other_split_of_each_quad():
+    v, f = icosphere(2)
+    edges = {tuple(e) for e in unique_edges(f).tolist()}
+    faces = {tuple(sorted(t)) for t in f.tolist()}
+    tri, labels, kinds = sample_face_triplets(f, v, np.random.default_rng(2), flip=True)
+    flip = [tuple(t) for t in tri[kinds == HARD_FLIP].tolist()]
+    # a closed manifold: every edge has two faces, each giving two flipped triangles (shared by neighbours)
+    assert len(flip) > len(edges) and not any(labels[kinds == HARD_FLIP])
+    for a, b, c in flip:
+        pairs = [(a, b) in edges, (b, c) in edges, (a, c) in edges]
+        assert sum(pairs) == 2 and (a, b, c) not in faces
+    # by hand: the quad 0-1-2-3 split by 0-2 flips to the split by 1-3
+    assert sorted(map(tuple, np.sort(flips(np.array([[0, 1, 2], [0, 2, 3]])), 1).tolist())) == [(0, 1, 3), (1, 2, 3)]
+    # on a tetrahedron every flip is a face, so none stays a negative
+    tet = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    _, _, kinds = sample_face_triplets(tet, np.eye(4, 3, dtype=np.float32), np.random.default_rng(0), flip=True)
+    assert not (kinds == HARD_FLIP).any()
 
 
 def test_wedge_triplets_have_two_true_edges_and_are_labelled():
