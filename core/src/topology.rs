@@ -9,6 +9,10 @@
 //! - Faces ([`decode_faces`]): the triangles of the sparse edge graph
 //!   (degree-ordered forward algorithm) with a positive 2nd order interval
 //!   ([`face_interval`]).
+//! - [`decode_topology`] runs both, then the options of [`DecodeOptions`]:
+//!   a face budget, a cap of faces per edge, and faces by probability
+//!   (`σ(face) Π σ(edge)` above a minimum, with the pairs above that
+//!   probability as the candidate edges).
 //! - [`mesh_topology`] is the inverse direction (a mesh's edges and faces),
 //!   and [`compare_topology`] scores a decoded topology against it.
 //!
