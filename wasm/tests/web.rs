@@ -580,6 +580,16 @@ fn faces_per_edge_caps_the_faces_on_every_edge() {
     let info = mesh_info(&f32s(&r, "positions"), &u32s(&r, "indices")).unwrap();
     assert!(get(&info, "faces").as_f64().unwrap() > 0.0);
     assert_eq!(get(&info, "nonManifoldEdges").as_f64(), Some(0.0));
+    // faces by probability under the same cap: still edge-manifold
+    let opts = options(&[
+        ("faces", 102.into()),
+        ("facesPerEdge", 2.into()),
+        ("minFaceProbability", 0.0625.into()),
+    ]);
+    let r = pipeline.generate(&points, &normals, opts, None).unwrap();
+    let info = mesh_info(&f32s(&r, "positions"), &u32s(&r, "indices")).unwrap();
+    assert!(get(&info, "faces").as_f64().unwrap() > 0.0);
+    assert_eq!(get(&info, "nonManifoldEdges").as_f64(), Some(0.0));
 }
 
 #[wasm_bindgen_test]
@@ -625,6 +635,14 @@ fn generation_cancels_and_rejects_bad_input_with_errors() {
         (
             options(&[("facesPerEdge", (-2).into())]),
             "option facesPerEdge",
+        ),
+        (
+            options(&[("minFaceProbability", "high".into())]),
+            "option minFaceProbability must be a number",
+        ),
+        (
+            options(&[("minFaceProbability", 1.into())]),
+            "not strictly between 0 and 1",
         ),
         (JsValue::from(7), "options must be an object"),
     ] {
