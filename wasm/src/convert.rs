@@ -75,25 +75,28 @@ pub fn integer(options: &JsValue, key: &str, max: f64) -> Result<Option<f64>, Js
 
 /// An optional number option (its range is checked where it is used).
 pub fn number(options: &JsValue, key: &str) -> Result<Option<f64>, JsError> {
-    let Some(value) = property(options, key)? else {
-        return Ok(None);
-    };
-    value.as_f64().map(Some).ok_or_else(|| {
-        JsError::new(&format!(
-            "option {key} must be a number, got {}",
-            describe(&value)
-        ))
-    })
+    typed(options, key, "a number", JsValue::as_f64)
 }
 
 /// An optional string option.
 pub fn string(options: &JsValue, key: &str) -> Result<Option<String>, JsError> {
+    typed(options, key, "a string", JsValue::as_string)
+}
+
+/// An optional option of one JS type, read by `read`; `what` names the type
+/// in the error.
+fn typed<T>(
+    options: &JsValue,
+    key: &str,
+    what: &str,
+    read: impl Fn(&JsValue) -> Option<T>,
+) -> Result<Option<T>, JsError> {
     let Some(value) = property(options, key)? else {
         return Ok(None);
     };
-    value.as_string().map(Some).ok_or_else(|| {
+    read(&value).map(Some).ok_or_else(|| {
         JsError::new(&format!(
-            "option {key} must be a string, got {}",
+            "option {key} must be {what}, got {}",
             describe(&value)
         ))
     })
