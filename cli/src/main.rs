@@ -226,6 +226,11 @@ enum TopologyCommand {
         json: bool,
         #[command(flatten)]
         rule: FaceRule,
+        /// Encode and decode the first K of the 8 yaw symmetries of the mesh
+        /// (x and z swapped and negated) and average their edge intervals,
+        /// 1 to 8; 1: the mesh as it is.
+        #[arg(long, value_name = "K", default_value_t = 1)]
+        symmetries: usize,
         /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
@@ -334,8 +339,15 @@ fn run(cli: Cli) -> Result<()> {
             mesh,
             json,
             rule,
+            symmetries,
             bundle,
-        }) => topology_models::roundtrip(&mesh, json, &rule.decode_options(), bundle.as_deref()),
+        }) => topology_models::roundtrip(
+            &mesh,
+            json,
+            &rule.decode_options(),
+            symmetries,
+            bundle.as_deref(),
+        ),
         Command::Topology(TopologyCommand::Generate {
             mesh,
             steps,

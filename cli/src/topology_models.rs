@@ -18,7 +18,7 @@ use nexus_core::{
     },
     Mesh,
 };
-use nexus_engine::{Bundle, TopologyModels};
+use nexus_engine::{topology::Embeddings, Bundle, TopologyModels};
 use serde_json::{json, Map, Value};
 
 use crate::files;
@@ -68,14 +68,8 @@ fn quantized_input(path: &Path, depth: u8) -> Result<(Mesh, Mesh)> {
     Ok((mesh, quantized))
 }
 
-/// Decodes one latent (the encoder's) or several generated ones, pooled.
-fn decode(
-    models: &TopologyModels,
-    latents: &[Vec<f32>],
-    positions: &[[f32; 3]],
-    opts: &DecodeOptions,
-) -> Result<Topology> {
-    let e = models.decode_samples(latents, positions)?;
+/// Edges and faces of (pooled) embeddings.
+fn decode(e: &Embeddings, opts: &DecodeOptions) -> Result<Topology> {
     decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, opts)
         .context("decoding the topology")
 }
@@ -101,16 +95,19 @@ fn print_report(report: Map<String, Value>, json: bool) -> Result<()> {
     Ok(())
 }
 
+/// `symmetries`: how many yaw symmetries of the mesh are encoded and decoded,
+/// their embeddings pooled (1: the mesh as it is).
 pub fn roundtrip(
     input: &Path,
     json: bool,
     opts: &DecodeOptions,
+    symmetries: usize,
     bundle: Option<&Path>,
 ) -> Result<()> {
     let models = load_models(bundle)?;
     let (_, q) = quantized_input(input, models.dims.depth)?;
-    let latents = models.encode(&q.positions, &q.faces)?;
-    let decoded = decode(&models, &[latents], &q.positions, opts)?;
+    let embeddings = models.roundtrip_embeddings(&q.positions, &q.faces, symmetries)?;
+    let decoded = decode(&embeddings, opts)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     eprintln!(
         "{} vertices: {} edges, {} faces decoded ({} faces in the mesh)",
@@ -147,7 +144,10 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         sampler: models.flow.sampler,
     };
     let latents = models.sample_latents(&q.positions, flow, args.seed, samples, &mut |_| true)?;
-    let decoded = decode(&models, &latents, &q.positions, &args.decode)?;
+    let decoded = decode(
+        &models.decode_samples(&latents, &q.positions)?,
+        &args.decode,
+    )?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     let mut faces = decoded.faces;
     let stats = orient_faces(&q.positions, &mut faces).context("orienting the generated faces")?;

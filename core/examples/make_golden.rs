@@ -11,6 +11,7 @@ use std::path::PathBuf;
 use nexus_core::{
     mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
     octree::{encode_octree, morton_encode},
+    symmetry::{yaw_symmetry, YAW_SYMMETRIES},
     topology::{decode_topology, DecodeOptions},
     Rng,
 };
@@ -201,6 +202,29 @@ fn decoding(rng: &mut Rng) -> Value {
     })
 }
 
+/// The images of quantized cell centres under each yaw symmetry.
+fn symmetries(rng: &mut Rng) -> Value {
+    let depth = 9u8;
+    let cells = 1u32 << depth;
+    let points: Vec<[f32; 3]> = (0..6)
+        .map(|_| {
+            dequantize_point(
+                [0; 3].map(|_| (rng.next_u64() % cells as u64) as u32),
+                depth,
+            )
+        })
+        .collect();
+    let images: Vec<Vec<[f32; 3]>> = (0..YAW_SYMMETRIES)
+        .map(|k| points.iter().map(|&p| yaw_symmetry(k, p)).collect())
+        .collect();
+    json!({
+        "about": "symmetry k of 0..8 about the up axis y: swap x and z when k / 4 == 1, then negate x when k & 2 and z when k & 1; images[k][i] is points[i] under symmetry k (cell centres at depth 9)",
+        "tolerance": {"note": "exact (sign flips and swaps of float32)"},
+        "points": points,
+        "images": images,
+    })
+}
+
 fn main() {
     std::fs::create_dir_all(golden_dir()).expect("creating tests/golden");
     let mut rng = Rng::new(20_261_214);
@@ -209,4 +233,5 @@ fn main() {
     write("octree.json", &octree(&mut rng));
     write("intervals.json", &intervals(&mut rng));
     write("decoding.json", &decoding(&mut rng));
+    write("symmetries.json", &symmetries(&mut rng));
 }

@@ -30,6 +30,8 @@
 //!   spatial minus the temporal squared area (Gram determinant) of
 //!   `z_u - z_w, z_v - z_w`, positive, on a triangle of the edge graph
 //!   ([`interval`], [`topology`]).
+//! - **Symmetries**: the 8 signed permutations of `x` and `z` that keep `y`
+//!   (the `yaw8` augmentation), in a fixed order ([`symmetry`]).
 //!
 //! ## Errors
 //!
@@ -53,6 +55,7 @@ pub mod octree;
 pub mod orient;
 pub mod rng;
 pub mod sample;
+pub mod symmetry;
 #[cfg(test)]
 mod test_shapes;
 pub mod topology;

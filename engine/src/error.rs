@@ -95,6 +95,8 @@ pub enum EngineError {
     FaceBudget { faces: u64, max: u32 },
     /// A topology sample count outside `1..=max`.
     TopologySamples { samples: usize, max: usize },
+    /// A count of yaw symmetries outside `1..=YAW_SYMMETRIES`.
+    Symmetries { symmetries: usize, max: usize },
     /// A minimum face probability outside `(0, 1)`.
     FaceProbability { probability: f64 },
     /// The models generated too few vertices or no face.
@@ -194,6 +196,9 @@ impl fmt::Display for EngineError {
             }
             EngineError::TopologySamples { samples, max } => {
                 write!(f, "{samples} topology samples is outside 1..={max}")
+            }
+            EngineError::Symmetries { symmetries, max } => {
+                write!(f, "{symmetries} symmetries is outside 1..={max}")
             }
             EngineError::FaceProbability { probability } => write!(
                 f,

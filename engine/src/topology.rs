@@ -15,6 +15,7 @@
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, Sampler, VelocityField};
 use nexus_core::mesh::{check_faces, check_finite};
+use nexus_core::symmetry::{yaw_symmetry, YAW_SYMMETRIES};
 use nexus_core::topology::ensemble_embeddings;
 use nexus_core::Rng;
 
@@ -364,6 +365,35 @@ impl TopologyModels {
         let decoded = latents
             .iter()
             .map(|x| self.decode(x, positions))
+            .collect::<Result<Vec<_>, _>>()?;
+        pool_embeddings(&decoded, self.dims.edge_width, self.dims.face_width)
+    }
+
+    /// The round trip's embeddings of a mesh: encoded and decoded at each of
+    /// the first `symmetries` yaw symmetries of its positions (1: as it is;
+    /// [`nexus_core::symmetry`]), pooled by [`pool_embeddings`]. The copies
+    /// are as exact as the mesh, and a model trained with the `yaw8`
+    /// augmentation errs on each differently, so the mean edge interval
+    /// of 8 misses far fewer faces (ours, not the paper's:
+    /// `training/README.md`, "Symmetric ensembles").
+    pub fn roundtrip_embeddings(
+        &self,
+        positions: &[[f32; 3]],
+        faces: &[[u32; 3]],
+        symmetries: usize,
+    ) -> Result<Embeddings, EngineError> {
+        if symmetries == 0 || symmetries > YAW_SYMMETRIES {
+            return Err(EngineError::Symmetries {
+                symmetries,
+                max: YAW_SYMMETRIES,
+            });
+        }
+        let decoded = (0..symmetries)
+            .map(|k| {
+                let image: Vec<[f32; 3]> = positions.iter().map(|&p| yaw_symmetry(k, p)).collect();
+                let latents = self.encode(&image, faces)?;
+                self.decode(&latents, &image)
+            })
             .collect::<Result<Vec<_>, _>>()?;
         pool_embeddings(&decoded, self.dims.edge_width, self.dims.face_width)
     }

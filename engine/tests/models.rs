@@ -15,6 +15,7 @@ use std::sync::OnceLock;
 
 use nexus_core::flow::{Sampler, VelocityField};
 use nexus_core::interval::edge_interval;
+use nexus_core::symmetry::{yaw_symmetry, YAW_SYMMETRIES};
 use nexus_core::Rng;
 use nexus_engine::bundle::{sha256_hex, MANIFEST_FILE};
 use nexus_engine::model::Tensor;
@@ -288,6 +289,54 @@ fn pooled_samples_average_the_edge_intervals() {
         assert!(matches!(
             m.sample_latents(&positions, flow, 7, k, &mut |_| true),
             Err(EngineError::TopologySamples { .. })
+        ));
+    }
+}
+
+#[test]
+fn the_symmetric_round_trip_pools_the_images_of_the_mesh() {
+    let io = read_npz(ENCODER, "io");
+    let positions = positions_of(&io["positions"].1);
+    let faces: Vec<[u32; 3]> = io["faces"]
+        .1
+        .chunks_exact(3)
+        .map(|c| [c[0] as u32, c[1] as u32, c[2] as u32])
+        .collect();
+    let m = models();
+    // Symmetry k of the mesh encoded and decoded by hand.
+    let image = |k: usize| {
+        let p: Vec<[f32; 3]> = positions.iter().map(|&x| yaw_symmetry(k, x)).collect();
+        m.decode(&m.encode(&p, &faces).unwrap(), &p).unwrap()
+    };
+    let (plain, second) = (image(0), image(1));
+    assert_ne!(plain.0, second.0, "an image is not the mesh");
+    let one = m.roundtrip_embeddings(&positions, &faces, 1).unwrap();
+    assert_eq!(
+        (one.edge, one.face),
+        plain,
+        "one symmetry is the mesh as it is"
+    );
+    let ce = m.dims.edge_width;
+    let row = |z: &[f32], w: usize, i: usize| z[i * w..(i + 1) * w].to_vec();
+    let two = m.roundtrip_embeddings(&positions, &faces, 2).unwrap();
+    for (i, j) in [(0, 1), (2, 30), (5, 36)] {
+        let mean = (edge_interval(&row(&plain.0, ce, i), &row(&plain.0, ce, j))
+            + edge_interval(&row(&second.0, ce, i), &row(&second.0, ce, j)))
+            / 2.0;
+        let got = edge_interval(&row(&two.edge, 2 * ce, i), &row(&two.edge, 2 * ce, j));
+        assert!(
+            (got - mean).abs() <= 1e-4 * (1.0 + mean.abs()),
+            "{i} {j}: {got} {mean}"
+        );
+    }
+    let all = m
+        .roundtrip_embeddings(&positions, &faces, YAW_SYMMETRIES)
+        .unwrap();
+    assert_eq!(all.edge_width, YAW_SYMMETRIES * ce);
+    for k in [0, YAW_SYMMETRIES + 1] {
+        assert!(matches!(
+            m.roundtrip_embeddings(&positions, &faces, k),
+            Err(EngineError::Symmetries { .. })
         ));
     }
 }

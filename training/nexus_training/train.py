@@ -131,21 +131,40 @@ def summarize(counts: list[tuple[int, dict]]) -> dict:
     return out
 
 
+def symmetric_batch(batch: dict, matrix) -> dict:
+    """A one-mesh batch with its positions and face centroids under `matrix` (one of `symmetry_matrices`)."""
+    m = torch.as_tensor(matrix, device=batch["positions"].device).T
+    return batch | {"positions": batch["positions"] @ m, "face_centroids": batch["face_centroids"] @ m}
+
+
+@torch.no_grad()
+def decoded_embeddings(model: TopologyAutoencoder, batch: dict, latents_fn=None, symmetries: int = 1):
+    """The edge and face embeddings (V,ce), (V,cf) of a one-mesh batch: its encoder mean (or `latents_fn(batch)`:
+    latents, or a list of generated ones) decoded, at each of the first `symmetries` yaw8 symmetries of the
+    mesh (core's `TopologyModels::roundtrip_embeddings`), all pooled as core's `ensemble_embeddings`."""
+    matrices = symmetry_matrices("yaw8")
+    if not 1 <= symmetries <= len(matrices):
+        raise ValueError(f"{symmetries} symmetries is outside 1..={len(matrices)}")
+    decoded = []
+    for matrix in matrices[:symmetries]:
+        b = batch if symmetries == 1 else symmetric_batch(batch, matrix)
+        h = latents_fn(b) if latents_fn else model.encode(b)[0]
+        decoded += [model.decoder.split(model.decoder(x, b["positions"], b["vertex_mask"])[0])
+                    for x in (h if isinstance(h, list) else [h])]
+    return ensemble_embeddings([e for e, _ in decoded]), ensemble_embeddings([f for _, f in decoded])
+
+
 @torch.no_grad()
 def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, latents_fn=None,
-                         faces_per_edge: int | None = None, min_face_probability: float | None = None) -> dict:
-    """Edge/face metrics of decoding the encoder mean (or `latents_fn(batch)`: latents, or a list of generated
-    ones whose embeddings are pooled as core's `ensemble_embeddings`) on each val mesh (with `faces_per_edge`
-    and `min_face_probability`, as core decodes with those options)."""
+                         faces_per_edge: int | None = None, min_face_probability: float | None = None,
+                         symmetries: int = 1) -> dict:
+    """Edge/face metrics of `decoded_embeddings` on each val mesh, decoded with `faces_per_edge` and
+    `min_face_probability` as core decodes with those options."""
     model.eval()
     collate = MeshCollate(triplets=False)
     counts = []
     for m in val.meshes:
-        batch = to_device(collate([m]), device)
-        h = latents_fn(batch) if latents_fn else model.encode(batch)[0]
-        decoded = [model.decoder.split(model.decoder(x, batch["positions"], batch["vertex_mask"])[0])
-                   for x in (h if isinstance(h, list) else [h])]
-        ze, zf = ensemble_embeddings([e for e, _ in decoded]), ensemble_embeddings([f for _, f in decoded])
+        ze, zf = decoded_embeddings(model, to_device(collate([m]), device), latents_fn, symmetries)
         counts.append((len(m["faces"]), topology_counts(ze, zf, m["faces"], model.cfg.interval, model.edge_threshold,
                                                         model.face_threshold, faces_per_edge, min_face_probability)))
     model.train()

@@ -10,11 +10,13 @@
         samples, the decoded embeddings of K generated latents pooled (`ensemble_embeddings`, as
         `--topology-samples K` in the CLI; `--pool latents`: their mean latent, decoded once)
     python scripts/topology_probe.py candidates --autoencoder AE.pt --data SHARDS [--meshes 96] [--caps 2]
-        [--denoiser DN.pt --steps 2] [--min-face-probability 0.0625]
+        [--denoiser DN.pt --steps 2] [--min-face-probability 0.0625] [--symmetries 8]
         round-trip (with a denoiser: generation) F1 at threshold 0 and with each faces-per-edge cap (and each
         minimum face probability), by face bucket; the face candidates (triangles of the predicted edge graph)
         that are not faces: how many the face interval keeps, by the number of their edges that are true; and
-        for each minimum face probability under the first cap, the faces that decoding misses and keeps wrongly
+        for each minimum face probability under the first cap, the faces that decoding misses and keeps wrongly;
+        with K symmetries, the embeddings of the first K yaw8 images of each mesh pooled (the round trip's
+        symmetric ensemble; with a denoiser, one generated latent per image)
     python scripts/topology_probe.py gap --autoencoder AE.pt --data SHARDS [--denoiser DN.pt] [--meshes 96]
         overfitting: round-trip (and with a denoiser, generation at --steps) F1 on train and on val meshes of
         the same size (at most 400 vertices, the training cap), every k-th mesh of each split
@@ -33,9 +35,9 @@ import torch
 from nexus_training.data import MeshCollate, MeshDataset
 from nexus_training.losses import (EDGE_CAP_PER_VERTEX, _counts, _keys, candidate_threshold, decode_topology,
                                    edge_logits, ensemble_embeddings, f1_from_counts, face_log_probability,
-                                   face_logits, triangles_of, unique_edges)
+                                   face_logits, topology_counts, triangles_of, unique_edges)
 from nexus_training.sample import euler_sample
-from nexus_training.train import load_autoencoder, load_denoiser, validate_autoencoder
+from nexus_training.train import decoded_embeddings, load_autoencoder, load_denoiser, summarize, validate_autoencoder
 
 COLLATE = MeshCollate(triplets=False)
 
@@ -118,23 +120,24 @@ def candidates(a) -> None:
     dn, ck = load_denoiser(a.denoiser) if a.denoiser else (None, None)
     val = val_meshes(a.data, a.meshes)
     g = torch.Generator().manual_seed(0)
-    latents = {}
-    for m in val.meshes:  # the same latents for every decoding
-        b = COLLATE([m])
-        latents[m["id"]] = ae.encode(b)[0] if dn is None else euler_sample(
-            dn, b["positions"], b["vertex_mask"], a.steps, g) * ck["latent_scale"]
-    of = "roundtrip" if dn is None else f"generation, {a.steps} steps"
+    sample = None if dn is None else lambda b: euler_sample(  # noqa: E731
+        dn, b["positions"], b["vertex_mask"], a.steps, g) * ck["latent_scale"]
+    embeddings = {m["id"]: decoded_embeddings(ae, COLLATE([m]), sample, a.symmetries)
+                  for m in val.meshes}  # the same embeddings for every decoding
+    of = ("roundtrip" if dn is None else f"generation, {a.steps} steps") + (
+        f", {a.symmetries} symmetries" if a.symmetries > 1 else "")
     probabilities = [None] + [float(p) for p in a.min_face_probability.split(",") if p]
     for cap, p in itertools.product([None] + [int(c) for c in a.caps.split(",") if c], probabilities):
-        r = validate_autoencoder(ae, val, "cpu", lambda b: latents[b["ids"][0]], cap, p)
+        r = summarize([(len(m["faces"]), topology_counts(*embeddings[m["id"]], m["faces"], ae.cfg.interval,
+                                                         ae.edge_threshold, ae.face_threshold, cap, p))
+                       for m in val.meshes])
         print(json.dumps({"of": of, "faces_per_edge": cap, "min_face_probability": p, "meshes": r["meshes"]}
                          | {k: round(v, 4) for k, v in r.items() if k.endswith(("precision", "recall", "f1"))}
                          | {"face_f1_by_bucket": {n: round(x["face_f1"], 4) for n, x in r["buckets"].items()}}),
               flush=True)
     kept, total = np.zeros(4, np.int64), np.zeros(4, np.int64)  # non-face candidates by their true edges (0-3)
     for m in val.meshes:
-        b = COLLATE([m])
-        ze, zf = ae.decoder.split(ae.decoder(latents[m["id"]], b["positions"], b["vertex_mask"])[0])
+        ze, zf = embeddings[m["id"]]
         V = ze.shape[0]
         logits = edge_logits(ze[None], ae.cfg.interval, ae.edge_threshold)[0]
         upper = torch.triu(torch.ones(V, V, dtype=torch.bool), 1) & (logits > 0)
@@ -159,10 +162,10 @@ def candidates(a) -> None:
     caps = [int(c) for c in a.caps.split(",") if c]
     for p in probabilities[1:]:  # what the decoding by probability still gets wrong, under the first cap
         print(json.dumps({"of": of, "faces_per_edge": caps[0] if caps else None, "min_face_probability": p}
-                         | errors_by_probability(ae, val, latents, caps[0] if caps else None, p)), flush=True)
+                         | errors_by_probability(ae, val, embeddings, caps[0] if caps else None, p)), flush=True)
 
 
-def errors_by_probability(ae, val, latents, cap, p) -> dict:
+def errors_by_probability(ae, val, embeddings, cap, p) -> dict:
     """The true faces `decode_topology(..., faces_per_edge=cap, min_face_probability=p)` misses, by why (an edge
     with sigma <= p, a probability <= p, or left out by the cap: then whether a kept false face shares an edge), and
     the false faces it keeps by their true edges; of those with two, how many have as their false edge the other
@@ -171,8 +174,7 @@ def errors_by_probability(ae, val, latents, cap, p) -> dict:
            "false_faces_by_true_edges": [0, 0, 0, 0], "false_quad_diagonals": 0}
     sides = ((0, 1), (1, 2), (0, 2))
     for m in val.meshes:
-        b = COLLATE([m])
-        ze, zf = ae.decoder.split(ae.decoder(latents[m["id"]], b["positions"], b["vertex_mask"])[0])
+        ze, zf = embeddings[m["id"]]
         logits = edge_logits(ze[None], ae.cfg.interval, ae.edge_threshold)[0]
         _, tri = decode_topology(ze, zf, ae.cfg.interval, ae.edge_threshold, ae.face_threshold, cap, p)
         faces = np.sort(np.asarray(m["faces"]).reshape(-1, 3), 1)
@@ -251,6 +253,8 @@ def main(argv=None):
     d.add_argument("--caps", default="2", help="faces-per-edge caps to compare with threshold 0 (comma-separated)")
     d.add_argument("--min-face-probability", default="", help="minimum face probabilities to compare with the "
                    "paper's rule, at each cap (comma-separated; core's `DecodeOptions::min_face_probability`)")
+    d.add_argument("--symmetries", type=int, default=1, help="decode each mesh at its first K yaw8 symmetries and "
+                   "pool the embeddings (1 to 8; `nexus topology roundtrip --symmetries K`)")
     for p in (n, c):
         p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
     d.add_argument("--meshes", type=int, default=96, help="the first N val meshes (at most 1000 vertices kept)")

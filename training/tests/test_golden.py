@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from conftest import GOLDEN
+from nexus_training.data import symmetry_matrices
 from nexus_training.geometry import cell_centres, morton_encode, octree_levels, quantize_mesh, quantize_points
 from nexus_training.losses import (
     decode_topology,
@@ -102,3 +103,12 @@ def test_decoding_matches_core_exactly():
     for bad in (0.0, 1.0, float("nan")):
         with pytest.raises(ValueError, match="strictly between 0 and 1"):
             decode_topology(ze, zf, min_face_probability=bad)
+
+
+def test_yaw_symmetries_match_core_exactly():
+    g = load("symmetries")
+    p = np.asarray(g["points"], np.float32)
+    mats = symmetry_matrices("yaw8")
+    assert len(mats) == len(g["images"]) == 8
+    for m, want in zip(mats, g["images"]):
+        np.testing.assert_array_equal(p @ m.T, np.asarray(want, np.float32))

@@ -73,3 +73,31 @@ def test_the_candidates_probe_accounts_for_every_missed_face(shards, tmp_path, c
     assert abs(lost - (1 - decoded[3]["face_recall"]) * faces) < 0.5
     assert missed["capped_by_a_false_face"] <= missed["capped"]
     assert errors["false_quad_diagonals"] <= errors["false_faces_by_true_edges"][2]
+    probe(["candidates", "--autoencoder", str(tmp_path / "ae" / "ckpt.pt"), "--data", str(shards), "--caps", "2",
+           "--symmetries", "2"])
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert {r["of"] for r in rows} == {"roundtrip, 2 symmetries"} and all(0 <= r["face_f1"] <= 1 for r in rows[:2])
+
+
+def test_symmetric_embeddings_pool_the_decodings_of_each_image(shards, tmp_path):
+    import pytest
+
+    from nexus_training.data import MeshCollate, MeshDataset, symmetry_matrices
+    from nexus_training.losses import edge_logits
+    from nexus_training.train import decoded_embeddings, load_autoencoder, symmetric_batch
+
+    _run(shards, tmp_path / "ae", "autoencoder", 2, ["train.augment=yaw8"])
+    ae, _ = load_autoencoder(tmp_path / "ae" / "ckpt.pt")
+    batch = MeshCollate(triplets=False)([MeshDataset(str(shards), "val").meshes[0]])
+    plain = decoded_embeddings(ae, batch)
+    assert all(torch.equal(a, b) for a, b in zip(decoded_embeddings(ae, batch, symmetries=1), plain))
+    image = symmetric_batch(batch, symmetry_matrices("yaw8")[1])
+    assert not torch.equal(image["positions"], batch["positions"])
+    second = decoded_embeddings(ae, image)
+    ze, _ = decoded_embeddings(ae, batch, symmetries=2)
+    # the pooled edge interval is the mean of the two images' (the decoder sees each image's positions)
+    want = (edge_logits(plain[0][None], "spacetime")[0] + edge_logits(second[0][None], "spacetime")[0]) / 2
+    torch.testing.assert_close(edge_logits(ze[None], "spacetime")[0], want, atol=1e-4, rtol=1e-4)
+    for bad in (0, 9):
+        with pytest.raises(ValueError, match="symmetries is outside 1..=8"):
+            decoded_embeddings(ae, batch, symmetries=bad)

@@ -193,6 +193,32 @@ fn a_minimum_face_probability_keeps_the_default_faces_and_refuses_bad_values() {
 }
 
 #[test]
+fn a_symmetric_round_trip_reports_scores_and_refuses_bad_counts() {
+    let rock = rock();
+    let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+    let rt = |k: &str| {
+        let args = ["topology", "roundtrip", rock.to_str().unwrap(), "--json"];
+        let extra = ["--bundle", shipped.to_str().unwrap(), "--symmetries", k];
+        ok_json(&[&args[..], &extra].concat())
+    };
+    let (one, eight) = (rt("1"), rt("8"));
+    check_scores(&eight);
+    // the shipped autoencoder errs differently on each image; pooled, it misses fewer faces
+    let f1 = |v: &Value| v["face_f1"].as_f64().unwrap();
+    assert!(f1(&eight) > f1(&one), "{eight} against {one}");
+    for bad in ["0", "9"] {
+        let args = [
+            "topology",
+            "roundtrip",
+            rock.to_str().unwrap(),
+            "--symmetries",
+            bad,
+        ];
+        fails_with(&args, "symmetries is outside 1..=8");
+    }
+}
+
+#[test]
 fn pooled_topology_samples_report_scores_and_refuse_zero() {
     let rock = rock();
     let shipped = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
