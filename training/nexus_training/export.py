@@ -206,6 +206,8 @@ def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=Non
     metrics = {"val": {}}
     if evaluate:
         metrics["val"]["roundtrip"] = validate_autoencoder(ae, val, "cpu")
+        # the 8 yaw images of each mesh pooled (`nexus topology roundtrip --symmetries 8`)
+        metrics["val"]["roundtrip_8_symmetries"] = validate_autoencoder(ae, val, "cpu", symmetries=8)
         if dn is not None:
             gen = torch.Generator().manual_seed(seed)
             fn = lambda b: [euler_sample(dn, b["positions"], b["vertex_mask"], steps, gen) * latent_scale  # noqa: E731

@@ -75,6 +75,7 @@ def test_manifest_records_dims_hashes_and_training(bundle):
     assert disk["dataset"]["manifest_sha256"] == "cd"
     assert disk["training"]["steps"] == 6 and disk["training"]["hardware"] == "test"
     assert "edge_f1" in disk["metrics"]["val"]["roundtrip"]
+    assert 0 <= disk["metrics"]["val"]["roundtrip_8_symmetries"]["face_f1"] <= 1
     assert disk["sampler"]["samples"] == 2 and disk["metrics"]["val"]["generation"]["samples"] == 2
     assert disk["models"]["topology_encoder"]["inputs"][2]["shape"] == ["V", "F"]
 
