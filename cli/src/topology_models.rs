@@ -106,6 +106,9 @@ pub fn roundtrip(
 ) -> Result<()> {
     let models = load_models(bundle)?;
     let (_, q) = quantized_input(input, models.dims.depth)?;
+    if symmetries > 1 {
+        eprintln!("encoding and decoding {symmetries} symmetric images of the mesh");
+    }
     let embeddings = models.roundtrip_embeddings(&q.positions, &q.faces, symmetries)?;
     let decoded = decode(&embeddings, opts)?;
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
