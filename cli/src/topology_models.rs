@@ -18,7 +18,10 @@ use nexus_core::{
     },
     Mesh,
 };
-use nexus_engine::{topology::Embeddings, Bundle, TopologyModels};
+use nexus_engine::{
+    topology::{check_symmetries, Embeddings},
+    Bundle, TopologyModels,
+};
 use serde_json::{json, Map, Value};
 
 use crate::files;
@@ -104,6 +107,7 @@ pub fn roundtrip(
     symmetries: usize,
     bundle: Option<&Path>,
 ) -> Result<()> {
+    check_symmetries(symmetries)?;
     let models = load_models(bundle)?;
     let (_, q) = quantized_input(input, models.dims.depth)?;
     if symmetries > 1 {

@@ -382,12 +382,7 @@ impl TopologyModels {
         faces: &[[u32; 3]],
         symmetries: usize,
     ) -> Result<Embeddings, EngineError> {
-        if symmetries == 0 || symmetries > YAW_SYMMETRIES {
-            return Err(EngineError::Symmetries {
-                symmetries,
-                max: YAW_SYMMETRIES,
-            });
-        }
+        check_symmetries(symmetries)?;
         let decoded = (0..symmetries)
             .map(|k| {
                 let image: Vec<[f32; 3]> = positions.iter().map(|&p| yaw_symmetry(k, p)).collect();
@@ -422,6 +417,18 @@ pub fn check_topology_samples(samples: usize) -> Result<(), EngineError> {
         return Err(EngineError::TopologySamples {
             samples,
             max: MAX_TOPOLOGY_SAMPLES,
+        });
+    }
+    Ok(())
+}
+
+/// [`EngineError::Symmetries`] unless `symmetries` is in
+/// `1..=YAW_SYMMETRIES`.
+pub fn check_symmetries(symmetries: usize) -> Result<(), EngineError> {
+    if symmetries == 0 || symmetries > YAW_SYMMETRIES {
+        return Err(EngineError::Symmetries {
+            symmetries,
+            max: YAW_SYMMETRIES,
         });
     }
     Ok(())
