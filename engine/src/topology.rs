@@ -372,9 +372,9 @@ impl TopologyModels {
     /// The round trip's embeddings of a mesh: encoded and decoded at each of
     /// the first `symmetries` yaw symmetries of its positions (1: as it is;
     /// [`nexus_core::symmetry`]), pooled by [`pool_embeddings`]. The copies
-    /// are as exact as the mesh, and a model trained with the `yaw8`
-    /// augmentation errs on each differently, so the mean edge interval
-    /// of 8 misses far fewer faces (ours, not the paper's:
+    /// are as exact as the mesh and the autoencoder errs on each
+    /// differently, so the mean edge interval of 8 misses far fewer faces
+    /// (ours, not the paper's:
     /// `training/README.md`, "Symmetric ensembles").
     pub fn roundtrip_embeddings(
         &self,
