@@ -62,6 +62,8 @@ class TrainConfig:
     # candidates a false diagonal makes at decoding; ours, not the paper's (0 = the paper's negatives)
     flip_negatives: bool = False  # both triangles of each edge's flipped diagonal among the face negatives
     # (losses.flips): the commonest false faces of the decoding; ours, not the paper's
+    graph_negative_weight: float = 0.0  # weight of the mean BCE of the triangles of the true edge graph that are
+    # not faces, added to the face loss (losses.topology_loss); ours, not the paper's (0 = the paper's loss)
     val_every: int = 250  # steps between validation passes
     val_meshes: int = 96  # at most this many validation meshes per pass
     val_max_vertices: int = 1000  # validation skips meshes above this size (the CPU decodes all pairs)

@@ -135,7 +135,8 @@ class MeshCollate:
 
     Keys: positions (B,V,3), vertex_mask (B,V), face_centroids (B,F,3), face_mask (B,F),
     vertex_from_face (B,V,F), face_from_vertex (B,F,V), adjacency (B,V,V), triplets (B,T,3),
-    triplet_labels (B,T), triplet_mask (B,T), plus the lists faces and ids.
+    triplet_labels (B,T), triplet_mask (B,T), triplet_kinds (B,T) (losses.POSITIVE, HARD_GRAPH, ...), plus the
+    lists faces and ids.
     """
 
     def __init__(self, seed: int = 0, knn: int = 8, knn_negatives: int = 2, random_negatives: int = 2,
@@ -181,10 +182,11 @@ class MeshCollate:
             tri = np.zeros((B, T, 3), np.int64)
             lab = np.zeros((B, T), np.float32)
             msk = np.zeros((B, T), bool)
-            for b, (t, lbl, _) in enumerate(tris):
-                tri[b, :len(t)], lab[b, :len(t)], msk[b, :len(t)] = t, lbl, True
+            kinds = np.zeros((B, T), np.int8)
+            for b, (t, lbl, kind) in enumerate(tris):
+                tri[b, :len(t)], lab[b, :len(t)], msk[b, :len(t)], kinds[b, :len(t)] = t, lbl, True, kind
             batch.update(triplets=torch.from_numpy(tri), triplet_labels=torch.from_numpy(lab),
-                         triplet_mask=torch.from_numpy(msk))
+                         triplet_mask=torch.from_numpy(msk), triplet_kinds=torch.from_numpy(kinds))
         if all("cond" in m for m in meshes):  # condition tokens (B,M,C) of the topology denoiser, when given
             batch["cond"] = torch.stack([m["cond"] for m in meshes])
         batch["faces"] = [m["faces"] for m in meshes]

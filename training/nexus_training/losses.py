@@ -237,19 +237,21 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
 
 
 def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True,
-                     balance: str = "groups"):
+                     balance: str = "groups", graph_weight: float = 0.0):
     """Returns (total, parts dict of floats) for a padded batch (see data.collate_meshes)."""
     core = model if hasattr(model, "cfg") else model.module
     mean, logvar, z = model(batch, sample=sample)
-    edge, face = topology_loss(core, z, batch, balance)
+    edge, face = topology_loss(core, z, batch, balance, graph_weight)
     kl = kl_divergence(mean, logvar, batch["vertex_mask"])
     total = edge + face_weight * face + kl_weight * kl
     return total, {"loss": total.item(), "edge": edge.item(), "face": face.item(), "kl": kl.item()}
 
 
-def topology_loss(core, z, batch, balance: str = "groups"):
+def topology_loss(core, z, batch, balance: str = "groups", graph_weight: float = 0.0):
     """Balanced BCE of the decoder's embeddings z (B,V,ce+cf): all vertex pairs for edges, the batch's
-    triplets for faces. `core` is the (unwrapped) autoencoder, for its config and split."""
+    triplets for faces. `core` is the (unwrapped) autoencoder, for its config and split. With `graph_weight`, the
+    face loss adds that times the mean BCE of the triangles of the true edge graph that are not faces (ours): in
+    the balanced groups they are a few among the many other negatives."""
     cfg = core.cfg
     ze, zf = core.decoder.split(z)
     vm = batch["vertex_mask"]
@@ -262,6 +264,10 @@ def topology_loss(core, z, batch, balance: str = "groups"):
     gather = [torch.gather(zf, 1, tri[..., i:i + 1].expand(-1, -1, zf.shape[-1])) for i in range(3)]
     f_logits = face_logits(*gather, cfg.interval, core.face_threshold)
     face = balanced_bce(f_logits, batch["triplet_labels"], batch["triplet_mask"], balance)
+    graph = batch["triplet_mask"] & (batch["triplet_kinds"] == HARD_GRAPH)
+    if graph_weight > 0 and bool(graph.any()):
+        face = face + graph_weight * F.binary_cross_entropy_with_logits(f_logits[graph], torch.zeros_like(
+            f_logits[graph]))
     return edge, face
 
 

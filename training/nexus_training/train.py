@@ -325,7 +325,8 @@ def train(args) -> dict:
                     group["lr"] = lr_at(step, t)
                 batch = to_device(batch, run.device)
                 if args.stage == "autoencoder":
-                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight, balance=t.balance)
+                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight, balance=t.balance,
+                                                   graph_weight=t.graph_negative_weight)
                 else:
                     loss, parts = flow_loss(net, batch, latent_scale, autoencoder, t)
                 gn = optimizer_step(opt, model, loss, t.grad_clip)
@@ -385,7 +386,7 @@ def _stack_x0(meshes: list[dict], topology: MeshCollate | None = None) -> dict:
         out["cond"] = torch.stack([m["cond"] for m in meshes])
     if topology is not None:
         t = topology(meshes)
-        out |= {k: t[k] for k in ("adjacency", "triplets", "triplet_labels", "triplet_mask")}
+        out |= {k: t[k] for k in ("adjacency", "triplets", "triplet_labels", "triplet_mask", "triplet_kinds")}
     return out
 
 
@@ -404,7 +405,7 @@ def flow_loss(net, batch, latent_scale: float, autoencoder=None, t: C.TrainConfi
         return loss, {"loss": loss.item()}
     x0_hat = xt - tt[:, None, None] * v
     z = autoencoder.decoder(x0_hat * latent_scale, batch["positions"], batch["vertex_mask"])
-    edge, face = topology_loss(autoencoder, z, batch, t.balance)
+    edge, face = topology_loss(autoencoder, z, batch, t.balance, t.graph_negative_weight)
     total = loss + t.decoder_weight * (edge + t.face_weight * face)
     return total, {"loss": total.item(), "flow": loss.item(), "edge": edge.item(), "face": face.item()}
 

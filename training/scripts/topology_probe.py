@@ -15,6 +15,8 @@
         minimum face probability), by face bucket; the face candidates (triangles of the predicted edge graph)
         that are not faces: how many the face interval keeps, by the number of their edges that are true; and
         for each minimum face probability under the first cap, the faces that decoding misses and keeps wrongly;
+        for each cap, the true faces no decoding under it can keep (on edges with more faces than the cap) and the
+        face F1 that leaves at best;
         with K symmetries, the embeddings of the first K yaw8 images of each mesh pooled (the round trip's
         symmetric ensemble; with a denoiser, one generated latent per image)
     python scripts/topology_probe.py gap --autoencoder AE.pt --data SHARDS [--denoiser DN.pt] [--meshes 96]
@@ -135,6 +137,12 @@ def candidates(a) -> None:
                          | {k: round(v, 4) for k, v in r.items() if k.endswith(("precision", "recall", "f1"))}
                          | {"face_f1_by_bucket": {n: round(x["face_f1"], 4) for n, x in r["buckets"].items()}}),
               flush=True)
+    caps = [int(c) for c in a.caps.split(",") if c]
+    faces = sum(len(m["faces"]) for m in val.meshes)
+    for cap in caps:
+        lost = sum(faces_beyond_cap(np.asarray(m["faces"]).reshape(-1, 3), cap) for m in val.meshes)
+        print(json.dumps({"of": of, "faces_per_edge": cap, "true_faces": faces, "true_faces_beyond_cap": lost,
+                          "face_f1_ceiling": round(2 * (faces - lost) / max(2 * faces - lost, 1), 5)}), flush=True)
     kept, total = np.zeros(4, np.int64), np.zeros(4, np.int64)  # non-face candidates by their true edges (0-3)
     for m in val.meshes:
         ze, zf = embeddings[m["id"]]
@@ -159,10 +167,34 @@ def candidates(a) -> None:
     print(json.dumps({"of": of, "non_face_candidates": {f"{k}_true_edges": {"count": int(total[k]),
                       "kept_by_face_interval": round(float(kept[k] / max(total[k], 1)), 4)} for k in range(4)}}),
           flush=True)
-    caps = [int(c) for c in a.caps.split(",") if c]
     for p in probabilities[1:]:  # what the decoding by probability still gets wrong, under the first cap
         print(json.dumps({"of": of, "faces_per_edge": caps[0] if caps else None, "min_face_probability": p}
                          | errors_by_probability(ae, val, embeddings, caps[0] if caps else None, p)), flush=True)
+
+
+def faces_beyond_cap(faces: np.ndarray, cap: int, exact_up_to: int = 16) -> int:
+    """The fewest of the faces (F,3) to drop so that no edge has more than `cap` faces: what every decoding with
+    `faces_per_edge = cap` misses at least. Exact for each group of faces linked through over-full edges of at most
+    `exact_up_to` faces (smallest drop sets first); a larger group counts its worst edge's excess, a lower bound,
+    so the F1 ceiling it gives stays a ceiling."""
+    faces_on = {}
+    for i, (u, v, w) in enumerate(np.sort(np.asarray(faces).reshape(-1, 3), 1).tolist()):
+        for edge in ((u, v), (v, w), (u, w)):
+            faces_on.setdefault(edge, []).append(i)
+    over = [set(f) for f in faces_on.values() if len(f) > cap]
+    groups = []  # [faces, edges] linked through over-full edges
+    for edge in over:
+        linked = [g for g in groups if g[0] & edge]
+        groups = [g for g in groups if not g[0] & edge] + [[edge.union(*(g[0] for g in linked)),
+                                                            [edge] + [e for g in linked for e in g[1]]]]
+    lost = 0
+    for group, edges in groups:
+        if len(group) > exact_up_to:
+            lost += max(len(e) - cap for e in edges)
+            continue
+        lost += next(r for r in range(len(group) + 1) for drop in itertools.combinations(sorted(group), r)
+                     if all(len(e - set(drop)) <= cap for e in edges))
+    return lost
 
 
 def errors_by_probability(ae, val, embeddings, cap, p) -> dict:

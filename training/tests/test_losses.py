@@ -172,3 +172,25 @@ def test_flow_loss_adds_the_frozen_decoders_topology_loss():
     total.backward()
     assert all(p.grad is None for p in ae.parameters())
     assert dn.out.weight.grad is not None and torch.isfinite(dn.out.weight.grad).all()
+
+
+def test_the_graph_negative_weight_adds_the_bce_of_the_graph_triangles_that_are_not_faces():
+    from nexus_training.config import AutoencoderConfig
+    from nexus_training.data import MeshCollate
+    from nexus_training.losses import face_logits, topology_loss
+    from nexus_training.models.autoencoder import TopologyAutoencoder
+    torch.manual_seed(0)
+    ae = TopologyAutoencoder(AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8,
+                                               face_width=8, latent=4))
+    positions = np.array([[0, 0, 0], [0.5, 0, 0], [0, 0.5, 0], [0, 0, 0.5]], np.float32)
+    fan = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1]])  # its edge graph has the non-face (1, 2, 3)
+    batch = MeshCollate(seed=0)([{"id": "fan", "positions": positions, "faces": fan}])
+    graph = batch["triplet_mask"] & (batch["triplet_kinds"] == HARD_GRAPH)
+    assert batch["triplets"][graph].tolist() == [[1, 2, 3]]
+    z = ae.decoder(torch.randn(1, 4, 4), batch["positions"], batch["vertex_mask"])
+    edge, plain = topology_loss(ae, z, batch)
+    edge2, weighted = topology_loss(ae, z, batch, graph_weight=0.5)
+    _, zf = ae.decoder.split(z)
+    logit = face_logits(zf[:, [1]], zf[:, [2]], zf[:, [3]], ae.cfg.interval, ae.face_threshold).item()
+    assert edge2.item() == edge.item()
+    assert weighted.item() == pytest.approx(plain.item() + 0.5 * bce(logit, 0), rel=1e-5)

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import torch
 
 from topology_runs import run_topology as _run
@@ -64,6 +65,9 @@ def test_the_candidates_probe_accounts_for_every_missed_face(shards, tmp_path, c
     decoded = [r for r in rows if "face_f1" in r]
     assert [(r["faces_per_edge"], r["min_face_probability"]) for r in decoded] == [
         (None, None), (None, 0.0625), (2, None), (2, 0.0625)]
+    ceiling = next(r for r in rows if "face_f1_ceiling" in r)
+    assert ceiling["faces_per_edge"] == 2 and ceiling["true_faces_beyond_cap"] >= 0
+    assert all(r["face_f1"] <= ceiling["face_f1_ceiling"] for r in decoded if r["faces_per_edge"] == 2)
     errors = rows[-1]
     assert (errors["faces_per_edge"], errors["min_face_probability"]) == (2, 0.0625)
     missed = errors["missed"]
@@ -101,3 +105,17 @@ def test_symmetric_embeddings_pool_the_decodings_of_each_image(shards, tmp_path)
     for bad in (0, 9):
         with pytest.raises(ValueError, match="symmetries is outside 1..=8"):
             decoded_embeddings(ae, batch, symmetries=bad)
+
+
+def test_faces_beyond_cap_is_the_fewest_faces_to_drop():
+    from scripts.topology_probe import faces_beyond_cap
+
+    fan = np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4], [1, 0, 5]])  # four faces on the edge 0-1
+    assert [faces_beyond_cap(fan, cap) for cap in (1, 2, 3, 4)] == [3, 2, 1, 0]
+    # three over-full edges in a chain, 0-1 and 1-4 sharing [0, 1, 4], 1-4 and 4-6 sharing [1, 4, 6]: one face
+    # can mend two edges, not all three
+    chain = np.array([[0, 1, 2], [0, 1, 3], [0, 1, 4], [1, 4, 5], [1, 4, 6], [4, 6, 7], [4, 6, 8]])
+    assert faces_beyond_cap(chain, 2) == 2
+    assert faces_beyond_cap(chain, 2, exact_up_to=0) == 1  # beyond the exact search: a lower bound
+    assert faces_beyond_cap(np.array([[0, 1, 2], [1, 2, 3]]), 1) == 1
+    assert faces_beyond_cap(np.zeros((0, 3), int), 2) == 0
