@@ -264,10 +264,11 @@ def topology_loss(core, z, batch, balance: str = "groups", graph_weight: float =
     gather = [torch.gather(zf, 1, tri[..., i:i + 1].expand(-1, -1, zf.shape[-1])) for i in range(3)]
     f_logits = face_logits(*gather, cfg.interval, core.face_threshold)
     face = balanced_bce(f_logits, batch["triplet_labels"], batch["triplet_mask"], balance)
-    graph = batch["triplet_mask"] & (batch["triplet_kinds"] == HARD_GRAPH)
-    if graph_weight > 0 and bool(graph.any()):
-        face = face + graph_weight * F.binary_cross_entropy_with_logits(f_logits[graph], torch.zeros_like(
-            f_logits[graph]))
+    if graph_weight > 0:
+        graph = batch["triplet_mask"] & (batch["triplet_kinds"] == HARD_GRAPH)
+        if bool(graph.any()):
+            face = face + graph_weight * F.binary_cross_entropy_with_logits(f_logits[graph], torch.zeros_like(
+                f_logits[graph]))
     return edge, face
 
 
