@@ -129,7 +129,8 @@ def candidates(a) -> None:
     of = ("roundtrip" if dn is None else f"generation, {a.steps} steps") + (
         f", {a.symmetries} symmetries" if a.symmetries > 1 else "")
     probabilities = [None] + [float(p) for p in a.min_face_probability.split(",") if p]
-    for cap, p in itertools.product([None] + [int(c) for c in a.caps.split(",") if c], probabilities):
+    caps = [int(c) for c in a.caps.split(",") if c]
+    for cap, p in itertools.product([None] + caps, probabilities):
         r = summarize([(len(m["faces"]), topology_counts(*embeddings[m["id"]], m["faces"], ae.cfg.interval,
                                                          ae.edge_threshold, ae.face_threshold, cap, p))
                        for m in val.meshes])
@@ -137,7 +138,6 @@ def candidates(a) -> None:
                          | {k: round(v, 4) for k, v in r.items() if k.endswith(("precision", "recall", "f1"))}
                          | {"face_f1_by_bucket": {n: round(x["face_f1"], 4) for n, x in r["buckets"].items()}}),
               flush=True)
-    caps = [int(c) for c in a.caps.split(",") if c]
     faces = sum(len(m["faces"]) for m in val.meshes)
     for cap in caps:
         lost = sum(faces_beyond_cap(np.asarray(m["faces"]).reshape(-1, 3), cap) for m in val.meshes)
