@@ -10,7 +10,8 @@
         samples, the decoded embeddings of K generated latents pooled (`ensemble_embeddings`, as
         `--topology-samples K` in the CLI; `--pool latents`: their mean latent, decoded once)
     python scripts/topology_probe.py candidates --autoencoder AE.pt --data SHARDS [--meshes 96] [--caps 2]
-        [--denoiser DN.pt --steps 2] [--min-face-probability 0.0625] [--symmetries 8]
+        [--denoiser DN.pt --steps 2] [--min-face-probability 0.0625] [--symmetries 8] [--split train]
+        [--max-vertices 400]
         round-trip (with a denoiser: generation) F1 at threshold 0 and with each faces-per-edge cap (and each
         minimum face probability), by face bucket; the face candidates (triangles of the predicted edge graph)
         that are not faces: how many the face interval keeps, by the number of their edges that are true; and
@@ -18,7 +19,8 @@
         for each cap, the true faces no decoding under it can keep (on edges with more faces than the cap) and the
         face F1 that leaves at best;
         with K symmetries, the embeddings of the first K yaw8 images of each mesh pooled (the round trip's
-        symmetric ensemble; with a denoiser, one generated latent per image)
+        symmetric ensemble; with a denoiser, one generated latent per image); with --split train, N train meshes
+        spaced evenly through that split instead of the first N val meshes; --max-vertices keeps the smaller meshes only
     python scripts/topology_probe.py gap --autoencoder AE.pt --data SHARDS [--denoiser DN.pt] [--meshes 96]
         overfitting: round-trip (and with a denoiser, generation at --steps) F1 on train and on val meshes of
         the same size (at most 400 vertices, the training cap), every k-th mesh of each split
@@ -44,16 +46,20 @@ from nexus_training.train import decoded_embeddings, load_autoencoder, load_deno
 COLLATE = MeshCollate(triplets=False)
 
 
-def val_meshes(data: str, meshes: int) -> MeshDataset:
-    val = MeshDataset(data, "val", limit=meshes)
-    val.meshes = [m for m in val.meshes if len(m["positions"]) <= 1000]
-    return val
+def probe_meshes(data: str, meshes: int, split: str = "val", max_vertices: int = 1000) -> MeshDataset:
+    """The first N val meshes, or N train meshes spaced evenly through the split (its order follows the sources);
+    either way those of at most `max_vertices` vertices (1000, as in the validation during training)."""
+    ds = MeshDataset(data, split, limit=meshes if split == "val" else None)
+    ds.meshes = [m for m in ds.meshes if len(m["positions"]) <= max_vertices]
+    if split != "val":
+        ds.meshes = ds.meshes[::max(1, len(ds.meshes) // meshes)][:meshes]
+    return ds
 
 
 @torch.no_grad()
 def noise(a) -> None:
     ae, _ = load_autoencoder(a.autoencoder, "cpu")
-    val = val_meshes(a.data, a.meshes)
+    val = probe_meshes(a.data, a.meshes)
     std = torch.cat([ae.encode(COLLATE([m]))[0][0] for m in val.meshes]).std().item()
     g = torch.Generator().manual_seed(0)
     for sigma in (0.0, 0.05, 0.1, 0.2, 0.4):
@@ -88,7 +94,7 @@ def decode_counts(ze, zf, faces: np.ndarray, cap: bool) -> dict:
 def capped(a) -> None:
     dn, ck = load_denoiser(a.denoiser)
     ae, _ = load_autoencoder(a.autoencoder or ck["autoencoder_path"], "cpu")
-    val = val_meshes(a.data, a.meshes)
+    val = probe_meshes(a.data, a.meshes)
     counts = [int(k) for k in a.samples.split(",")]
     for steps in (int(s) for s in a.steps.split(",")):
         g = torch.Generator().manual_seed(0)
@@ -120,14 +126,14 @@ def capped(a) -> None:
 def candidates(a) -> None:
     ae, _ = load_autoencoder(a.autoencoder, "cpu")
     dn, ck = load_denoiser(a.denoiser) if a.denoiser else (None, None)
-    val = val_meshes(a.data, a.meshes)
+    val = probe_meshes(a.data, a.meshes, a.split, a.max_vertices)
     g = torch.Generator().manual_seed(0)
     sample = None if dn is None else lambda b: euler_sample(  # noqa: E731
         dn, b["positions"], b["vertex_mask"], a.steps, g) * ck["latent_scale"]
     embeddings = {m["id"]: decoded_embeddings(ae, COLLATE([m]), sample, a.symmetries)
                   for m in val.meshes}  # the same embeddings for every decoding
     of = ("roundtrip" if dn is None else f"generation, {a.steps} steps") + (
-        f", {a.symmetries} symmetries" if a.symmetries > 1 else "")
+        f", {a.symmetries} symmetries" if a.symmetries > 1 else "") + (", train meshes" if a.split == "train" else "")
     probabilities = [None] + [float(p) for p in a.min_face_probability.split(",") if p]
     caps = [int(c) for c in a.caps.split(",") if c]
     for cap, p in itertools.product([None] + caps, probabilities):
@@ -290,6 +296,10 @@ def main(argv=None):
     for p in (n, c):
         p.add_argument("--meshes", type=int, default=48, help="the first N val meshes (at most 1000 vertices kept)")
     d.add_argument("--meshes", type=int, default=96, help="the first N val meshes (at most 1000 vertices kept)")
+    d.add_argument("--split", choices=("val", "train"), default="val", help="train: N train meshes spaced evenly "
+                   "through the split instead, to tell underfitting from overfitting")
+    d.add_argument("--max-vertices", type=int, default=1000, help="keep only the meshes of at most this many "
+                   "vertices (400: the CPU recipes' training cap)")
     for p in (n, c, o, d):
         p.add_argument("--data", required=True)
         p.add_argument("--threads", type=int, default=1)

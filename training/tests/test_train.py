@@ -81,6 +81,13 @@ def test_the_candidates_probe_accounts_for_every_missed_face(shards, tmp_path, c
            "--symmetries", "2"])
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert {r["of"] for r in rows} == {"roundtrip, 2 symmetries"} and all(0 <= r["face_f1"] <= 1 for r in rows[:2])
+    probe(["candidates", "--autoencoder", str(tmp_path / "ae" / "ckpt.pt"), "--data", str(shards), "--caps", "2",
+           "--split", "train", "--meshes", "3"])
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    # three train meshes spaced through the six: their faces, not the val meshes', are the ones counted
+    train = MeshDataset(str(shards), "train").meshes[::2]
+    assert {r["of"] for r in rows} == {"roundtrip, train meshes"}
+    assert next(r for r in rows if "true_faces" in r)["true_faces"] == sum(len(m["faces"]) for m in train)
 
 
 def test_symmetric_embeddings_pool_the_decodings_of_each_image(shards, tmp_path):
