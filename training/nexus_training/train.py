@@ -326,7 +326,8 @@ def train(args) -> dict:
                 batch = to_device(batch, run.device)
                 if args.stage == "autoencoder":
                     loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight, balance=t.balance,
-                                                   graph_weight=t.graph_negative_weight)
+                                                   graph_weight=t.graph_negative_weight,
+                                                   crowded_weight=t.crowded_face_weight)
                 else:
                     loss, parts = flow_loss(net, batch, latent_scale, autoencoder, t)
                 gn = optimizer_step(opt, model, loss, t.grad_clip)
@@ -405,7 +406,8 @@ def flow_loss(net, batch, latent_scale: float, autoencoder=None, t: C.TrainConfi
         return loss, {"loss": loss.item()}
     x0_hat = xt - tt[:, None, None] * v
     z = autoencoder.decoder(x0_hat * latent_scale, batch["positions"], batch["vertex_mask"])
-    edge, face = topology_loss(autoencoder, z, batch, t.balance, t.graph_negative_weight)
+    edge, face = topology_loss(autoencoder, z, batch, t.balance, t.graph_negative_weight,
+                                t.crowded_face_weight)
     total = loss + t.decoder_weight * (edge + t.face_weight * face)
     return total, {"loss": total.item(), "flow": loss.item(), "edge": edge.item(), "face": face.item()}
 

@@ -194,3 +194,27 @@ def test_the_graph_negative_weight_adds_the_bce_of_the_graph_triangles_that_are_
     logit = face_logits(zf[:, [1]], zf[:, [2]], zf[:, [3]], ae.cfg.interval, ae.face_threshold).item()
     assert edge2.item() == edge.item()
     assert weighted.item() == pytest.approx(plain.item() + 0.5 * bce(logit, 0), rel=1e-5)
+
+
+def test_the_crowded_face_weight_adds_the_bce_of_the_faces_of_non_manifold_edges():
+    from nexus_training.config import AutoencoderConfig
+    from nexus_training.data import MeshCollate
+    from nexus_training.losses import CROWDED, crowded_faces, face_logits, topology_loss
+    from nexus_training.models.autoencoder import TopologyAutoencoder
+    torch.manual_seed(0)
+    ae = TopologyAutoencoder(AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8,
+                                               face_width=8, latent=4))
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, -1, 0], [1, 1, 1]], np.float32) / 2
+    faces = np.array([[0, 1, 2], [0, 1, 3], [1, 0, 4], [2, 3, 5]])  # three faces on the edge (0, 1)
+    assert crowded_faces(faces).tolist() == [True, True, True, False]
+    batch = MeshCollate(seed=0)([{"id": "book", "positions": positions, "faces": faces}])
+    crowded = batch["triplet_mask"] & (batch["triplet_kinds"] == CROWDED)
+    assert sorted(batch["triplets"][crowded].tolist()) == [[0, 1, 2], [0, 1, 3], [0, 1, 4]]
+    assert batch["triplet_labels"][crowded].tolist() == [1.0, 1.0, 1.0]
+    z = ae.decoder(torch.randn(1, 6, 4), batch["positions"], batch["vertex_mask"])
+    _, plain = topology_loss(ae, z, batch)
+    _, weighted = topology_loss(ae, z, batch, crowded_weight=2.0)
+    _, zf = ae.decoder.split(z)
+    logits = [face_logits(zf[:, [0]], zf[:, [1]], zf[:, [k]], ae.cfg.interval, ae.face_threshold).item()
+              for k in (2, 3, 4)]
+    assert weighted.item() == pytest.approx(plain.item() + 2.0 * np.mean([bce(x, 1) for x in logits]), rel=1e-5)
