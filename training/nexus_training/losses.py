@@ -277,8 +277,10 @@ def topology_loss(core, z, batch, balance: str = "groups", graph_weight: float =
     f_logits = face_logits(*gather, cfg.interval, core.face_threshold)
     face = balanced_bce(f_logits, batch["triplet_labels"], batch["triplet_mask"], balance)
     for kind, label, weight in ((HARD_GRAPH, 0.0, graph_weight), (CROWDED, 1.0, crowded_weight)):
-        chosen = batch["triplet_mask"] & (batch["triplet_kinds"] == kind) if weight > 0 else None
-        if chosen is not None and bool(chosen.any()):
+        if weight <= 0:
+            continue
+        chosen = batch["triplet_mask"] & (batch["triplet_kinds"] == kind)
+        if bool(chosen.any()):
             face = face + weight * F.binary_cross_entropy_with_logits(f_logits[chosen], torch.full_like(
                 f_logits[chosen], label))
     return edge, face
