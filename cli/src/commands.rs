@@ -8,7 +8,8 @@ use nexus_core::{
     octree::{encode_octree, Octree},
     orient::orient_faces,
     sample::sample_surface,
-    topology::{decode_topology, DecodeOptions},
+    surface::SurfaceOptions,
+    topology::{decode_surface, decode_topology, DecodeOptions},
     Mesh, Rng,
 };
 use nexus_formats::MeshData;
@@ -125,10 +126,22 @@ pub fn topology_decode(
     output: Option<&Path>,
     json: bool,
     opts: &DecodeOptions,
+    surface: Option<&SurfaceOptions>,
 ) -> Result<()> {
     let e = embeddings::read(input)?;
-    let topology = decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, opts)
-        .with_context(|| format!("decoding {}", input.display()))?;
+    let topology = match surface {
+        None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, opts),
+        Some(s) => decode_surface(
+            &e.edge,
+            e.edge_width,
+            &e.face,
+            e.face_width,
+            &e.positions,
+            opts,
+            s,
+        ),
+    }
+    .with_context(|| format!("decoding {}", input.display()))?;
     let mut faces = topology.faces;
     orient_faces(&e.positions, &mut faces)?;
     if json {

@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
+use nexus_core::surface::SurfaceOptions;
 use nexus_core::topology::DecodeOptions;
 
 mod commands;
@@ -168,6 +169,12 @@ struct FaceRule {
     /// face; meant with --faces-per-edge 2. Default: the paper's rule.
     #[arg(long, value_name = "P")]
     min_face_probability: Option<f64>,
+    /// Keep the faces that form a surface: greedily by probability, at
+    /// most two per edge, none overlapping or crossing a kept one, then
+    /// small holes closed (the first pass takes the faces above
+    /// --min-face-probability, default 0.0625).
+    #[arg(long, conflicts_with = "faces_per_edge")]
+    surface: bool,
 }
 
 impl FaceRule {
@@ -177,6 +184,20 @@ impl FaceRule {
             min_face_probability: self.min_face_probability,
             ..DecodeOptions::default()
         }
+    }
+
+    /// The surface selection's options, when `--surface` asks for it.
+    fn surface_options(&self) -> Option<SurfaceOptions> {
+        let defaults = SurfaceOptions::default();
+        self.surface.then(|| SurfaceOptions {
+            min_probability: self
+                .min_face_probability
+                .unwrap_or(defaults.min_probability),
+            fill_probability: defaults
+                .fill_probability
+                .min(self.min_face_probability.unwrap_or(1.0)),
+            ..defaults
+        })
     }
 }
 
@@ -334,7 +355,13 @@ fn run(cli: Cli) -> Result<()> {
             output,
             json,
             rule,
-        }) => commands::topology_decode(&input, output.as_deref(), json, &rule.decode_options()),
+        }) => commands::topology_decode(
+            &input,
+            output.as_deref(),
+            json,
+            &rule.decode_options(),
+            rule.surface_options().as_ref(),
+        ),
         Command::Topology(TopologyCommand::Roundtrip {
             mesh,
             json,

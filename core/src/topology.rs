@@ -44,6 +44,7 @@ use core::fmt;
 
 use crate::interval::{edge_interval, face_interval};
 use crate::math::log_sigmoid64;
+use crate::surface::{select_surface, SurfaceError, SurfaceOptions};
 
 /// Default cap on decoded edges: 8 Mi pairs (64 MiB as `[u32; 2]`), far more
 /// than an artist mesh has (a 100k-vertex mesh has about 300k edges).
@@ -97,6 +98,8 @@ pub enum TopologyError {
     },
     /// [`DecodeOptions::min_face_probability`] is not in `(0, 1)`.
     InvalidFaceProbability(f64),
+    /// [`decode_surface`]'s positions or options are unusable.
+    Surface(SurfaceError),
 }
 
 impl fmt::Display for TopologyError {
@@ -143,6 +146,7 @@ impl fmt::Display for TopologyError {
                 f,
                 "the minimum face probability {p} is not strictly between 0 and 1"
             ),
+            TopologyError::Surface(e) => write!(f, "{e}"),
             TopologyError::SampleLengthMismatch {
                 sample,
                 len,
@@ -648,6 +652,73 @@ pub fn decode_topology(
         used.dedup();
         edges.retain(|e| edge_interval(ze(e[0]), ze(e[1])) > 0.0 || used.binary_search(e).is_ok());
     }
+    Ok(Topology { edges, faces })
+}
+
+/// Edges and faces that form a surface: the candidate faces (triangles of
+/// the pairs with `σ(d) > fill_probability` whose probability `σ(face) Π
+/// σ(edge)` exceeds it) go through [`select_surface`], scored by their
+/// log-probability, the first pass taking those above
+/// `surface.min_probability`. `opts` gives the caps and the face budget; its
+/// `faces_per_edge` and `min_face_probability` are not used (the surface
+/// has at most two faces per edge, and its own probabilities). The edges
+/// are those of the kept faces.
+pub fn decode_surface(
+    edge: &[f32],
+    edge_width: usize,
+    face: &[f32],
+    face_width: usize,
+    positions: &[[f32; 3]],
+    opts: &DecodeOptions,
+    surface: &SurfaceOptions,
+) -> Result<Topology, TopologyError> {
+    let ve = vertex_count(edge.len(), edge_width)?;
+    let vf = vertex_count(face.len(), face_width)?;
+    if ve != vf {
+        return Err(TopologyError::VertexCountMismatch { edge: ve, face: vf });
+    }
+    if positions.len() != ve {
+        return Err(TopologyError::VertexCountMismatch {
+            edge: ve,
+            face: positions.len(),
+        });
+    }
+    let (main, fill) = (surface.min_probability, surface.fill_probability);
+    for p in [main, fill] {
+        if !(p > 0.0 && p < 1.0) {
+            return Err(TopologyError::InvalidFaceProbability(p));
+        }
+    }
+    let fill = fill.min(main);
+    let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
+    let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
+    let log_p = |x: f32| log_sigmoid64(x as f64);
+    let face_log_p = |f: &[u32; 3]| {
+        log_p(face_interval(zf(f[0]), zf(f[1]), zf(f[2])))
+            + face_edges(f)
+                .iter()
+                .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
+                .sum::<f64>()
+    };
+    let candidate_edges = edges_above(edge, edge_width, candidate_threshold(fill), opts)?;
+    let min_log_p = libm::log(fill);
+    let candidates = triangles_where(face, face_width, &candidate_edges, opts, |f| {
+        face_log_p(f) > min_log_p
+    })?;
+    let scores: Vec<f64> = candidates.iter().map(face_log_p).collect();
+    let mut faces = select_surface(
+        positions,
+        &candidates,
+        &scores,
+        libm::log(main),
+        opts.budget,
+        surface,
+    )
+    .map_err(TopologyError::Surface)?;
+    faces.sort_unstable();
+    let mut edges: Vec<[u32; 2]> = faces.iter().flat_map(face_edges).collect();
+    edges.sort_unstable();
+    edges.dedup();
     Ok(Topology { edges, faces })
 }
 

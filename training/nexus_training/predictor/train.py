@@ -1,0 +1,269 @@
+"""Training of the topology predictor on CPU (or one GPU, or many with torchrun), resumable.
+
+    python -m nexus_training.predictor.train --data SHARDS --out runs/predictor
+    python -m nexus_training.predictor.train --data SHARDS --out runs/predictor --resume --steps 20000
+
+Each step draws `batch_size` train meshes, each under a random rotation (the inputs are local, so any rotation is
+an exact copy). The loss is the label-balanced BCE of the edge interval over candidate pairs (each vertex's
+neighbours, the true edges, random pairs) plus that of the face interval over candidate triplets (the faces, the
+edge graph's other triangles, wedges, flipped diagonals, neighbour and random triplets): O(V K) per mesh, never
+O(V^2). Validation decodes all pairs of each val mesh as core does (threshold, and the cap of two faces per edge).
+Logs: OUT/log.jsonl, with the training seconds of every row (the learning curve); checkpoint OUT/ckpt.pt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from ..data import MeshDataset, dataset_info
+from ..losses import (_keys, balanced_bce, edge_interval, face_interval, flips, graph_triangles, topology_counts,
+                      unique_edges, wedges)
+from ..train import Run, hardware, lr_at, optimizer_step, summarize
+from . import features as feat
+from .model import PredictorConfig, TopologyPredictor, batch_inputs
+
+
+@dataclasses.dataclass
+class PredictorTrainConfig:
+    steps: int = 20000
+    batch_size: int = 4  # meshes per step
+    lr: float = 1e-3
+    warmup: int = 200
+    weight_decay: float = 0.01
+    grad_clip: float = 1.0
+    max_vertices: int = 3000  # train meshes with more vertices are skipped
+    face_weight: float = 1.0
+    random_pairs: int = 2  # random negative pairs per vertex
+    knn_triplets: int = 4  # triplets (i, two neighbours of i) per vertex
+    wedge_triplets: int = 2  # wedges of the true edge graph per vertex
+    random_triplets: int = 1  # random triplets per vertex
+    val_every: int = 1000
+    val_meshes: int = 96
+    val_max_vertices: int = 1000
+    ckpt_every: int = 250
+    log_every: int = 25
+    seed: int = 0
+    threads: int = 2
+
+
+def attach_features(meshes: list[dict], cfg: PredictorConfig) -> None:
+    for m in meshes:
+        if "features" not in m:
+            m["features"] = feat.mesh_features(m["positions"], m["points"], cfg.neighbours, cfg.surface)
+
+
+class PredictorCollate:
+    """Meshes -> one flattened batch: the forward inputs (global neighbour indices), edge pairs and labels,
+    face triplets and labels, and `offsets` (B+1) of each mesh's vertices."""
+
+    def __init__(self, t: PredictorTrainConfig, seed: int, rotate: bool = True):
+        self.t, self.rng, self.rotate = t, np.random.default_rng(seed), rotate
+
+    def pairs(self, m: dict, f: dict) -> tuple[np.ndarray, np.ndarray]:
+        V = len(m["positions"])
+        nb, mask = f["neighbours"], f["neighbour_mask"]
+        i = np.repeat(np.arange(V), nb.shape[1] - 1).reshape(V, -1)
+        cand = [np.stack([i[mask[:, 1:]], nb[:, 1:][mask[:, 1:]]], 1)]
+        true = unique_edges(m["faces"])
+        cand.append(true)
+        cand.append(self.rng.integers(0, V, size=(V * self.t.random_pairs, 2)))
+        e = np.sort(np.concatenate(cand), 1)
+        e = e[e[:, 0] != e[:, 1]]
+        keys = np.unique(e[:, 0] * V + e[:, 1])
+        labels = np.isin(keys, true[:, 0] * V + true[:, 1]).astype(np.float32)
+        return np.stack([keys // V, keys % V], 1), labels
+
+    def triplets(self, m: dict, f: dict) -> tuple[np.ndarray, np.ndarray]:
+        V, faces = len(m["positions"]), m["faces"]
+        nb, mask = f["neighbours"], f["neighbour_mask"]
+        real = mask[:, 1:].sum(1)  # neighbours per vertex (without itself)
+        parts = [np.sort(faces, 1), graph_triangles(faces, V), wedges(faces, V, self.t.wedge_triplets, self.rng),
+                 flips(faces)]
+        centre = np.repeat(np.arange(V), self.t.knn_triplets)
+        if real.max(initial=0) > 0:
+            a = 1 + (self.rng.random(len(centre)) * real[centre]).astype(np.int64)
+            b = 1 + (self.rng.random(len(centre)) * real[centre]).astype(np.int64)
+            parts.append(np.stack([centre, nb[centre, a], nb[centre, b]], 1))
+        parts.append(self.rng.integers(0, V, size=(V * self.t.random_triplets, 3)))
+        tri = np.concatenate([p.reshape(-1, 3).astype(np.int64) for p in parts])
+        tri = tri[(tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])]
+        tri = np.sort(tri, 1)
+        keys, first = np.unique(_keys(tri, V), return_index=True)
+        labels = np.isin(keys, _keys(faces, V)).astype(np.float32)
+        return tri[first], labels
+
+    def __call__(self, meshes: list[dict]) -> dict:
+        cols = {k: [] for k in ("positions", "neighbours", "neighbour_mask", "scale", "pair", "surface", "pairs",
+                                "pair_labels", "triplets", "triplet_labels")}
+        offset, offsets = 0, [0]
+        for m in meshes:
+            f, pos = m["features"], m["positions"]
+            if self.rotate:
+                f, pos = feat.rotate(f, pos, feat.random_rotation(self.rng))
+            e, el = self.pairs(m, f)
+            tri, tl = self.triplets(m, f)
+            cols["positions"].append(pos)
+            cols["neighbours"].append(f["neighbours"] + offset)
+            for k in ("neighbour_mask", "scale", "pair", "surface"):
+                cols[k].append(f[k])
+            cols["pairs"].append(e + offset)
+            cols["pair_labels"].append(el)
+            cols["triplets"].append(tri + offset)
+            cols["triplet_labels"].append(tl)
+            offset += len(pos)
+            offsets.append(offset)
+        out = {k: torch.from_numpy(np.concatenate(v)) for k, v in cols.items()}
+        out["offsets"] = torch.tensor(offsets)
+        return out
+
+
+def predictor_loss(model, batch, face_weight: float):
+    core = model if hasattr(model, "cfg") else model.module
+    z = model(*batch_inputs(batch))
+    ze, zf = core.split(z)
+    e = batch["pairs"]
+    edge = balanced_bce(edge_interval(ze[e[:, 0]], ze[e[:, 1]]), batch["pair_labels"], balance="label")
+    t = batch["triplets"]
+    face = balanced_bce(face_interval(zf[t[:, 0]], zf[t[:, 1]], zf[t[:, 2]]), batch["triplet_labels"],
+                        balance="label")
+    total = edge + face_weight * face
+    return total, {"loss": total.item(), "edge": edge.item(), "face": face.item()}
+
+
+@torch.no_grad()
+def embeddings(model: TopologyPredictor, mesh: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """(ze (V,ce), zf (V,cf)) of one mesh in its own frame."""
+    b = PredictorCollate(PredictorTrainConfig(), 0, rotate=False)([mesh])
+    return model.split(model(*batch_inputs(b)))
+
+
+@torch.no_grad()
+def validate(model: TopologyPredictor, meshes: list[dict]) -> dict:
+    model.eval()
+    out = {}
+    for name, cap in (("threshold", None), ("cap2", 2)):
+        counts = []
+        for m in meshes:
+            ze, zf = embeddings(model, m)
+            counts.append((len(m["faces"]), topology_counts(ze, zf, m["faces"], faces_per_edge=cap)))
+        out[name] = summarize(counts)
+    model.train()
+    return out
+
+
+def load_predictor(path, device="cpu") -> tuple[TopologyPredictor, dict]:
+    ck = torch.load(path, map_location="cpu", weights_only=False)
+    model = TopologyPredictor(PredictorConfig(**ck["config"]["model"]))
+    model.load_state_dict(ck["model"])
+    return model.to(device).eval(), ck
+
+
+def override(obj, pairs: list[str]) -> None:
+    """`section.field=value` pairs (sections `model` and `train`) set on the dataclasses of `obj`."""
+    for pair in pairs:
+        key, value = pair.split("=", 1)
+        section, name = key.split(".", 1)
+        target = obj[section]
+        old = getattr(target, name)
+        setattr(target, name, type(old)(value) if not isinstance(old, bool) else value.lower() in ("1", "true"))
+
+
+def train(args) -> dict:
+    run = Run(Path(args.out))
+    ckpt_path = Path(args.out) / "ckpt.pt"
+    resume = torch.load(ckpt_path, map_location="cpu", weights_only=False) if args.resume and ckpt_path.exists() \
+        else None
+    if resume:
+        cfg = {"model": PredictorConfig(**resume["config"]["model"]),
+               "train": PredictorTrainConfig(**resume["config"]["train"])}
+    else:
+        cfg = {"model": PredictorConfig(), "train": PredictorTrainConfig()}
+    override(cfg, args.set or [])
+    if args.steps is not None:
+        cfg["train"].steps = args.steps
+    t, mc = cfg["train"], cfg["model"]
+    torch.manual_seed(t.seed + run.rank)
+    if run.device.type == "cpu":
+        torch.set_num_threads(t.threads)
+    train_ds = MeshDataset(args.data, "train", t.max_vertices, limit=args.limit, points=True)
+    val_ds = MeshDataset(args.data, "val", t.val_max_vertices, limit=t.val_meshes, points=True)
+    t0 = time.time()
+    attach_features(train_ds.meshes + val_ds.meshes, mc)
+    run.log({"event": "start", "config": {k: dataclasses.asdict(v) for k, v in cfg.items()},
+             "train_meshes": len(train_ds), "train_skipped": train_ds.skipped, "val_meshes": len(val_ds),
+             "features_s": round(time.time() - t0, 1), "hardware": hardware(), "resume": resume is not None})
+    model = TopologyPredictor(mc).to(run.device)
+    opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
+    step, seconds, last_val = 0, 0.0, None
+    if resume:
+        model.load_state_dict(resume["model"])
+        opt.load_state_dict(resume["optimizer"])
+        step, seconds, last_val = resume["step"], resume["seconds"], resume.get("val")
+    net = model
+    if run.distributed:
+        net = torch.nn.parallel.DistributedDataParallel(model)
+    collate = PredictorCollate(t, t.seed * 7919 + run.rank + step)
+    rng = np.random.default_rng(t.seed * 104729 + run.rank + step)
+    info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
+
+    def checkpoint():
+        run.save({"stage": "predictor", "config": {k: dataclasses.asdict(v) for k, v in cfg.items()},
+                  "model": model.state_dict(), "optimizer": opt.state_dict(), "step": step, "seconds": seconds,
+                  "val": last_val} | info)
+
+    n = len(train_ds)
+    shard = np.arange(run.rank, n, run.world)  # each process its own meshes
+    model.train()
+    tick = time.time()
+    interrupted = False
+    try:
+        while step < t.steps:
+            for group in opt.param_groups:
+                group["lr"] = lr_at(step, t)
+            batch = collate([train_ds.meshes[i] for i in rng.choice(shard, size=t.batch_size)])
+            batch = {k: v.to(run.device) for k, v in batch.items()}
+            loss, parts = predictor_loss(net, batch, t.face_weight)
+            gn = optimizer_step(opt, model, loss, t.grad_clip)
+            step += 1
+            now = time.time()
+            seconds += now - tick
+            tick = now
+            if step % t.log_every == 0 or step == 1:
+                run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": gn,
+                         "gain": float(model.log_gain.detach().exp())} | parts)
+            if run.main and (step % t.val_every == 0 or step == t.steps):
+                last_val = validate(model, val_ds.meshes)
+                run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
+                tick = time.time()  # validation time is not training time
+            if step % t.ckpt_every == 0 or step == t.steps:
+                checkpoint()
+    except KeyboardInterrupt:
+        interrupted = True
+    checkpoint()
+    run.log({"event": "interrupted" if interrupted else "done", "step": step, "seconds": round(seconds, 1),
+             "val": last_val})
+    run.close()
+    return {"step": step, "seconds": seconds, "val": last_val}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
+    ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
+    ap.add_argument("--steps", type=int, help="override train.steps")
+    ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
+    ap.add_argument("--set", action="append", help="override, e.g. --set model.width=128 --set train.lr=5e-4")
+    ap.add_argument("--limit", type=int, help="use only the first N train meshes")
+    train(ap.parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()

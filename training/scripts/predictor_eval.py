@@ -1,0 +1,126 @@
+"""The topology predictor given the true vertices, decoded by the Rust CLI, scored on the mesh a user gets.
+
+    python scripts/predictor_eval.py --checkpoint runs/predictor/ckpt.pt --shards SHARDS --data ../../shared/data \
+        --out /tmp/pred-eval [--decode surface|cap2|threshold] [--meshes 96]
+
+For each val mesh of SHARDS (its quantized vertices and its surface samples with normals): the predictor's
+embeddings go to OUT/npz/, `nexus topology decode` decodes and orients them (`--surface`, or `--faces-per-edge 2`,
+or the paper's threshold) into OUT/pred/<id>.obj, and `nexus eval` compares OUT/pred with the original meshes
+(CD, HD, ECD, NC at 50,000 samples). Face and edge F1 are against the quantized true faces (the vertex sets are the
+same), with the share of non-manifold and boundary edges and #F against the true #F. Prints one JSON summary (means
+over meshes, F1 micro-averaged) and writes OUT/summary.json and OUT/table.jsonl.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from nexus_training.data import MeshDataset  # noqa: E402
+from nexus_training.losses import _keys, unique_edges  # noqa: E402
+from nexus_training.predictor.train import attach_features, embeddings, load_predictor  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[2]
+DECODES = {"surface": ["--surface"], "cap2": ["--faces-per-edge", "2"], "threshold": []}
+
+
+def edge_stats(faces: np.ndarray) -> tuple[float, float]:
+    """(share of edges with more than two faces, share with exactly one)."""
+    if len(faces) == 0:
+        return 0.0, 0.0
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [0, 2]]]), 1)
+    _, count = np.unique(e, axis=0, return_counts=True)
+    return float((count > 2).mean()), float((count == 1).mean())
+
+
+def f1(tp: int, pred: int, true: int) -> float:
+    return 2 * tp / (pred + true) if pred + true else 1.0
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--shards", required=True)
+    ap.add_argument("--data", required=True, help="the dataset folder (its meshes/ holds the originals)")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--decode", choices=sorted(DECODES), default="surface")
+    ap.add_argument("--min-face-probability", type=float)
+    ap.add_argument("--meshes", type=int, default=96)
+    ap.add_argument("--max-vertices", type=int, default=4000)
+    ap.add_argument("--nexus", default=str(REPO / "target" / "release" / "nexus"))
+    args = ap.parse_args(argv)
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    model, ck = load_predictor(args.checkpoint)
+    ds = MeshDataset(args.shards, "val", args.max_vertices, limit=args.meshes, points=True)
+    attach_features(ds.meshes, model.cfg)
+    rows = []
+    totals = {"edge_tp": 0, "edge_pred": 0, "edge_true": 0, "face_tp": 0, "face_pred": 0, "face_true": 0}
+    for m in ds.meshes:
+        ze, zf = embeddings(model, m)
+        npz = out / "npz" / f"{m['id']}.npz"
+        npz.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(npz, positions=m["positions"], edge=ze.numpy(), face=zf.numpy())
+        obj = out / "pred" / f"{m['id'].split('/', 1)[1]}.obj"
+        obj.parent.mkdir(parents=True, exist_ok=True)
+        cmd = [args.nexus, "topology", "decode", str(npz), "-o", str(obj), "--json"] + DECODES[args.decode]
+        if args.min_face_probability is not None:
+            cmd += ["--min-face-probability", str(args.min_face_probability)]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            rows.append({"id": m["id"], "error": res.stderr.strip()})
+            continue
+        dec = json.loads(res.stdout)
+        faces = np.asarray(dec["faces"], np.int64).reshape(-1, 3)
+        V = len(m["positions"])
+        pe, te = unique_edges(faces), unique_edges(m["faces"])
+        etp = int(np.isin(pe[:, 0] * V + pe[:, 1], te[:, 0] * V + te[:, 1]).sum())
+        ftp = int(np.isin(_keys(faces, V), _keys(m["faces"], V)).sum())
+        nm, bd = edge_stats(faces)
+        row = {"id": m["id"], "vertices": V, "faces": len(faces), "true_faces": len(m["faces"]),
+               "face_f1": f1(ftp, len(faces), len(m["faces"])), "edge_f1": f1(etp, len(pe), len(te)),
+               "non_manifold_share": nm, "boundary_share": bd}
+        for k, v in (("edge_tp", etp), ("edge_pred", len(pe)), ("edge_true", len(te)), ("face_tp", ftp),
+                     ("face_pred", len(faces)), ("face_true", len(m["faces"]))):
+            totals[k] += v
+        rows.append(row)
+    res = subprocess.run([args.nexus, "eval", str(out / "pred"), str(Path(args.data) / "meshes" / "val"), "--json"],
+                         capture_output=True, text=True)
+    if res.returncode != 0:
+        raise SystemExit(f"nexus eval failed: {res.stderr.strip()}")
+    ev = json.loads(res.stdout)
+    by_id = {r["path"]: r for r in ev.get("meshes", [])}
+    for r in rows:
+        e = by_id.get(r["id"].split("/", 1)[1])
+        if e and "cd" in e:
+            r |= {k: e[k] for k in ("cd", "hd", "ecd", "nc") if k in e}
+    ok = [r for r in rows if "error" not in r]
+
+    def mean(key):
+        vals = [r[key] for r in ok if key in r]
+        return float(np.mean(vals)) if vals else None
+
+    summary = {"checkpoint": str(args.checkpoint), "step": ck.get("step"), "train_seconds": ck.get("seconds"),
+               "decode": args.decode, "meshes": len(rows), "failures": len(rows) - len(ok),
+               "face_f1": f1(totals["face_tp"], totals["face_pred"], totals["face_true"]),
+               "edge_f1": f1(totals["edge_tp"], totals["edge_pred"], totals["edge_true"]),
+               "faces_ratio": totals["face_pred"] / max(1, totals["face_true"]),
+               **{k: mean(k) for k in ("cd", "hd", "ecd", "nc", "non_manifold_share", "boundary_share", "faces",
+                                       "true_faces")}}
+    (out / "summary.json").write_text(json.dumps(summary, indent=1))
+    with open(out / "table.jsonl", "w") as f:
+        for r in rows:
+            f.write(json.dumps(r) + "\n")
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
