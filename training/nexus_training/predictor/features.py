@@ -1,38 +1,40 @@
 """Geometric inputs of the topology predictor, computed once per mesh (mirrored by Rust core at inference).
 
+Every feature is expressed in a local frame of its vertex, so the predictor is exactly invariant to rotations and
+translations of the input: no augmentation is needed to learn that, which matters on two CPU cores. The frame of
+vertex i is (e1, e2, n): n is the normal of the surface sample nearest to i, e1 the direction to the nearest other
+vertex whose offset is not along n, projected onto the tangent plane, and e2 = n x e1.
+
 For V vertices x (cell centres) and P surface samples with unit normals:
 - `neighbours` (V,K): the vertex itself first, then its K-1 nearest other vertices (by distance, ties by index);
   a mesh of fewer than K vertices repeats the vertex itself, masked out by `neighbour_mask`;
 - `scale` (V,): the local spacing r, the mean distance to the `SCALE_NEIGHBOURS` nearest other vertices;
-- `pair` (V,K,PAIR_FEATURES): for each neighbour j of i, with d = x_j - x_i and the surface sample nearest to the
-  midpoint (its distance m and normal n): d / r_i, |d| / r_i, m / |d|, |n . d| / |d|, |n_i . n_j| (normals of the
-  samples nearest to each vertex), |n_i . d| / |d|;
-- `surface` (V,M,6): the M surface samples nearest to each vertex, as (p - x_i) / r_i and the normal.
-Vector parts (d, p - x, normals) rotate with the mesh, everything else is invariant; `rotate` applies a rotation.
+- `pair` (V,K,PAIR_FEATURES): for each neighbour j of i, with d = x_j - x_i: d / r_i in i's frame, |d| / r_i (the
+  `VERTEX_PAIR_FEATURES` that the vertices alone give), then, with the surface sample nearest to the midpoint (its
+  distance m and normal n_m): m / |d|, |n_m . d| / |d|, and the normal of j in i's frame;
+- `surface` (V,M,6): the M surface samples nearest to each vertex, as (p - x_i) / r_i and the normal, in i's frame.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+from scipy.spatial import cKDTree
 
 NEIGHBOURS = 16  # K: the vertex itself and its 15 nearest vertices
 SURFACE = 16  # M: surface samples per vertex
 SCALE_NEIGHBOURS = 4  # vertices in the local spacing
-PAIR_FEATURES = 8
+PAIR_FEATURES = 9
+VERTEX_PAIR_FEATURES = 4  # the first four (d / r, |d| / r) come from the vertices alone
+TANGENT_SHARE = 0.1  # the frame's e1 comes from the nearest neighbour at least this far off the normal
 MIN_SCALE = 1e-3  # floor of the local spacing (coincident vertices)
-CHUNK = 4096  # queries per distance tile
 
 
 def nearest(queries: torch.Tensor, points: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """(Q,3), (P,3) -> distances and indices (Q,k) of the k nearest points, ascending, in tiles of CHUNK."""
-    dist, idx = [], []
-    for start in range(0, len(queries), CHUNK):
-        d = torch.cdist(queries[start:start + CHUNK].double(), points.double())
-        v, i = torch.topk(d, k, dim=1, largest=False, sorted=True)
-        dist.append(v)
-        idx.append(i)
-    return torch.cat(dist).float(), torch.cat(idx)
+    """(Q,3), (P,3) -> distances and indices (Q,k) of the k nearest points, ascending (a k-d tree)."""
+    dist, idx = cKDTree(points.double().numpy()).query(queries.double().numpy(), k=k)
+    dist, idx = np.asarray(dist).reshape(len(queries), k), np.asarray(idx).reshape(len(queries), k)
+    return torch.from_numpy(dist).float(), torch.from_numpy(idx).long()
 
 
 def mesh_features(positions: np.ndarray, points: np.ndarray, neighbours: int = NEIGHBOURS,
@@ -56,43 +58,37 @@ def mesh_features(positions: np.ndarray, points: np.ndarray, neighbours: int = N
     sd, si = nearest(x, p, min(surface, len(p)))
     if si.shape[1] < surface:  # fewer samples than M: repeat the nearest
         si = torch.cat([si, si[:, :1].expand(-1, surface - si.shape[1])], 1)
-    rel = (p[si] - x[:, None]) / scale[:, None, None]
-    surf = torch.cat([rel, n[si]], -1)
     vertex_normal = n[si[:, 0]]  # (V,3)
+    frame = local_frames(x, nb, mask, vertex_normal)  # (V,3,3): rows e1, e2, n
+    to_local = lambda v: torch.einsum("vab,vkb->vka", frame, v)  # noqa: E731
+    surf = torch.cat([to_local((p[si] - x[:, None]) / scale[:, None, None]), to_local(n[si])], -1)
     # pairs
     d = x[nb] - x[:, None]  # (V,K,3)
     length = d.norm(dim=-1).clamp_min(1e-9)
-    unit = d / length[..., None]
     mid = (x[nb] + x[:, None]) / 2
     md, mi = nearest(mid.reshape(-1, 3), p, 1)
     md, mn = md.reshape(V, neighbours), n[mi.reshape(V, neighbours)]
-    ni, nj = vertex_normal[:, None].expand(-1, neighbours, -1), vertex_normal[nb]
-    pair = torch.cat([d / scale[:, None, None], (length / scale[:, None])[..., None], (md / length)[..., None],
-                      (mn * unit).sum(-1, keepdim=True).abs(), (ni * nj).sum(-1, keepdim=True).abs(),
-                      (ni * unit).sum(-1, keepdim=True).abs()], -1)
+    pair = torch.cat([to_local(d / scale[:, None, None]), (length / scale[:, None])[..., None],
+                      (md / length)[..., None], ((mn * d).sum(-1, keepdim=True) / length[..., None]).abs(),
+                      to_local(vertex_normal[nb])], -1)
     pair = torch.where(mask[..., None], pair, torch.zeros_like(pair))
     pair[:, 0] = 0.0  # the vertex itself
     return {"neighbours": nb.numpy(), "neighbour_mask": mask.numpy(), "scale": scale.numpy(),
             "pair": pair.numpy().astype(np.float32), "surface": surf.numpy().astype(np.float32)}
 
 
-def rotate(features: dict, positions: np.ndarray, matrix: np.ndarray) -> tuple[dict, np.ndarray]:
-    """The features and positions of the mesh rotated by `matrix` (3,3): only their vector parts change."""
-    r = np.asarray(matrix, np.float32).T
-    out = dict(features)
-    pair = features["pair"].copy()
-    pair[..., :3] = pair[..., :3] @ r
-    surf = features["surface"].copy()
-    surf[..., :3] = surf[..., :3] @ r
-    surf[..., 3:] = surf[..., 3:] @ r
-    out["pair"], out["surface"] = pair, surf
-    return out, (np.asarray(positions, np.float32) @ r).astype(np.float32)
-
-
-def random_rotation(rng: np.random.Generator) -> np.ndarray:
-    """A uniformly random rotation (3,3) (QR of a Gaussian matrix, signs fixed)."""
-    q, r = np.linalg.qr(rng.standard_normal((3, 3)))
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0:
-        q[:, 0] = -q[:, 0]
-    return q.astype(np.float32)
+def local_frames(x: torch.Tensor, nb: torch.Tensor, mask: torch.Tensor, normal: torch.Tensor) -> torch.Tensor:
+    """(V,3,3) right-handed orthonormal frames, rows (e1, e2, n), as the module doc defines them."""
+    n = normal / normal.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    d = x[nb[:, 1:]] - x[:, None]  # (V,K-1,3)
+    tangent = d - (d * n[:, None]).sum(-1, keepdim=True) * n[:, None]
+    ok = mask[:, 1:] & (tangent.norm(dim=-1) > TANGENT_SHARE * d.norm(dim=-1))
+    first = torch.where(ok.any(1), ok.float().argmax(1), torch.zeros(len(x), dtype=torch.long))
+    e1 = tangent[torch.arange(len(x)), first]
+    # no usable neighbour (a lone vertex, or all along the normal): any tangent direction
+    fallback = torch.where((n[:, :1].abs() < 0.9), torch.tensor([1.0, 0, 0]).expand_as(n),
+                           torch.tensor([0, 1.0, 0]).expand_as(n))
+    fallback = fallback - (fallback * n).sum(-1, keepdim=True) * n
+    e1 = torch.where(ok.any(1, keepdim=True), e1, fallback)
+    e1 = e1 / e1.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+    return torch.stack([e1, torch.cross(n, e1, dim=-1), n], 1)

@@ -30,6 +30,7 @@ class PredictorConfig:
     neighbours: int = feat.NEIGHBOURS  # K, the vertex itself included
     surface: int = feat.SURFACE  # M surface samples per vertex
     position_gain: float = 2.0  # initial gain of the position channels of the edge embedding's time part
+    conditioned: bool = True  # read the surface samples (p(F | V, C)); False: the vertices alone (p(F | V))
     depth: int = 9  # octree depth of the vertex cells (recorded for the bundle)
 
 
@@ -99,6 +100,9 @@ class TopologyPredictor(nn.Module):
         self.log_gain = nn.Parameter(torch.tensor(math.log(cfg.position_gain)))
 
     def forward(self, positions, neighbours, neighbour_mask, scale, pair, surface):
+        if not self.cfg.conditioned:  # only what the vertices say: offsets and lengths
+            surface = torch.zeros_like(surface)
+            pair = torch.cat([pair[..., :feat.VERTEX_PAIR_FEATURES], torch.zeros_like(pair[..., feat.VERTEX_PAIR_FEATURES:])], -1)
         s = self.surface_in(surface).amax(1)  # (N,C): max over the M samples
         h = self.vertex_in(torch.cat([s, torch.log(scale)[:, None]], -1))
         pe = self.pair_in(pair)  # (N,K,C)

@@ -3,8 +3,7 @@
     python -m nexus_training.predictor.train --data SHARDS --out runs/predictor
     python -m nexus_training.predictor.train --data SHARDS --out runs/predictor --resume --steps 20000
 
-Each step draws `batch_size` train meshes, each under a random rotation (the inputs are local, so any rotation is
-an exact copy). The loss is the label-balanced BCE of the edge interval over candidate pairs (each vertex's
+Each step draws `batch_size` train meshes (the predictor is exactly invariant to rotations, so none are drawn). The loss is the label-balanced BCE of the edge interval over candidate pairs (each vertex's
 neighbours, the true edges, random pairs) plus that of the face interval over candidate triplets (the faces, the
 edge graph's other triangles, wedges, flipped diagonals, neighbour and random triplets): O(V K) per mesh, never
 O(V^2). Validation decodes all pairs of each val mesh as core does (threshold, and the cap of two faces per edge).
@@ -64,8 +63,8 @@ class PredictorCollate:
     """Meshes -> one flattened batch: the forward inputs (global neighbour indices), edge pairs and labels,
     face triplets and labels, and `offsets` (B+1) of each mesh's vertices."""
 
-    def __init__(self, t: PredictorTrainConfig, seed: int, rotate: bool = True):
-        self.t, self.rng, self.rotate = t, np.random.default_rng(seed), rotate
+    def __init__(self, t: PredictorTrainConfig, seed: int):
+        self.t, self.rng = t, np.random.default_rng(seed)
 
     def pairs(self, m: dict, f: dict) -> tuple[np.ndarray, np.ndarray]:
         V = len(m["positions"])
@@ -106,8 +105,6 @@ class PredictorCollate:
         offset, offsets = 0, [0]
         for m in meshes:
             f, pos = m["features"], m["positions"]
-            if self.rotate:
-                f, pos = feat.rotate(f, pos, feat.random_rotation(self.rng))
             e, el = self.pairs(m, f)
             tri, tl = self.triplets(m, f)
             cols["positions"].append(pos)
@@ -141,7 +138,7 @@ def predictor_loss(model, batch, face_weight: float):
 @torch.no_grad()
 def embeddings(model: TopologyPredictor, mesh: dict) -> tuple[torch.Tensor, torch.Tensor]:
     """(ze (V,ce), zf (V,cf)) of one mesh in its own frame."""
-    b = PredictorCollate(PredictorTrainConfig(), 0, rotate=False)([mesh])
+    b = PredictorCollate(PredictorTrainConfig(), 0)([mesh])
     return model.split(model(*batch_inputs(b)))
 
 

@@ -1,0 +1,114 @@
+"""The topology predictor: its features rotate with the mesh, its edge interval keeps far pairs apart, it learns
+the faces of the test meshes, and its runs resume."""
+
+import json
+
+import numpy as np
+import torch
+
+from nexus_training.predictor import features as feat
+from nexus_training.predictor.model import PredictorConfig, TopologyPredictor
+from nexus_training.losses import edge_interval
+from nexus_training.predictor.train import (PredictorCollate, PredictorTrainConfig, embeddings, main, predictor_loss,
+                                            validate)
+from shardwriter import icosphere
+
+
+def sphere_mesh(subdivisions=2, points=600, seed=0):
+    v, f = icosphere(subdivisions)
+    rng = np.random.default_rng(seed)
+    v = (v * (1 + 0.05 * rng.random((len(v), 1)))).astype(np.float32)  # no ties between neighbour distances
+    p = rng.standard_normal((points, 3)).astype(np.float32)
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    return {"id": "val/sphere", "positions": v, "faces": f, "points": np.concatenate([p, p], 1)}
+
+
+def random_rotation(rng):
+    q, r = np.linalg.qr(rng.standard_normal((3, 3)))
+    q = q * np.sign(np.diag(r))
+    return (q if np.linalg.det(q) > 0 else -q).astype(np.float32)
+
+
+def test_features_do_not_change_when_the_mesh_moves():
+    m = sphere_mesh()
+    f = feat.mesh_features(m["positions"], m["points"])
+    r = random_rotation(np.random.default_rng(3))
+    assert np.allclose(r @ r.T, np.eye(3), atol=1e-5) and np.linalg.det(r) > 0
+    shift = np.array([0.3, -0.2, 0.1], np.float32)
+    points = np.concatenate([m["points"][:, :3] @ r.T + shift, m["points"][:, 3:] @ r.T], 1)
+    moved = feat.mesh_features(m["positions"] @ r.T + shift, points)
+    assert np.array_equal(moved["neighbours"], f["neighbours"])
+    for key in ("pair", "surface", "scale"):
+        assert np.allclose(moved[key], f[key], atol=1e-4), key
+    # the neighbours are the vertex itself, then nearer before farther
+    d = np.linalg.norm(m["positions"][f["neighbours"]] - m["positions"][:, None], axis=-1)
+    assert (f["neighbours"][:, 0] == np.arange(len(d))).all() and (np.diff(d, axis=1) >= -1e-6).all()
+    # the frame's third axis is the normal: on the unit sphere a neighbour's offset is below the tangent plane
+    assert (f["pair"][:, 1:, 2] <= 1e-4).mean() > 0.95
+
+
+def test_tiny_meshes_repeat_the_vertex_itself_and_mask_it():
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    pts = np.concatenate([v, np.tile([[0, 0, 1]], (3, 1))], 1).astype(np.float32)
+    f = feat.mesh_features(v, pts)
+    assert f["neighbour_mask"].sum(1).tolist() == [3, 3, 3]
+    assert (f["neighbours"][:, 3:] == np.arange(3)[:, None]).all()
+    assert np.isfinite(f["pair"]).all() and np.isfinite(f["surface"]).all()
+
+
+def test_the_edge_time_part_ends_with_the_scaled_positions():
+    """So the edge interval subtracts gain^2 |x_u - x_v|^2: far pairs are kept apart whatever the network says."""
+    torch.manual_seed(0)
+    model = TopologyPredictor(PredictorConfig(width=32, layers=1, edge_width=16, face_width=16))
+    m = sphere_mesh(1)
+    m["features"] = feat.mesh_features(m["positions"], m["points"], 16, 16)
+    ze, zf = embeddings(model, m)
+    assert ze.shape == (len(m["positions"]), 16) and zf.shape == (len(m["positions"]), 16)
+    gain = float(model.log_gain.detach().exp())
+    assert torch.allclose(ze[:, -3:], gain * torch.tensor(m["positions"]), atol=1e-6)
+    i, j = torch.triu_indices(len(ze), len(ze), 1)
+    rest = ze.clone()
+    rest[:, -3:] = 0
+    dx = ((torch.tensor(m["positions"])[i] - torch.tensor(m["positions"])[j]) ** 2).sum(-1)
+    assert torch.allclose(edge_interval(ze[i], ze[j]), edge_interval(rest[i], rest[j]) - gain ** 2 * dx, atol=1e-4)
+
+
+def test_the_predictor_learns_the_faces_of_a_sphere():
+    torch.manual_seed(0)
+    m = sphere_mesh(1)
+    cfg = PredictorConfig(width=48, layers=2, edge_width=32, face_width=32)
+    m["features"] = feat.mesh_features(m["positions"], m["points"], cfg.neighbours, cfg.surface)
+    model = TopologyPredictor(cfg)
+    t = PredictorTrainConfig()
+    collate = PredictorCollate(t, 0)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    first = None
+    for _ in range(300):
+        loss, parts = predictor_loss(model, collate([m]), t.face_weight)
+        first = first or parts["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert parts["loss"] < 0.3 * first
+    val = validate(model, [m])
+    assert val["cap2"]["face_f1"] > 0.8, val
+
+
+def test_a_run_writes_its_learning_curve_and_resumes(shards, tmp_path):
+    out = tmp_path / "run"
+    small = ["--set", "model.width=32", "--set", "model.layers=1", "--set", "model.edge_width=16",
+             "--set", "model.face_width=16", "--set", "train.val_every=3", "--set", "train.threads=1"]
+    main(["--data", str(shards), "--out", str(out), "--steps", "3"] + small)
+    main(["--data", str(shards), "--out", str(out), "--steps", "5", "--resume"])
+    rows = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    starts = [r for r in rows if r.get("event") == "start"]
+    assert [s["resume"] for s in starts] == [False, True]
+    assert starts[1]["config"]["model"]["width"] == 32  # the checkpoint's config, not the defaults
+    vals = [r for r in rows if "val" in r and "step" in r and r.get("event") is None]
+    assert vals and "face_f1" in vals[0]["val"]["cap2"]
+    done = rows[-1]
+    assert done["event"] == "done" and done["step"] == 5
+    seconds = [r["seconds"] for r in rows if "seconds" in r and r.get("event") is None]
+    assert seconds == sorted(seconds)
+    ck = torch.load(out / "ckpt.pt", weights_only=False)
+    assert ck["step"] == 5 and ck["dataset"]
