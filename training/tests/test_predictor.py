@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from nexus_training.predictor import features as feat
 from nexus_training.predictor.model import PredictorConfig, TopologyPredictor
@@ -47,6 +48,19 @@ def test_features_do_not_change_when_the_mesh_moves():
     assert (f["pair"][:, 1:, 2] <= 1e-4).mean() > 0.95
 
 
+def test_neighbours_have_different_colours_so_their_intervals_start_equal():
+    torch.manual_seed(0)
+    m = sphere_mesh()
+    f = feat.mesh_features(m["positions"], m["points"])
+    c, nb, mask = f["colour"], f["neighbours"], f["neighbour_mask"]
+    assert ((c[nb[:, 1:]] != c[:, None]) | ~mask[:, 1:]).all() and c.max() < feat.COLOURS
+    m["features"] = f
+    model = TopologyPredictor(PredictorConfig(width=32, layers=1))
+    ze, _ = embeddings(model, m)
+    a = float(model.log_colour.detach().exp()[0])
+    assert torch.allclose(ze[:, :feat.COLOURS], a * F.one_hot(torch.tensor(c), feat.COLOURS).float())
+
+
 def test_tiny_meshes_repeat_the_vertex_itself_and_mask_it():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
     pts = np.concatenate([v, np.tile([[0, 0, 1]], (3, 1))], 1).astype(np.float32)
@@ -59,11 +73,11 @@ def test_tiny_meshes_repeat_the_vertex_itself_and_mask_it():
 def test_the_edge_time_part_ends_with_the_scaled_positions():
     """So the edge interval subtracts gain^2 |x_u - x_v|^2: far pairs are kept apart whatever the network says."""
     torch.manual_seed(0)
-    model = TopologyPredictor(PredictorConfig(width=32, layers=1, edge_width=16, face_width=16))
+    model = TopologyPredictor(PredictorConfig(width=32, layers=1, edge_width=72, face_width=72))
     m = sphere_mesh(1)
     m["features"] = feat.mesh_features(m["positions"], m["points"], 16, 16)
     ze, zf = embeddings(model, m)
-    assert ze.shape == (len(m["positions"]), 16) and zf.shape == (len(m["positions"]), 16)
+    assert ze.shape == (len(m["positions"]), 72) and zf.shape == (len(m["positions"]), 72)
     gain = float(model.log_gain.detach().exp())
     assert torch.allclose(ze[:, -3:], gain * torch.tensor(m["positions"]), atol=1e-6)
     i, j = torch.triu_indices(len(ze), len(ze), 1)
@@ -76,7 +90,7 @@ def test_the_edge_time_part_ends_with_the_scaled_positions():
 def test_the_predictor_learns_the_faces_of_a_sphere():
     torch.manual_seed(0)
     m = sphere_mesh(1)
-    cfg = PredictorConfig(width=48, layers=2, edge_width=32, face_width=32)
+    cfg = PredictorConfig(width=48, layers=2)
     m["features"] = feat.mesh_features(m["positions"], m["points"], cfg.neighbours, cfg.surface)
     model = TopologyPredictor(cfg)
     t = PredictorTrainConfig()
@@ -96,8 +110,8 @@ def test_the_predictor_learns_the_faces_of_a_sphere():
 
 def test_a_run_writes_its_learning_curve_and_resumes(shards, tmp_path):
     out = tmp_path / "run"
-    small = ["--set", "model.width=32", "--set", "model.layers=1", "--set", "model.edge_width=16",
-             "--set", "model.face_width=16", "--set", "train.val_every=3", "--set", "train.threads=1"]
+    small = ["--set", "model.width=32", "--set", "model.layers=1", "--set", "model.edge_width=72",
+             "--set", "model.face_width=72", "--set", "train.val_every=3", "--set", "train.threads=1"]
     main(["--data", str(shards), "--out", str(out), "--steps", "3"] + small)
     main(["--data", str(shards), "--out", str(out), "--steps", "5", "--resume"])
     rows = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]

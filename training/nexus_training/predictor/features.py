@@ -12,7 +12,14 @@ For V vertices x (cell centres) and P surface samples with unit normals:
 - `pair` (V,K,PAIR_FEATURES): for each neighbour j of i, with d = x_j - x_i: d / r_i in i's frame, |d| / r_i (the
   `VERTEX_PAIR_FEATURES` that the vertices alone give), then, with the surface sample nearest to the midpoint (its
   distance m and normal n_m): m / |d|, |n_m . d| / |d|, and the normal of j in i's frame;
-- `surface` (V,M,6): the M surface samples nearest to each vertex, as (p - x_i) / r_i and the normal, in i's frame.
+- `surface` (V,M,6): the M surface samples nearest to each vertex, as (p - x_i) / r_i and the normal, in i's frame;
+- `colour` (V,): a colour in 0..COLOURS of the neighbour graph (i ~ j when either is among the other's neighbours),
+  different for any two neighbours (greedy; a rare vertex with every colour taken nearby wraps around).
+
+Why colours: a smooth network gives nearby vertices nearby embeddings, so the edge interval |s_u - s_v|^2 - ... of
+two neighbours starts near 0 and cannot tell the 6 edges of a vertex from its 10 other neighbours. One-hot colours
+in the space half give every two neighbours exactly |s_u - s_v|^2 = 2 a^2 (and every three an area^2 of 3 a^4),
+whatever the colouring: a constant the network then corrects, per pair, with what it learns.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ SURFACE = 16  # M: surface samples per vertex
 SCALE_NEIGHBOURS = 4  # vertices in the local spacing
 PAIR_FEATURES = 9
 VERTEX_PAIR_FEATURES = 4  # the first four (d / r, |d| / r) come from the vertices alone
+COLOURS = 32  # one-hot colour channels in each space half
 TANGENT_SHARE = 0.1  # the frame's e1 comes from the nearest neighbour at least this far off the normal
 MIN_SCALE = 1e-3  # floor of the local spacing (coincident vertices)
 
@@ -74,7 +82,25 @@ def mesh_features(positions: np.ndarray, points: np.ndarray, neighbours: int = N
     pair = torch.where(mask[..., None], pair, torch.zeros_like(pair))
     pair[:, 0] = 0.0  # the vertex itself
     return {"neighbours": nb.numpy(), "neighbour_mask": mask.numpy(), "scale": scale.numpy(),
-            "pair": pair.numpy().astype(np.float32), "surface": surf.numpy().astype(np.float32)}
+            "pair": pair.numpy().astype(np.float32), "surface": surf.numpy().astype(np.float32),
+            "colour": colour_graph(nb.numpy(), mask.numpy())}
+
+
+def colour_graph(nb: np.ndarray, mask: np.ndarray, colours: int = COLOURS) -> np.ndarray:
+    """Greedy colours (V,) of the symmetric neighbour graph, vertices in index order."""
+    V = len(nb)
+    adjacent = [set() for _ in range(V)]
+    for i, j in zip(*np.nonzero(mask[:, 1:])):
+        k = int(nb[i, j + 1])
+        if k != i:
+            adjacent[i].add(k)
+            adjacent[k].add(int(i))
+    colour = np.full(V, -1, np.int64)
+    for i in range(V):
+        taken = {colour[k] for k in adjacent[i]}
+        c = next((c for c in range(colours) if c not in taken), i % colours)
+        colour[i] = c
+    return colour
 
 
 def local_frames(x: torch.Tensor, nb: torch.Tensor, mask: torch.Tensor, normal: torch.Tensor) -> torch.Tensor:

@@ -16,7 +16,7 @@ from torch import nn
 
 from . import features as feat
 
-POSITION_CHANNELS = 3  # the edge embedding's time part ends with gain * x (see TopologyPredictor)
+POSITION_CHANNELS = 3  # each time part ends with gain * x (see TopologyPredictor)
 
 
 @dataclass
@@ -25,8 +25,8 @@ class PredictorConfig:
     heads: int = 4  # attention heads of the local attention
     layers: int = 4  # local attention blocks
     mlp_ratio: float = 2.0  # MLP hidden size / width
-    edge_width: int = 64  # ce ([s, t] halves)
-    face_width: int = 64  # cf ([s, t] halves)
+    edge_width: int = 96  # ce ([s, t] halves; the space half starts with the COLOURS colour channels)
+    face_width: int = 96  # cf ([s, t] halves; likewise)
     neighbours: int = feat.NEIGHBOURS  # K, the vertex itself included
     surface: int = feat.SURFACE  # M surface samples per vertex
     position_gain: float = 2.0  # initial gain of the position channels of the edge embedding's time part
@@ -77,18 +77,21 @@ class Block(nn.Module):
 
 
 class TopologyPredictor(nn.Module):
-    """positions (N,3), neighbours (N,K), neighbour_mask (N,K), scale (N,), pair (N,K,8), surface (N,M,6)
-    -> embeddings (N, ce + cf): edge [s, t] then face [s, t].
+    """positions (N,3), neighbours (N,K), neighbour_mask (N,K), scale (N,), pair (N,K,9), surface (N,M,6),
+    colour (N,) -> embeddings (N, ce + cf): edge [s, t] then face [s, t].
 
-    The edge embedding's time part ends with `gain * x`, so that the edge interval subtracts gain^2 |x_u - x_v|^2:
-    far vertices are never joined unless their space parts differ by as much, an inductive bias that lets an
-    embedding trained on nearby pairs decode all pairs (DESIGN.md section 3) without far false edges.
+    Each space half starts with `a * onehot(colour)` (a learned, one per half): every two neighbours start at the
+    same interval, which the rest corrects (features.py says why). Each time half ends with `gain * x`, so the edge
+    interval subtracts gain^2 |x_u - x_v|^2 and the face interval grows with the triangle's area: far vertices are
+    never joined, an inductive bias that lets embeddings trained on nearby pairs decode all pairs (DESIGN.md
+    section 3) without far false edges.
     """
 
     def __init__(self, cfg: PredictorConfig):
         super().__init__()
-        if cfg.edge_width % 2 or cfg.face_width % 2 or cfg.edge_width // 2 <= POSITION_CHANNELS:
-            raise ValueError("edge and face widths must be even, and the edge half wider than 3")
+        for width in (cfg.edge_width, cfg.face_width):
+            if width % 2 or width // 2 <= max(feat.COLOURS, POSITION_CHANNELS):
+                raise ValueError(f"edge and face widths must be even, with halves wider than {feat.COLOURS}")
         self.cfg = cfg
         C = cfg.width
         self.surface_in = mlp(6, C, C)
@@ -96,22 +99,34 @@ class TopologyPredictor(nn.Module):
         self.pair_in = mlp(feat.PAIR_FEATURES, C, C)
         self.blocks = nn.ModuleList(Block(C, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.layers))
         self.norm = nn.LayerNorm(C)
-        self.head = nn.Linear(C, cfg.edge_width + cfg.face_width - POSITION_CHANNELS)
-        self.log_gain = nn.Parameter(torch.tensor(math.log(cfg.position_gain)))
+        learned = cfg.edge_width + cfg.face_width - 2 * (feat.COLOURS + POSITION_CHANNELS)
+        self.head = nn.Linear(C, learned)
+        self.log_gain = nn.Parameter(torch.tensor(math.log(cfg.position_gain)))  # the edge time part's
+        self.log_face_gain = nn.Parameter(torch.tensor(math.log(cfg.position_gain)))
+        self.log_colour = nn.Parameter(torch.zeros(2))  # a of the edge and of the face space half
 
-    def forward(self, positions, neighbours, neighbour_mask, scale, pair, surface):
+    def forward(self, positions, neighbours, neighbour_mask, scale, pair, surface, colour):
         if not self.cfg.conditioned:  # only what the vertices say: offsets and lengths
             surface = torch.zeros_like(surface)
-            pair = torch.cat([pair[..., :feat.VERTEX_PAIR_FEATURES], torch.zeros_like(pair[..., feat.VERTEX_PAIR_FEATURES:])], -1)
+            pair = torch.cat([pair[..., :feat.VERTEX_PAIR_FEATURES],
+                              torch.zeros_like(pair[..., feat.VERTEX_PAIR_FEATURES:])], -1)
         s = self.surface_in(surface).amax(1)  # (N,C): max over the M samples
         h = self.vertex_in(torch.cat([s, torch.log(scale)[:, None]], -1))
         pe = self.pair_in(pair)  # (N,K,C)
         for block in self.blocks:
             h = block(h, neighbours, neighbour_mask, pe)
         z = self.head(self.norm(h))
-        he = self.cfg.edge_width // 2
-        edge = torch.cat([z[:, :2 * he - POSITION_CHANNELS], torch.exp(self.log_gain) * positions], -1)
-        return torch.cat([edge, z[:, 2 * he - POSITION_CHANNELS:]], -1)
+        onehot = F.one_hot(colour, feat.COLOURS).to(z.dtype)
+        a = torch.exp(self.log_colour)
+        out, start = [], 0
+        for width, gain, ai in ((self.cfg.edge_width, self.log_gain, a[0]), (self.cfg.face_width, self.log_face_gain,
+                                                                            a[1])):
+            half = width // 2
+            n_s, n_t = half - feat.COLOURS, half - POSITION_CHANNELS
+            out += [ai * onehot, z[:, start:start + n_s], z[:, start + n_s:start + n_s + n_t],
+                    torch.exp(gain) * positions]
+            start += n_s + n_t
+        return torch.cat(out, -1)
 
     def split(self, z):
         ce = self.cfg.edge_width
@@ -121,4 +136,4 @@ class TopologyPredictor(nn.Module):
 def batch_inputs(batch: dict) -> tuple:
     """The forward arguments from a collated batch (predictor.data.collate)."""
     return (batch["positions"], batch["neighbours"], batch["neighbour_mask"], batch["scale"], batch["pair"],
-            batch["surface"])
+            batch["surface"], batch["colour"])

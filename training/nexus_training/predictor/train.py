@@ -100,8 +100,8 @@ class PredictorCollate:
         return tri[first], labels
 
     def __call__(self, meshes: list[dict]) -> dict:
-        cols = {k: [] for k in ("positions", "neighbours", "neighbour_mask", "scale", "pair", "surface", "pairs",
-                                "pair_labels", "triplets", "triplet_labels")}
+        cols = {k: [] for k in ("positions", "neighbours", "neighbour_mask", "scale", "pair", "surface", "colour",
+                                "pairs", "pair_labels", "triplets", "triplet_labels")}
         offset, offsets = 0, [0]
         for m in meshes:
             f, pos = m["features"], m["positions"]
@@ -109,7 +109,7 @@ class PredictorCollate:
             tri, tl = self.triplets(m, f)
             cols["positions"].append(pos)
             cols["neighbours"].append(f["neighbours"] + offset)
-            for k in ("neighbour_mask", "scale", "pair", "surface"):
+            for k in ("neighbour_mask", "scale", "pair", "surface", "colour"):
                 cols[k].append(f[k])
             cols["pairs"].append(e + offset)
             cols["pair_labels"].append(el)
@@ -235,7 +235,8 @@ def train(args) -> dict:
             tick = now
             if step % t.log_every == 0 or step == 1:
                 run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": gn,
-                         "gain": float(model.log_gain.detach().exp())} | parts)
+                         "gain": float(model.log_gain.detach().exp()),
+                         "colour_gain": model.log_colour.detach().exp().tolist()} | parts)
             if run.main and (step % t.val_every == 0 or step == t.steps):
                 last_val = validate(model, val_ds.meshes)
                 run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
