@@ -61,6 +61,24 @@ pub struct FlowOptions {
     pub sampler: Sampler,
 }
 
+/// The most integration steps a sampler runs: 50x the paper's 20, so that a
+/// mistyped count is an error, not a run without end.
+pub const MAX_STEPS: usize = 1000;
+
+impl FlowOptions {
+    /// At least one step and at most [`MAX_STEPS`].
+    pub fn check(&self) -> Result<(), FlowError> {
+        match self.steps {
+            0 => Err(FlowError::ZeroSteps),
+            steps if steps > MAX_STEPS => Err(FlowError::TooManySteps {
+                steps,
+                max: MAX_STEPS,
+            }),
+            _ => Ok(()),
+        }
+    }
+}
+
 impl Default for FlowOptions {
     fn default() -> Self {
         FlowOptions {
@@ -76,6 +94,8 @@ impl Default for FlowOptions {
 pub enum FlowError {
     /// `FlowOptions::steps` is zero.
     ZeroSteps,
+    /// `FlowOptions::steps` is above [`MAX_STEPS`].
+    TooManySteps { steps: usize, max: usize },
     /// The initial noise has a NaN or infinite value.
     NonFiniteNoise { index: usize },
     /// The field returned a NaN or infinite velocity.
@@ -86,6 +106,9 @@ impl fmt::Display for FlowError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             FlowError::ZeroSteps => f.write_str("flow sampling needs at least one step"),
+            FlowError::TooManySteps { steps, max } => {
+                write!(f, "{steps} flow steps are above the limit of {max}")
+            }
             FlowError::NonFiniteNoise { index } => {
                 write!(f, "noise value {index} is NaN or infinite")
             }
@@ -147,10 +170,8 @@ pub fn sample_flow_with_progress<F: VelocityField>(
     opts: &FlowOptions,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<(), FlowSampleError<F::Error>> {
+    opts.check()?;
     let steps = opts.steps;
-    if steps == 0 {
-        return Err(FlowError::ZeroSteps.into());
-    }
     if let Some(index) = x.iter().position(|v| !v.is_finite()) {
         return Err(FlowError::NonFiniteNoise { index }.into());
     }
@@ -408,7 +429,7 @@ mod tests {
     }
 
     #[test]
-    fn rejects_zero_steps_and_non_finite_noise() {
+    fn rejects_zero_or_too_many_steps_and_non_finite_noise() {
         let mut field = Gaussian {
             mu: 0.0,
             sigma: 1.0,
@@ -422,6 +443,18 @@ mod tests {
             sample_flow(&mut field, &mut [0.0], &zero),
             Err(FlowSampleError::Flow(FlowError::ZeroSteps))
         );
+        let many = FlowOptions {
+            steps: MAX_STEPS + 1,
+            sampler: Sampler::Euler,
+        };
+        assert_eq!(
+            sample_flow(&mut field, &mut [0.0], &many),
+            Err(FlowSampleError::Flow(FlowError::TooManySteps {
+                steps: MAX_STEPS + 1,
+                max: MAX_STEPS
+            }))
+        );
+        assert_eq!(field.calls, 0, "nothing runs before the check");
         assert_eq!(
             sample_flow(
                 &mut field,

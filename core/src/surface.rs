@@ -45,6 +45,12 @@ pub struct SurfaceOptions {
     /// [`crate::topology::decode_surface`]: hole filling offers the faces of
     /// probability above this (at most `min_probability`).
     pub fill_probability: f64,
+    /// [`crate::topology::decode_surface`]: the candidate faces are built
+    /// from each vertex's this many strongest edges, and at most this many
+    /// faces per vertex, the likeliest, are offered (a surface has about 6
+    /// edges and 2 faces per vertex); this bounds the time on weak
+    /// embeddings, whose candidates grow as V^3.
+    pub candidates_per_vertex: usize,
 }
 
 impl Default for SurfaceOptions {
@@ -55,6 +61,7 @@ impl Default for SurfaceOptions {
             fill_holes: true,
             min_probability: 1.0 / 16.0,
             fill_probability: 1.0 / 256.0,
+            candidates_per_vertex: 12,
         }
     }
 }

@@ -39,6 +39,7 @@
 //! embedding cannot make the decoder allocate without bound. Face decoding
 //! runs in `O(E^1.5)` time for `E` edges, itself capped by `max_edges`.
 
+use alloc::vec;
 use alloc::vec::Vec;
 use core::fmt;
 
@@ -700,12 +701,31 @@ pub fn decode_surface(
                 .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
                 .sum::<f64>()
     };
-    let candidate_edges = edges_above(edge, edge_width, candidate_threshold(fill), opts)?;
+    let candidate_edges = strongest_edges_per_vertex(
+        edges_above(edge, edge_width, candidate_threshold(fill), opts)?,
+        ve,
+        surface.candidates_per_vertex,
+        |e| edge_interval(ze(e[0]), ze(e[1])),
+    );
     let min_log_p = libm::log(fill);
     let candidates = triangles_where(face, face_width, &candidate_edges, opts, |f| {
         face_log_p(f) > min_log_p
     })?;
-    let scores: Vec<f64> = candidates.iter().map(face_log_p).collect();
+    let mut scored: Vec<([u32; 3], f64)> = candidates.iter().map(|f| (*f, face_log_p(f))).collect();
+    let cap = surface
+        .candidates_per_vertex
+        .saturating_mul(positions.len());
+    if scored.len() > cap {
+        // the likeliest `cap` (ties: the earlier candidate), in candidate order
+        let mut order: Vec<usize> = (0..scored.len()).collect();
+        order.select_nth_unstable_by(cap, |&a, &b| {
+            scored[b].1.total_cmp(&scored[a].1).then(a.cmp(&b))
+        });
+        order.truncate(cap);
+        order.sort_unstable();
+        scored = order.into_iter().map(|i| scored[i]).collect();
+    }
+    let (candidates, scores): (Vec<[u32; 3]>, Vec<f64>) = scored.into_iter().unzip();
     let mut faces = select_surface(
         positions,
         &candidates,
@@ -720,6 +740,43 @@ pub fn decode_surface(
     edges.sort_unstable();
     edges.dedup();
     Ok(Topology { edges, faces })
+}
+
+/// The edges among the `k` strongest (by `score`, ties: the lower index
+/// pair) of either of their vertices, in input order: weak embeddings put
+/// most pairs above a low threshold, and their triangles grow as V^3.
+fn strongest_edges_per_vertex(
+    edges: Vec<[u32; 2]>,
+    vertices: usize,
+    k: usize,
+    score: impl Fn(&[u32; 2]) -> f32,
+) -> Vec<[u32; 2]> {
+    let mut degree = vec![0usize; vertices];
+    for e in &edges {
+        degree[e[0] as usize] += 1;
+        degree[e[1] as usize] += 1;
+    }
+    if degree.iter().all(|&d| d <= k) {
+        return edges;
+    }
+    let scores: Vec<f32> = edges.iter().map(&score).collect();
+    let mut incident: Vec<Vec<usize>> = vec![Vec::new(); vertices];
+    for (n, e) in edges.iter().enumerate() {
+        incident[e[0] as usize].push(n);
+        incident[e[1] as usize].push(n);
+    }
+    let mut keep = vec![false; edges.len()];
+    for list in &mut incident {
+        list.sort_unstable_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
+        for &n in list.iter().take(k) {
+            keep[n] = true;
+        }
+    }
+    edges
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(e, kept)| kept.then_some(e))
+        .collect()
 }
 
 /// The candidate edges' interval threshold for [`DecodeOptions::min_face_probability`]
@@ -1260,6 +1317,22 @@ mod tests {
             want.len()
         );
         assert_eq!(faces, want);
+    }
+
+    #[test]
+    fn strongest_edges_keep_the_top_k_of_either_vertex() {
+        // a star around 0 with scores by the leaf's index, and one edge 1-2
+        let edges: Vec<[u32; 2]> = (1..6).map(|j| [0, j]).chain([[1, 2]]).collect();
+        let score = |e: &[u32; 2]| if e[0] == 0 { e[1] as f32 } else { 0.5 };
+        // k = 2: vertex 0 keeps 0-5 and 0-4; each leaf keeps its own edges
+        let got = strongest_edges_per_vertex(edges.clone(), 6, 2, score);
+        assert_eq!(got, edges, "every edge is in the top 2 of a leaf");
+        // k = 1: a leaf of degree 1 keeps its one edge; 1 and 2 keep 0-1 and 0-2
+        // over 1-2, and 0 keeps 0-5, so 1-2 goes
+        let got = strongest_edges_per_vertex(edges.clone(), 6, 1, score);
+        assert_eq!(got, vec![[0, 1], [0, 2], [0, 3], [0, 4], [0, 5]]);
+        // k = 0 keeps nothing
+        assert!(strongest_edges_per_vertex(edges, 6, 0, score).is_empty());
     }
 
     #[test]
