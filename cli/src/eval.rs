@@ -10,8 +10,6 @@ use serde_json::{json, Value};
 
 use crate::files;
 
-const MESH_EXTENSIONS: [&str; 5] = ["ply", "obj", "stl", "glb", "gltf"];
-
 fn report_json(r: &EvalReport, verts: usize, faces: usize) -> Value {
     json!({"cd": r.cd, "hd": r.hd, "ecd": r.ecd, "nc": r.nc, "verts": verts, "faces": faces})
 }
@@ -26,26 +24,10 @@ fn evaluate_pair(pred: &Path, gt: &Path, options: &EvalOptions) -> Result<Value>
 
 /// Mesh files under `root`, keyed by relative path without extension.
 fn mesh_files(root: &Path) -> Result<BTreeMap<PathBuf, PathBuf>> {
-    let mut out = BTreeMap::new();
-    let mut stack = vec![root.to_path_buf()];
-    while let Some(dir) = stack.pop() {
-        let entries =
-            std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))?;
-        for entry in entries {
-            let path = entry?.path();
-            if path.is_dir() {
-                stack.push(path);
-            } else if path
-                .extension()
-                .and_then(|e| e.to_str())
-                .is_some_and(|e| MESH_EXTENSIONS.contains(&e.to_ascii_lowercase().as_str()))
-            {
-                let key = path.strip_prefix(root)?.with_extension("");
-                out.insert(key, path);
-            }
-        }
-    }
-    Ok(out)
+    Ok(crate::files::mesh_files_under(root)?
+        .into_iter()
+        .map(|(relative, path)| (PathBuf::from(relative).with_extension(""), path))
+        .collect())
 }
 
 pub fn run(pred: &Path, gt: &Path, samples: usize, seed: u64, json_out: bool) -> Result<()> {

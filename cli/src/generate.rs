@@ -60,6 +60,7 @@ fn read_input(input: Option<&Path>, count: usize, seed: u64) -> Result<Input> {
             to_source: None,
         });
     }
+    nexus_engine::pipeline::check_point_count(count).context("--points")?;
     let mesh = data.into_mesh();
     mesh.validate().with_context(|| format!("reading {name}"))?;
     let (mesh, to_source) = mesh

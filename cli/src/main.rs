@@ -169,12 +169,6 @@ struct FaceRule {
     /// face; meant with --faces-per-edge 2. Default: the paper's rule.
     #[arg(long, value_name = "P")]
     min_face_probability: Option<f64>,
-    /// Keep the faces that form a surface: greedily by probability, at
-    /// most two per edge, none overlapping or crossing a kept one, then
-    /// small holes closed (the first pass takes the faces above
-    /// --min-face-probability, default 0.0625).
-    #[arg(long, conflicts_with = "faces_per_edge")]
-    surface: bool,
 }
 
 impl FaceRule {
@@ -186,10 +180,10 @@ impl FaceRule {
         }
     }
 
-    /// The surface selection's options, when `--surface` asks for it.
-    fn surface_options(&self) -> Option<SurfaceOptions> {
+    /// The surface selection's options, when `surface` asks for it.
+    fn surface_options(&self, surface: bool) -> Option<SurfaceOptions> {
         let defaults = SurfaceOptions::default();
-        self.surface.then(|| SurfaceOptions {
+        surface.then(|| SurfaceOptions {
             min_probability: self
                 .min_face_probability
                 .unwrap_or(defaults.min_probability),
@@ -238,6 +232,12 @@ enum TopologyCommand {
         json: bool,
         #[command(flatten)]
         rule: FaceRule,
+        /// Keep the faces that form a surface: greedily by probability, at
+        /// most two per edge, none overlapping or crossing a kept one, then
+        /// small holes closed (the first pass takes the faces above
+        /// --min-face-probability, default 0.0625).
+        #[arg(long, conflicts_with = "faces_per_edge")]
+        surface: bool,
     },
     /// Encode and decode a mesh's own topology through the autoencoder;
     /// edge and face precision, recall and F1 against the mesh.
@@ -355,12 +355,13 @@ fn run(cli: Cli) -> Result<()> {
             output,
             json,
             rule,
+            surface,
         }) => commands::topology_decode(
             &input,
             output.as_deref(),
             json,
             &rule.decode_options(),
-            rule.surface_options().as_ref(),
+            rule.surface_options(surface).as_ref(),
         ),
         Command::Topology(TopologyCommand::Roundtrip {
             mesh,

@@ -109,13 +109,6 @@ fn mesh_id(relative: &str) -> String {
     }
 }
 
-fn slash_path(path: &Path) -> String {
-    path.components()
-        .map(|c| c.as_os_str().to_string_lossy())
-        .collect::<Vec<_>>()
-        .join("/")
-}
-
 /// The meshes of a dataset folder, through its `manifest.jsonl`.
 fn manifest_items(data_dir: &Path, manifest: &Path) -> Result<Vec<Item>> {
     #[derive(serde::Deserialize)]
@@ -132,8 +125,11 @@ fn manifest_items(data_dir: &Path, manifest: &Path) -> Result<Vec<Item>> {
         }
         let row: Row = serde_json::from_str(row)
             .with_context(|| format!("{} line {}", manifest.display(), line + 1))?;
+        // A row names a file inside `meshes/` only: no `../`, no link out.
+        let path = nexus_formats::contained_path(&data_dir.join("meshes"), &row.file)
+            .with_context(|| format!("{} line {}", manifest.display(), line + 1))?;
         items.push(Item {
-            path: data_dir.join("meshes").join(&row.file),
+            path,
             source: format!("meshes/{}", row.file),
             id: mesh_id(&row.file),
             split: row.split,
@@ -144,24 +140,7 @@ fn manifest_items(data_dir: &Path, manifest: &Path) -> Result<Vec<Item>> {
 
 /// Every mesh file under `dir`, sorted by relative path.
 fn folder_items(data_dir: &Path, split: SplitFilter) -> Result<Vec<Item>> {
-    let mut stack = vec![data_dir.to_path_buf()];
-    let mut files = Vec::new();
-    while let Some(dir) = stack.pop() {
-        let entries =
-            std::fs::read_dir(&dir).with_context(|| format!("reading {}", dir.display()))?;
-        for entry in entries {
-            let path = entry
-                .with_context(|| format!("reading {}", dir.display()))?
-                .path();
-            if path.is_dir() {
-                stack.push(path);
-            } else if nexus_formats::Format::from_path(&path).is_some() {
-                let relative = slash_path(path.strip_prefix(data_dir).unwrap_or(&path));
-                files.push((relative, path));
-            }
-        }
-    }
-    files.sort();
+    let files = crate::files::mesh_files_under(data_dir)?;
     let split = match split {
         SplitFilter::Val => "val",
         SplitFilter::Train | SplitFilter::All => "train",

@@ -7,11 +7,13 @@
 //!
 //! Untrusted input: the manifest and files may be anything. File names must
 //! be plain names (no directories, so a manifest cannot reach outside its
-//! bundle), files above [`MAX_FILE_BYTES`] are refused before they are read.
+//! bundle); a name that is a link out of the folder, or not a regular file, is
+//! refused, and files above [`MAX_FILE_BYTES`] are refused while reading.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
+use nexus_formats::{read_contained, ContainedError};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
@@ -177,29 +179,25 @@ fn check_file_name(name: &str) -> Result<(), EngineError> {
     Ok(())
 }
 
+/// A bundle file, read only from inside the bundle's folder (no link out,
+/// no device) and at most [`MAX_FILE_BYTES`] of it, counted while reading.
 fn read_limited(dir: &Path, name: &str) -> Result<Vec<u8>, EngineError> {
-    let path = dir.join(name);
-    let io = |e: std::io::Error| {
-        if e.kind() == std::io::ErrorKind::NotFound {
-            EngineError::MissingFile {
-                file: path.display().to_string(),
-            }
-        } else {
-            EngineError::Io {
-                path: path.display().to_string(),
-                message: e.to_string(),
-            }
-        }
-    };
-    let len = std::fs::metadata(&path).map_err(io)?.len();
-    if len > MAX_FILE_BYTES {
-        return Err(EngineError::FileTooLarge {
+    read_contained(dir, name, MAX_FILE_BYTES).map_err(|e| match e {
+        ContainedError::NotFound { path } => EngineError::MissingFile {
             file: path.display().to_string(),
-            bytes: len,
-            limit: MAX_FILE_BYTES,
-        });
-    }
-    std::fs::read(&path).map_err(io)
+        },
+        ContainedError::TooLarge { path, limit } => EngineError::FileTooLarge {
+            file: path.display().to_string(),
+            limit,
+        },
+        ContainedError::Io { path, message } => EngineError::Io {
+            path: path.display().to_string(),
+            message,
+        },
+        other => EngineError::InvalidManifest {
+            message: other.to_string(),
+        },
+    })
 }
 
 /// Lower-case hex sha256 of `bytes`.
@@ -317,7 +315,6 @@ impl Bundle {
             if bytes.len() as u64 > MAX_FILE_BYTES {
                 return Err(EngineError::FileTooLarge {
                     file: entry.file.clone(),
-                    bytes: bytes.len() as u64,
                     limit: MAX_FILE_BYTES,
                 });
             }

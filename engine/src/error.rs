@@ -15,11 +15,7 @@ pub enum EngineError {
     /// A file the bundle needs is absent.
     MissingFile { file: String },
     /// A file is larger than [`crate::bundle::MAX_FILE_BYTES`].
-    FileTooLarge {
-        file: String,
-        bytes: u64,
-        limit: u64,
-    },
+    FileTooLarge { file: String, limit: u64 },
     /// A model file's bytes do not hash to the manifest's sha256.
     HashMismatch {
         file: String,
@@ -110,8 +106,8 @@ impl fmt::Display for EngineError {
         match self {
             EngineError::Io { path, message } => write!(f, "reading {path}: {message}"),
             EngineError::MissingFile { file } => write!(f, "missing bundle file {file}"),
-            EngineError::FileTooLarge { file, bytes, limit } => {
-                write!(f, "bundle file {file} has {bytes} bytes (limit {limit})")
+            EngineError::FileTooLarge { file, limit } => {
+                write!(f, "bundle file {file} is larger than the limit of {limit} bytes")
             }
             EngineError::HashMismatch {
                 file,

@@ -161,9 +161,7 @@ impl Pipeline {
         let selection = options.selection.unwrap_or(self.vertex.selection);
         let topology_flow = flow(options.topology_steps, self.topology.flow);
         for f in [vertex_flow, topology_flow] {
-            if f.steps == 0 {
-                return Err(EngineError::Flow(nexus_core::flow::FlowError::ZeroSteps));
-            }
+            f.check().map_err(EngineError::Flow)?;
         }
         let samples = options.topology_samples.unwrap_or(self.topology.samples);
         check_topology_samples(samples)?; // before the vertex stage runs
@@ -309,6 +307,25 @@ pub struct PreparedPoints {
     pub normals: Vec<[f32; 3]>,
 }
 
+/// `MIN_POINTS..=MAX_POINTS` points: checked before points are sampled
+/// (so a huge `--points` allocates nothing) and again when they are given.
+pub fn check_point_count(count: usize) -> Result<(), EngineError> {
+    if count < MIN_POINTS {
+        return Err(EngineError::TooFewPoints {
+            found: count,
+            min: MIN_POINTS,
+        });
+    }
+    if count > MAX_POINTS {
+        return Err(EngineError::TooLarge {
+            what: "the point count",
+            size: count,
+            limit: MAX_POINTS,
+        });
+    }
+    Ok(())
+}
+
 /// Checks the points, normalizes them, makes the normals unit length and
 /// keeps at most `keep` of them (a seeded choice), as [`Pipeline::generate`]
 /// does; the first `lead` of the kept ones are a uniform subset of them (the
@@ -327,19 +344,7 @@ pub fn prepare_points(
             found: normals.len(),
         });
     }
-    if points.len() < MIN_POINTS {
-        return Err(EngineError::TooFewPoints {
-            found: points.len(),
-            min: MIN_POINTS,
-        });
-    }
-    if points.len() > MAX_POINTS {
-        return Err(EngineError::TooLarge {
-            what: "the point count",
-            size: points.len(),
-            limit: MAX_POINTS,
-        });
-    }
+    check_point_count(points.len())?;
     check_finite(points)?;
     check_finite(normals)?;
     let normalization =

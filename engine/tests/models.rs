@@ -464,6 +464,27 @@ fn a_missing_model_file_is_named() {
     );
 }
 
+#[cfg(unix)]
+#[test]
+fn a_model_file_linked_out_of_the_bundle_or_to_a_device_is_refused() {
+    for target in ["/dev/zero", "/etc/hostname"] {
+        let dir = std::env::temp_dir().join(format!("nexus-engine-link-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        for entry in std::fs::read_dir(bundle_dir()).unwrap() {
+            let path = entry.unwrap().path();
+            std::fs::copy(&path, dir.join(path.file_name().unwrap())).unwrap();
+        }
+        std::fs::remove_file(dir.join("topology_decoder.onnx")).unwrap();
+        std::os::unix::fs::symlink(target, dir.join("topology_decoder.onnx")).unwrap();
+        let e = Bundle::from_dir(&dir).unwrap_err();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert!(
+            e.to_string().contains("outside its folder"),
+            "{target}: {e}"
+        );
+    }
+}
+
 #[test]
 fn truncated_onnx_is_an_onnx_error_naming_the_model() {
     let mut files = bundle_files();

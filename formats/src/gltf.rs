@@ -14,7 +14,11 @@ use std::path::Path;
 use glam::{DMat3, DMat4, DQuat, DVec3};
 use serde_json::Value;
 
+use crate::contained::{read_contained, ContainedError};
 use crate::{check_count, Format, FormatError, Location, MeshData};
+
+/// The largest external buffer read (2 GiB, the most a 32-bit wasm heap could hold).
+const MAX_BUFFER_BYTES: u64 = 1 << 31;
 
 const GLB_MAGIC: &[u8; 4] = b"glTF";
 pub(crate) const CHUNK_JSON: u32 = 0x4E4F_534A;
@@ -757,18 +761,23 @@ impl<'a> Document<'a> {
                 format!("external buffer URI {uri:?} when reading from bytes (read the file from its path, or embed the buffer)"),
             ));
         };
-        if uri.split('/').next().is_some_and(|s| s.contains(':')) || uri.starts_with('/') {
+        if uri.split('/').next().is_some_and(|s| s.contains(':')) {
             return Err(FormatError::unsupported(
                 self.f,
                 format!("buffer URI {uri:?} (only relative paths and data: URIs)"),
             ));
         }
-        let path = dir.join(percent_decode(uri));
-        std::fs::read(&path)
+        // Decode first, then check: `%2e%2e/` is `../`.
+        let name = percent_decode(uri);
+        read_contained(dir, &name, MAX_BUFFER_BYTES)
             .map(Cow::Owned)
-            .map_err(|e| FormatError::Io {
-                path,
-                message: e.to_string(),
+            .map_err(|e| match e {
+                ContainedError::Io { path, message } => FormatError::Io { path, message },
+                ContainedError::NotFound { path } => FormatError::Io {
+                    path,
+                    message: "no such file".into(),
+                },
+                other => FormatError::unsupported(self.f, format!("buffer {i}: {other}")),
             })
     }
 }

@@ -23,7 +23,7 @@
 //! | PLY | `ascii`, `binary_little_endian`, `binary_big_endian`; `vertex` `x y z` of any numeric type, optional `nx ny nz`; faces as `vertex_indices` or `vertex_index` lists of any integer type, polygons fan-triangulated; unknown elements and properties (lists too) skipped | faces with fewer than 3 corners, negative or float indices (error); trailing bytes after a binary body (error) |
 //! | OBJ | `v` (extra `w` or colour values ignored), `vn`, `f` with `v`, `v/vt`, `v//vn`, `v/vt/vn`, negative (relative) indices, polygons fan-triangulated, all objects and groups merged, `#` comments, `\` line continuations | `vt`, `l`, `p`, materials and other statements are ignored |
 //! | STL | ascii (several `solid`s merged; read as ascii when it starts with `solid` and has no control bytes) and binary (a `solid` header is fine); exactly equal positions are welded into an indexed mesh | facet normals are dropped; degenerate and duplicate triangles are dropped by the weld; a binary triangle count that disagrees with the length is an error |
-//! | glTF / GLB | every mesh and primitive of the scene (`scene`, else scene 0, else all root nodes, else all meshes), node transforms (matrix or TRS) through the hierarchy, meshes instanced per node; modes TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN (faces) and POINTS (points); indexed and non-indexed; all accessor component types, `normalized` and `KHR_mesh_quantization` positions, `byteStride`; buffers in the GLB BIN chunk, `data:` URIs, and (from a path) external files | LINES primitives, skins and morph targets are ignored (rest pose); sparse accessors, accessors without a bufferView, `KHR_draco_mesh_compression`, `EXT_meshopt_compression`, `KHR_meshopt_compression` and `EXT_mesh_gpu_instancing` are errors; external URIs from bytes alone are errors |
+//! | glTF / GLB | every mesh and primitive of the scene (`scene`, else scene 0, else all root nodes, else all meshes), node transforms (matrix or TRS) through the hierarchy, meshes instanced per node; modes TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN (faces) and POINTS (points); indexed and non-indexed; all accessor component types, `normalized` and `KHR_mesh_quantization` positions, `byteStride`; buffers in the GLB BIN chunk, `data:` URIs, and (from a path) external files inside the glTF's own folder (percent-decoded, then resolved; `../`, absolute paths, links out and files that are not regular are errors) | LINES primitives, skins and morph targets are ignored (rest pose); sparse accessors, accessors without a bufferView, `KHR_draco_mesh_compression`, `EXT_meshopt_compression`, `KHR_meshopt_compression` and `EXT_mesh_gpu_instancing` are errors; external URIs from bytes alone are errors |
 //!
 //! Normals: PLY keeps `nx ny nz`. OBJ keeps per-vertex normals only when every
 //! vertex gets exactly one normal value from the faces that use it (or, with no
@@ -41,6 +41,7 @@
 //! (POSITION with min/max, NORMAL when present, `u32` indices; POINTS when
 //! there are no faces). STL and glTF (JSON) writing is not supported.
 
+mod contained;
 mod error;
 mod glb;
 mod gltf;
@@ -53,6 +54,7 @@ use std::path::Path;
 use nexus_core::mesh::MeshError;
 use nexus_core::Mesh;
 
+pub use contained::{contained_path, read_contained, ContainedError};
 pub use error::{FormatError, Location};
 
 /// The most vertices, and the most faces, any reader accepts.

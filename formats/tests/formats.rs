@@ -844,7 +844,39 @@ fn gltf_external_buffers_need_a_path() {
         matches!(&e, FormatError::Io { path, .. } if path.ends_with("tri angle.bin")),
         "{e}"
     );
-    // Absolute paths and other schemes are refused.
+    // Absolute paths, other schemes, climbing out (also percent-encoded), a
+    // link out of the folder and a device are refused.
+    std::fs::create_dir_all(dir.join("model")).unwrap();
+    std::fs::write(dir.join("secret.bin"), &buf).unwrap();
+    #[cfg(unix)]
+    {
+        std::os::unix::fs::symlink(dir.join("secret.bin"), dir.join("model/link.bin")).unwrap();
+        std::os::unix::fs::symlink("/dev/zero", dir.join("model/zero.bin")).unwrap();
+    }
+    for uri in [
+        "../secret.bin",
+        "%2e%2e/secret.bin",
+        "..%2Fsecret.bin",
+        "%2Fetc%2Fpasswd",
+        "../../../../../../../../etc/passwd",
+        "link.bin",
+        "zero.bin",
+    ] {
+        let doc = triangle_doc(
+            json!([{"mesh": 0}, {"mesh": 0}]),
+            json!({"byteLength": 78, "uri": uri}),
+        );
+        std::fs::write(
+            dir.join("model/scene.gltf"),
+            serde_json::to_vec(&doc).unwrap(),
+        )
+        .unwrap();
+        let e = read_mesh_file(&dir.join("model/scene.gltf")).unwrap_err();
+        assert!(
+            matches!(e, FormatError::Unsupported { .. } | FormatError::Io { .. }),
+            "{uri}: {e}"
+        );
+    }
     for uri in ["/etc/passwd", "https://example.com/a.bin"] {
         let doc = triangle_doc(
             json!([{"mesh": 0}, {"mesh": 0}]),

@@ -172,6 +172,21 @@ fn topology_decode_caps_the_faces_per_edge() {
     assert_eq!((count(&one, "edges"), count(&one, "faces")), (6, 1));
     // every edge of it has exactly two faces: a cap of 2 keeps them all
     assert_eq!(count(&decode("2"), "faces"), 4);
+    // a closed tetrahedron is a surface: --surface keeps it whole, and its
+    // edges are those of the kept faces
+    let surface = ok_json(&["topology", "decode", s(&input), "--json", "--surface"]);
+    assert_eq!((count(&surface, "edges"), count(&surface, "faces")), (6, 4));
+    let both = nexus(&[
+        "topology",
+        "decode",
+        s(&input),
+        "--json",
+        "--surface",
+        "--faces-per-edge",
+        "2",
+    ]);
+    assert!(!both.status.success());
+    assert!(String::from_utf8_lossy(&both.stderr).contains("--faces-per-edge"));
 }
 
 #[test]
@@ -287,6 +302,11 @@ fn eval_set_mode_matches_by_relative_path() {
     .status
     .success());
     std::fs::write(pred.join("broken.obj"), "v 0 0\nf 1 2 3\n").unwrap();
+    // Folder links (here loops) are not followed: no phantom meshes.
+    #[cfg(unix)]
+    for d in [&pred, &gt] {
+        std::os::unix::fs::symlink(".", d.join("loop")).unwrap();
+    }
     let j = ok_json(&["eval", s(&pred), s(&gt), "--samples", "5000", "--json"]);
     assert_eq!(j["count"], 1);
     assert_eq!(j["failures"], 1);

@@ -138,6 +138,24 @@ fn generate_errors_are_one_clear_line() {
     fails_with(&["generate", s(&rock), "--faces", "0"], "face budget 0");
     fails_with(&["generate", s(&rock), "--depth", "12"], "depth 12");
     fails_with(&["generate", s(&rock), "--sampler", "ddim"], "ddim");
+    // Step counts are capped: an error, not a run without end.
+    fails_with(
+        &["generate", s(&rock), "--steps", "1000000"],
+        "above the limit",
+    );
+    fails_with(
+        &["generate", s(&rock), "--topology-steps", "1000000"],
+        "above the limit",
+    );
+    fails_with(
+        &["vertices", s(&rock), "--steps", "1000000"],
+        "above the limit",
+    );
+    // The point count is checked before sampling (nothing is allocated).
+    fails_with(
+        &["generate", s(&rock), "--points", "200000000"],
+        "above the limit",
+    );
     fails_with(&["generate", s(&rock), "--selection", "median"], "median");
     fails_with(&["vertices", s(&rock), "--selection", "median"], "median");
     fails_with(

@@ -4,4 +4,5 @@ mod commands;
 mod common;
 mod generate;
 mod prepare;
+mod surface;
 mod topology_models;

@@ -412,7 +412,33 @@ fn rejects_bad_input() {
     std::fs::create_dir(&bad).unwrap();
     std::fs::write(bad.join("manifest.jsonl"), "{\"file\": 3}\n").unwrap();
     fails_with(&["prepare", s(&bad), "-o", o], "manifest.jsonl line 1");
+    // A row names a file inside meshes/ only.
+    std::fs::create_dir(bad.join("meshes")).unwrap();
+    std::fs::write(bad.join("outside.obj"), CUBE).unwrap();
+    for file in ["../outside.obj", "/etc/passwd"] {
+        std::fs::write(
+            bad.join("manifest.jsonl"),
+            format!("{{\"file\": \"{file}\", \"split\": \"train\"}}\n"),
+        )
+        .unwrap();
+        fails_with(&["prepare", s(&bad), "-o", o], "not a relative path");
+    }
     assert!(!out.exists(), "nothing is written on bad input");
+}
+
+/// A folder linked into itself is walked once, not 2^40 times.
+#[cfg(unix)]
+#[test]
+fn folder_link_loops_are_not_followed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    build_folder(&data);
+    std::os::unix::fs::symlink(".", data.join("l1")).unwrap();
+    std::os::unix::fs::symlink(".", data.join("rocks/l2")).unwrap();
+    let out = tmp.path().join("out");
+    let stderr = prepare(&[s(&data), "-o", s(&out), "--points", "32"]);
+    assert!(stderr.contains("prepared 2 meshes (train 2)"), "{stderr}");
+    assert_eq!(jsonl(&out.join("manifest.jsonl")).len(), 2);
 }
 
 /// The real dataset, which CI has: this test fails, not skips, without it.
