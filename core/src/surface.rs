@@ -137,7 +137,7 @@ impl Tri {
         let size = norm(sub(corners[1], corners[0]))
             .max(norm(sub(corners[2], corners[0])))
             .max(norm(sub(corners[2], corners[1])));
-        if !(len > 1e-12 * size * size) {
+        if !len.is_finite() || len <= 1e-12 * size * size {
             return None;
         }
         let c = scale(add(add(corners[0], corners[1]), corners[2]), 1.0 / 3.0);
