@@ -79,11 +79,12 @@ def test_the_edge_time_part_ends_with_the_scaled_positions():
     ze, zf = embeddings(model, m)
     assert ze.shape == (len(m["positions"]), 72) and zf.shape == (len(m["positions"]), 72)
     gain = float(model.log_gain.detach().exp())
-    assert torch.allclose(ze[:, -3:], gain * torch.tensor(m["positions"]), atol=1e-6)
+    x = torch.tensor(m["positions"]) / m["features"]["spacing"]  # in mesh spacings
+    assert torch.allclose(ze[:, -3:], gain * x, atol=1e-5)
     i, j = torch.triu_indices(len(ze), len(ze), 1)
     rest = ze.clone()
     rest[:, -3:] = 0
-    dx = ((torch.tensor(m["positions"])[i] - torch.tensor(m["positions"])[j]) ** 2).sum(-1)
+    dx = ((x[i] - x[j]) ** 2).sum(-1)
     assert torch.allclose(edge_interval(ze[i], ze[j]), edge_interval(rest[i], rest[j]) - gain ** 2 * dx, atol=1e-4)
 
 

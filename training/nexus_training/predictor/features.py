@@ -13,6 +13,8 @@ For V vertices x (cell centres) and P surface samples with unit normals:
   `VERTEX_PAIR_FEATURES` that the vertices alone give), then, with the surface sample nearest to the midpoint (its
   distance m and normal n_m): m / |d|, |n_m . d| / |d|, and the normal of j in i's frame;
 - `surface` (V,M,6): the M surface samples nearest to each vertex, as (p - x_i) / r_i and the normal, in i's frame;
+- `spacing` (float): the median of the local spacings, the unit of the positions the model reads (so that its
+  position channels do not depend on the mesh's size or vertex count);
 - `colour` (V,): a colour in 0..COLOURS of the neighbour graph (i ~ j when either is among the other's neighbours),
   different for any two neighbours (greedy; a rare vertex with every colour taken nearby wraps around).
 
@@ -83,7 +85,7 @@ def mesh_features(positions: np.ndarray, points: np.ndarray, neighbours: int = N
     pair[:, 0] = 0.0  # the vertex itself
     return {"neighbours": nb.numpy(), "neighbour_mask": mask.numpy(), "scale": scale.numpy(),
             "pair": pair.numpy().astype(np.float32), "surface": surf.numpy().astype(np.float32),
-            "colour": colour_graph(nb.numpy(), mask.numpy())}
+            "colour": colour_graph(nb.numpy(), mask.numpy()), "spacing": float(scale.median())}
 
 
 def colour_graph(nb: np.ndarray, mask: np.ndarray, colours: int = COLOURS) -> np.ndarray:

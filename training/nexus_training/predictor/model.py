@@ -29,7 +29,7 @@ class PredictorConfig:
     face_width: int = 96  # cf ([s, t] halves; likewise)
     neighbours: int = feat.NEIGHBOURS  # K, the vertex itself included
     surface: int = feat.SURFACE  # M surface samples per vertex
-    position_gain: float = 2.0  # initial gain of the position channels of the edge embedding's time part
+    position_gain: float = 1.0  # initial gain of the time halves' position channels (positions in mesh spacings)
     conditioned: bool = True  # read the surface samples (p(F | V, C)); False: the vertices alone (p(F | V))
     depth: int = 9  # octree depth of the vertex cells (recorded for the bundle)
 
@@ -77,13 +77,14 @@ class Block(nn.Module):
 
 
 class TopologyPredictor(nn.Module):
-    """positions (N,3), neighbours (N,K), neighbour_mask (N,K), scale (N,), pair (N,K,9), surface (N,M,6),
+    """positions (N,3) in units of the mesh's spacing, neighbours (N,K), neighbour_mask (N,K), scale (N,), pair (N,K,9), surface (N,M,6),
     colour (N,) -> embeddings (N, ce + cf): edge [s, t] then face [s, t].
 
     Each space half starts with `a * onehot(colour)` (a learned, one per half): every two neighbours start at the
     same interval, which the rest corrects (features.py says why). Each time half ends with `gain * x`, so the edge
-    interval subtracts gain^2 |x_u - x_v|^2 and the face interval grows with the triangle's area: far vertices are
-    never joined, an inductive bias that lets embeddings trained on nearby pairs decode all pairs (DESIGN.md
+    interval subtracts gain^2 |x_u - x_v|^2 and the face interval grows with the triangle's area: with x in mesh
+    spacings and gain 1, the colours' 2 a^2 = 2 balances it at 1.4 spacings, and vertices 3 apart start at -7, so
+    far vertices are never joined, an inductive bias that lets embeddings trained on nearby pairs decode all pairs (DESIGN.md
     section 3) without far false edges.
     """
 

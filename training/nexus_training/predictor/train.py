@@ -107,7 +107,7 @@ class PredictorCollate:
             f, pos = m["features"], m["positions"]
             e, el = self.pairs(m, f)
             tri, tl = self.triplets(m, f)
-            cols["positions"].append(pos)
+            cols["positions"].append((pos / f["spacing"]).astype(np.float32))  # in units of the mesh's spacing
             cols["neighbours"].append(f["neighbours"] + offset)
             for k in ("neighbour_mask", "scale", "pair", "surface", "colour"):
                 cols[k].append(f[k])
