@@ -52,6 +52,10 @@ use crate::surface::{select_surface, SurfaceError, SurfaceOptions};
 pub const DEFAULT_MAX_EDGES: usize = 8 << 20;
 /// Default cap on decoded faces: 8 Mi triangles (96 MiB as `[u32; 3]`).
 pub const DEFAULT_MAX_FACES: usize = 8 << 20;
+/// Default cap on the steps of the triangle search: 256 Mi, about a second;
+/// a 100k-vertex artist mesh takes a few million, a 4,000-vertex clique
+/// (every pair an edge) 10^10.
+pub const DEFAULT_MAX_TRIANGLE_STEPS: u64 = 256 << 20;
 /// Default tile: 128 rows by 128 columns, whose panels (with `width = 32`,
 /// 16 KiB each) stay in L1.
 pub const DEFAULT_TILE: usize = 128;
@@ -89,6 +93,8 @@ pub enum TopologyError {
     TooManyEdges { limit: usize },
     /// More faces than [`DecodeOptions::max_faces`].
     TooManyFaces { limit: usize },
+    /// The triangle search took more than [`DecodeOptions::max_triangle_steps`].
+    TooManyTriangleSteps { limit: u64 },
     /// [`ensemble_embeddings`] was given no sample.
     NoSamples,
     /// A sample of [`ensemble_embeddings`] differs in length from the first.
@@ -142,6 +148,10 @@ impl fmt::Display for TopologyError {
             TopologyError::TooManyFaces { limit } => {
                 write!(f, "more than {limit} faces decoded (the limit)")
             }
+            TopologyError::TooManyTriangleSteps { limit } => write!(
+                f,
+                "the edges form too many triangles to test (more than {limit} steps): the edge embeddings join far too many pairs"
+            ),
             TopologyError::NoSamples => write!(f, "no embedding sample to ensemble"),
             TopologyError::InvalidFaceProbability(p) => write!(
                 f,
@@ -171,6 +181,10 @@ pub struct DecodeOptions {
     /// Most faces [`decode_faces`] may return before failing with
     /// [`TopologyError::TooManyFaces`].
     pub max_faces: usize,
+    /// Most steps (list comparisons) the triangle search of the edge graph
+    /// may take before failing with [`TopologyError::TooManyTriangleSteps`]:
+    /// its time grows as E^1.5, whatever `max_faces` says.
+    pub max_triangle_steps: u64,
     /// Rows (and columns) per cache tile of the edge decoder; rounded up to a
     /// multiple of 8 and clamped to `8..=MAX_TILE`. Does not change results.
     pub tile: usize,
@@ -200,6 +214,7 @@ impl Default for DecodeOptions {
         Self {
             max_edges: DEFAULT_MAX_EDGES,
             max_faces: DEFAULT_MAX_FACES,
+            max_triangle_steps: DEFAULT_MAX_TRIANGLE_STEPS,
             tile: DEFAULT_TILE,
             budget: None,
             faces_per_edge: None,
@@ -559,11 +574,18 @@ fn triangles_where(
         adj[start[x]..start[x + 1]].sort_unstable();
     }
     let mut faces = Vec::new();
+    let mut steps = 0u64;
     for u in 0..v {
         let fu = &adj[start[u]..start[u + 1]];
         for &w in fu {
             let fw = &adj[start[w as usize]..start[w as usize + 1]];
             // Sorted-list intersection of the two forward neighbourhoods.
+            steps += (fu.len() + fw.len()) as u64;
+            if steps > opts.max_triangle_steps {
+                return Err(TopologyError::TooManyTriangleSteps {
+                    limit: opts.max_triangle_steps,
+                });
+            }
             let (mut x, mut y) = (0, 0);
             while x < fu.len() && y < fw.len() {
                 match fu[x].cmp(&fw[y]) {
@@ -1617,6 +1639,19 @@ mod tests {
         assert_eq!(
             decode_topology(&z, w, &z, w, &tight(10, 10)),
             Err(TopologyError::TooManyEdges { limit: 10 })
+        );
+        // the triangle search is bounded however few faces it finds
+        let steps = |max_triangle_steps| DecodeOptions {
+            max_triangle_steps,
+            ..DecodeOptions::default()
+        };
+        assert_eq!(
+            decode_faces(&z, w, &all, &steps(10_000)).map(|f| f.len()),
+            Ok(120)
+        );
+        assert_eq!(
+            decode_faces(&z, w, &all, &steps(10)),
+            Err(TopologyError::TooManyTriangleSteps { limit: 10 })
         );
     }
 
