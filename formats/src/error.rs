@@ -119,14 +119,9 @@ impl fmt::Display for FormatError {
     }
 }
 
-impl core::error::Error for FormatError {
-    fn source(&self) -> Option<&(dyn core::error::Error + 'static)> {
-        match self {
-            FormatError::InvalidMesh(e) => Some(e),
-            _ => None,
-        }
-    }
-}
+/// The display already says the inner mesh error, so it is no `source` too
+/// (a chain printer would say it twice).
+impl core::error::Error for FormatError {}
 
 impl From<MeshError> for FormatError {
     fn from(e: MeshError) -> Self {

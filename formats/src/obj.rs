@@ -32,6 +32,9 @@ pub(crate) fn read(bytes: &[u8]) -> Result<MeshData, FormatError> {
     let mut faces: Vec<[u32; 3]> = Vec::new();
     let mut corners: Vec<u32> = Vec::new();
     let mut any_corner_without_normal = false;
+    // The largest vertex index of a face and its line: indices may point
+    // forward, so this is checked at the end, naming the OBJ's own index.
+    let mut furthest: Option<(u32, usize)> = None;
     let mut joined: Vec<u8> = Vec::new();
     let mut lines = bytes.split(|&b| b == b'\n').enumerate().peekable();
     while let Some((i, raw)) = lines.next() {
@@ -96,6 +99,9 @@ pub(crate) fn read(bytes: &[u8]) -> Result<MeshData, FormatError> {
                         }
                         None => any_corner_without_normal = true,
                     }
+                    if furthest.is_none_or(|(f, _)| vi > f) {
+                        furthest = Some((vi, line_no));
+                    }
                     corners.push(vi);
                 }
                 if corners.len() < 3 {
@@ -114,6 +120,17 @@ pub(crate) fn read(bytes: &[u8]) -> Result<MeshData, FormatError> {
             }
             _ => {}
         }
+    }
+    if let Some((index, line)) = furthest.filter(|&(f, _)| f as usize >= positions.len()) {
+        return Err(FormatError::malformed(
+            F,
+            Some(Location::Line(line)),
+            format!(
+                "vertex index {} is past the {} vertices of the file",
+                u64::from(index) + 1,
+                positions.len()
+            ),
+        ));
     }
     let normals = if faces.is_empty() {
         (!normal_values.is_empty() && normal_values.len() == positions.len())

@@ -493,14 +493,18 @@ fn obj_rejects() {
         read_mesh(b"v 0 0 0\nv 1 0 0\nv NaN 1 0\nf 1 2 3\n", Format::Obj).unwrap_err(),
         FormatError::InvalidMesh(MeshError::NonFinite { vertex: 2 })
     );
+    // The OBJ's own (1-based) index and its line, not core's 0-based one.
     assert_eq!(
-        read_mesh(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n", Format::Obj).unwrap_err(),
-        FormatError::InvalidMesh(MeshError::IndexOutOfRange {
-            face: 0,
-            index: 3,
-            vertex_count: 3
-        })
+        read_mesh(
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\nf 1 2 3\n",
+            Format::Obj
+        )
+        .unwrap_err()
+        .to_string(),
+        "OBJ: line 4: vertex index 4 is past the 3 vertices of the file"
     );
+    // Forward references are fine when the vertex comes later.
+    assert!(read_mesh(b"f 1 2 3\nv 0 0 0\nv 1 0 0\nv 0 1 0\n", Format::Obj).is_ok());
     let e = read_mesh(b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -4\n", Format::Obj).unwrap_err();
     assert_eq!(
         e.to_string(),
