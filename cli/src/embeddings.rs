@@ -7,6 +7,10 @@ use std::path::Path;
 
 use anyhow::{bail, ensure, Context, Result};
 
+/// The most values one array may declare, checked before it is
+/// decompressed (256 MiB of f32: a million vertices at width 64).
+const MAX_VALUES: u64 = 1 << 26;
+
 pub struct Embeddings {
     pub positions: Vec<[f32; 3]>,
     pub edge: Vec<f32>,
@@ -104,6 +108,11 @@ fn read_npz(path: &Path) -> Result<(Matrix, Matrix, Matrix)> {
         ensure!(
             shape.len() == 2 && shape[1] > 0,
             "`{name}` must be a 2-D array with columns, found shape {shape:?}"
+        );
+        let values = shape.iter().try_fold(1u64, |n, &d| n.checked_mul(d));
+        ensure!(
+            values.is_some_and(|n| n <= MAX_VALUES),
+            "`{name}` declares shape {shape:?}, above the limit of {MAX_VALUES} values per array"
         );
         ensure!(
             matches!(npy.order(), npyz::Order::C),

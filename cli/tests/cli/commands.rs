@@ -217,6 +217,25 @@ fn topology_decode_reads_npz() {
     let j = ok_json(&["topology", "decode", s(&path), "--json"]);
     assert_eq!(j["edges"].as_array().unwrap().len(), 6);
     assert_eq!(j["faces"].as_array().unwrap().len(), 4);
+
+    // A declared shape above the limit is refused before decompressing:
+    // a header for 2^25 x 3 values, with only three of them written.
+    let huge = dir.path().join("huge.npz");
+    let mut npz = npyz::npz::NpzWriter::create(&huge).unwrap();
+    let mut w = npz
+        .array::<f32>("positions", Default::default())
+        .unwrap()
+        .default_dtype()
+        .shape(&[1 << 25, 3])
+        .begin_nd()
+        .unwrap();
+    w.extend([0.0f32; 3]).unwrap();
+    drop(w);
+    drop(npz);
+    fails_with(
+        &["topology", "decode", s(&huge), "--json"],
+        "above the limit",
+    );
 }
 
 #[test]
