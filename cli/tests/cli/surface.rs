@@ -1,12 +1,15 @@
-//! `select_surface` on real artist meshes: offered the true faces (all at
-//! one score), it keeps 90.3% of them on val (measured 2026-12-21; the
-//! worst mesh, a torch whose flame passes through itself, 60%). What it
-//! drops is refused by design: faces beyond two on an edge, and parts that
-//! overlap or pass through each other. How the 9.7% split between the two
-//! is not measured yet. The floor guards against a regression.
+//! `select_surface` on real artist meshes, as the pipeline sees them
+//! (vertices merged into depth-9 cells): offered the true faces at one
+//! score, it keeps 90.3% of them on val (measured 2026-12-21). Of the 9.7%
+//! it drops, 0.4% are on edges with more than two faces; the rest are parts
+//! that overlap or pass through each other (kit-bashed low-poly models; the
+//! worst mesh, a torch whose flame crosses itself, keeps 62%), which the
+//! crossing test refuses by design. A shrink of 0.1 instead of 0.02 keeps
+//! 91.3%. The floor guards against a regression.
 
 use std::path::PathBuf;
 
+use nexus_core::mesh::{dequantize_point, quantize_mesh};
 use nexus_core::surface::{select_surface, SurfaceOptions};
 
 /// The val meshes of the real dataset (CI has it: the test fails, not skips, without it).
@@ -41,8 +44,15 @@ fn walk(dir: &std::path::Path) -> Vec<PathBuf> {
 fn the_true_faces_of_val_meshes_are_kept() {
     let opts = SurfaceOptions::default();
     let (mut kept, mut offered, mut worst) = (0usize, 0usize, (1.0f64, String::new()));
+    let mut crowded = 0usize; // true faces with an edge of more than two faces
     for (name, m) in val_meshes() {
-        let mut faces: Vec<[u32; 3]> = m
+        // What the pipeline sees: the vertices merged into depth-9 cells
+        // (seams' duplicate vertices become one), degenerate and duplicate
+        // faces dropped.
+        let (mesh, _) = m.into_mesh().normalized().unwrap();
+        let q = quantize_mesh(&mesh, 9).unwrap();
+        let positions: Vec<[f32; 3]> = q.cells.iter().map(|&c| dequantize_point(c, 9)).collect();
+        let mut faces: Vec<[u32; 3]> = q
             .faces
             .iter()
             .map(|f| {
@@ -50,12 +60,25 @@ fn the_true_faces_of_val_meshes_are_kept() {
                 s.sort_unstable();
                 s
             })
-            .filter(|f| f[0] != f[1] && f[1] != f[2])
             .collect();
         faces.sort_unstable();
         faces.dedup();
+        let mut on_edge = std::collections::HashMap::new();
+        for f in &faces {
+            for e in [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]] {
+                *on_edge.entry(e).or_insert(0usize) += 1;
+            }
+        }
+        crowded += faces
+            .iter()
+            .filter(|f| {
+                [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]]
+                    .iter()
+                    .any(|e| on_edge[e] > 2)
+            })
+            .count();
         let scores = vec![0.0; faces.len()];
-        let out = select_surface(&m.positions, &faces, &scores, -1.0, None, &opts).unwrap();
+        let out = select_surface(&positions, &faces, &scores, -1.0, None, &opts).unwrap();
         let share = out.len() as f64 / faces.len().max(1) as f64;
         if share < worst.0 {
             worst = (share, name);
@@ -65,7 +88,7 @@ fn the_true_faces_of_val_meshes_are_kept() {
     }
     let share = kept as f64 / offered as f64;
     eprintln!(
-        "kept {kept} of {offered} true faces ({share:.4}); worst {:.3} {}",
+        "kept {kept} of {offered} true faces ({share:.4}); {crowded} are on edges of more than two faces; worst {:.3} {}",
         worst.0, worst.1
     );
     assert!(share > 0.89, "kept only {share:.4} of the true faces");
