@@ -3,7 +3,8 @@
     python scripts/predictor_eval.py --checkpoint runs/predictor/ckpt.pt --shards SHARDS --data ../../shared/data \
         --out /tmp/pred-eval [--decode surface|cap2|threshold] [--meshes 96]
 
-For each val mesh of SHARDS (its quantized vertices and its surface samples with normals): the predictor's
+With --shipped instead of --checkpoint, the shipped stage (`nexus topology generate`, the bundle's denoiser) is
+scored the same way, for the comparison. For each val mesh of SHARDS (its quantized vertices and its surface samples with normals): the predictor's
 embeddings go to OUT/npz/, `nexus topology decode` decodes and orients them (`--surface`, or `--faces-per-edge 2`,
 or the paper's threshold) into OUT/pred/<id>.obj, and `nexus eval` compares OUT/pred with the original meshes
 (CD, HD, ECD, NC at 50,000 samples). Face and edge F1 are against the quantized true faces (the vertex sets are the
@@ -29,7 +30,7 @@ from nexus_training.losses import _keys, unique_edges  # noqa: E402
 from nexus_training.predictor.train import attach_features, embeddings, load_predictor  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
-DECODES = {"surface": ["--surface"], "cap2": ["--faces-per-edge", "2"], "threshold": []}
+DECODES = {"surface": ["--surface"], "cap2": ["--faces-per-edge", "2"], "threshold": []}  # --shipped: not surface
 
 
 def edge_stats(faces: np.ndarray) -> tuple[float, float]:
@@ -41,13 +42,21 @@ def edge_stats(faces: np.ndarray) -> tuple[float, float]:
     return float((count > 2).mean()), float((count == 1).mean())
 
 
+def read_obj_faces(path: Path) -> np.ndarray:
+    """The 0-based faces of an OBJ that `nexus` wrote (triangles, `f a b c`)."""
+    rows = [line.split()[1:4] for line in path.read_text().splitlines() if line.startswith("f ")]
+    return np.asarray([[int(c.split("/")[0]) - 1 for c in r] for r in rows], np.int64).reshape(-1, 3)
+
+
 def f1(tp: int, pred: int, true: int) -> float:
     return 2 * tp / (pred + true) if pred + true else 1.0
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", required=True)
+    ap.add_argument("--checkpoint", help="the predictor's checkpoint")
+    ap.add_argument("--shipped", action="store_true",
+                    help="score the shipped topology stage instead (`nexus topology generate` of each mesh)")
     ap.add_argument("--shards", required=True)
     ap.add_argument("--data", required=True, help="the dataset folder (its meshes/ holds the originals)")
     ap.add_argument("--out", required=True)
@@ -57,29 +66,39 @@ def main(argv=None):
     ap.add_argument("--max-vertices", type=int, default=4000)
     ap.add_argument("--nexus", default=str(REPO / "target" / "release" / "nexus"))
     args = ap.parse_args(argv)
+    if args.shipped == (args.checkpoint is not None):
+        raise SystemExit("give --checkpoint or --shipped")
     torch.set_num_threads(1)
     out = Path(args.out)
-    model, ck = load_predictor(args.checkpoint)
     ds = MeshDataset(args.shards, "val", args.max_vertices, limit=args.meshes, points=True)
-    attach_features(ds.meshes, model.cfg)
+    if args.shipped:
+        model, ck = None, {}
+    else:
+        model, ck = load_predictor(args.checkpoint)
+        attach_features(ds.meshes, model.cfg)
     rows = []
     totals = {"edge_tp": 0, "edge_pred": 0, "edge_true": 0, "face_tp": 0, "face_pred": 0, "face_true": 0}
     for m in ds.meshes:
-        ze, zf = embeddings(model, m)
-        npz = out / "npz" / f"{m['id']}.npz"
-        npz.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(npz, positions=m["positions"], edge=ze.numpy(), face=zf.numpy())
         obj = out / "pred" / f"{m['id'].split('/', 1)[1]}.obj"
         obj.parent.mkdir(parents=True, exist_ok=True)
-        cmd = [args.nexus, "topology", "decode", str(npz), "-o", str(obj), "--json"] + DECODES[args.decode]
+        if args.shipped:
+            # its OBJ holds the mesh's quantized vertices in the shard's (Morton) order
+            source = sorted((Path(args.data) / "meshes").glob(m["id"] + ".*"))
+            cmd = [args.nexus, "topology", "generate", str(source[0]), "-o", str(obj)] + DECODES[args.decode]
+        else:
+            ze, zf = embeddings(model, m)
+            npz = out / "npz" / f"{m['id']}.npz"
+            npz.parent.mkdir(parents=True, exist_ok=True)
+            np.savez(npz, positions=m["positions"], edge=ze.numpy(), face=zf.numpy())
+            cmd = [args.nexus, "topology", "decode", str(npz), "-o", str(obj), "--json"] + DECODES[args.decode]
         if args.min_face_probability is not None:
             cmd += ["--min-face-probability", str(args.min_face_probability)]
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             rows.append({"id": m["id"], "error": res.stderr.strip()})
             continue
-        dec = json.loads(res.stdout)
-        faces = np.asarray(dec["faces"], np.int64).reshape(-1, 3)
+        faces = read_obj_faces(obj) if args.shipped else np.asarray(json.loads(res.stdout)["faces"], np.int64)
+        faces = faces.reshape(-1, 3)
         V = len(m["positions"])
         pe, te = unique_edges(faces), unique_edges(m["faces"])
         etp = int(np.isin(pe[:, 0] * V + pe[:, 1], te[:, 0] * V + te[:, 1]).sum())
@@ -108,7 +127,7 @@ def main(argv=None):
         vals = [r[key] for r in ok if key in r]
         return float(np.mean(vals)) if vals else None
 
-    summary = {"checkpoint": str(args.checkpoint), "step": ck.get("step"), "train_seconds": ck.get("seconds"),
+    summary = {"checkpoint": "shipped" if args.shipped else str(args.checkpoint), "step": ck.get("step"), "train_seconds": ck.get("seconds"),
                "decode": args.decode, "meshes": len(rows), "failures": len(rows) - len(ok),
                "face_f1": f1(totals["face_tp"], totals["face_pred"], totals["face_true"]),
                "edge_f1": f1(totals["edge_tp"], totals["edge_pred"], totals["edge_true"]),
