@@ -104,13 +104,14 @@ fn read_octree(path: &Path) -> Result<Octree> {
 }
 
 pub fn octree_decode(input: &Path, output: &Path) -> Result<()> {
+    files::check_output(output)?;
     let octree = read_octree(input)?;
     let cells = octree.decode()?;
     let positions: Vec<[f32; 3]> = cells
         .iter()
         .map(|&q| mesh::dequantize_point(q, octree.depth))
         .collect();
-    eprintln!("{} cell centres -> {}", positions.len(), output.display());
+    let count = positions.len();
     files::write(
         output,
         &MeshData {
@@ -118,7 +119,9 @@ pub fn octree_decode(input: &Path, output: &Path) -> Result<()> {
             normals: None,
             faces: Vec::new(),
         },
-    )
+    )?;
+    eprintln!("{count} cell centres -> {}", output.display());
+    Ok(())
 }
 
 pub fn topology_decode(
@@ -128,6 +131,9 @@ pub fn topology_decode(
     opts: &DecodeOptions,
     surface: Option<&SurfaceOptions>,
 ) -> Result<()> {
+    if let Some(out) = output {
+        files::check_output(out)?;
+    }
     let e = embeddings::read(input)?;
     let topology = match surface {
         None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, opts),
@@ -147,7 +153,7 @@ pub fn topology_decode(
     if json {
         println!("{}", json!({"edges": topology.edges, "faces": faces}));
     }
-    eprintln!(
+    let summary = format!(
         "{} vertices: {} edges, {} faces",
         e.positions.len(),
         topology.edges.len(),
@@ -162,18 +168,16 @@ pub fn topology_decode(
             }),
         )?;
     }
+    eprintln!("{summary}");
     Ok(())
 }
 
 pub fn sample(input: &Path, count: usize, seed: u64, output: &Path) -> Result<()> {
+    files::check_output(output)?;
     let mesh = files::read_surface(input)?;
     let samples = sample_surface(&mesh, count, &mut Rng::new(seed))
         .with_context(|| format!("sampling {}", input.display()))?;
-    eprintln!(
-        "{} points with normals -> {}",
-        samples.points.len(),
-        output.display()
-    );
+    let written = samples.points.len();
     files::write(
         output,
         &MeshData {
@@ -181,12 +185,16 @@ pub fn sample(input: &Path, count: usize, seed: u64, output: &Path) -> Result<()
             normals: Some(samples.normals),
             faces: Vec::new(),
         },
-    )
+    )?;
+    eprintln!("{written} points with normals -> {}", output.display());
+    Ok(())
 }
 
 pub fn orient(input: &Path, output: &Path) -> Result<()> {
+    files::check_output(output)?;
     let mut mesh = files::read_surface(input)?;
     let stats = orient_faces(&mesh.positions, &mut mesh.faces)?;
+    files::write(output, &files::mesh_data(mesh))?;
     eprintln!(
         "{} components ({} closed, {} non-orientable), {} faces flipped, {} non-manifold edges -> {}",
         stats.components,
@@ -196,5 +204,5 @@ pub fn orient(input: &Path, output: &Path) -> Result<()> {
         stats.non_manifold_edges,
         output.display()
     );
-    files::write(output, &files::mesh_data(mesh))
+    Ok(())
 }

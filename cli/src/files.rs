@@ -62,6 +62,14 @@ pub fn read_surface(path: &Path) -> Result<Mesh> {
     Ok(mesh)
 }
 
+/// Fails unless a mesh can be written to `path` (by its extension): call it
+/// before the work, so that a bad `-o` fails at once.
+pub fn check_output(path: &Path) -> Result<()> {
+    nexus_formats::writable_format(path)
+        .map(|_| ())
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 /// Writes a mesh or point set; the format follows the extension.
 pub fn write(path: &Path, data: &MeshData) -> Result<()> {
     write_mesh_file(path, data).with_context(|| format!("writing {}", path.display()))

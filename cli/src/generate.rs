@@ -134,6 +134,7 @@ pub struct GenerateArgs<'a> {
 }
 
 pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
+    files::check_output(args.output)?; // before seconds of generation, not after
     let start = Instant::now();
     let (dir, bundle) = load_bundle(args.bundle)?;
     let pipeline = Pipeline::from_bundle(&bundle)
@@ -254,6 +255,9 @@ fn within_one_cell(cells: &[[u32; 3]], truth: &[[u32; 3]]) -> f64 {
 }
 
 pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
+    if let Some(out) = args.output {
+        files::check_output(out)?;
+    }
     let (dir, bundle) = load_bundle(args.bundle)?;
     let models = VertexModels::from_bundle(&bundle)
         .with_context(|| format!("loading the vertex models of {}", dir.display()))?;

@@ -232,11 +232,21 @@ pub fn write_mesh(mesh: &MeshData, format: Format) -> Result<Vec<u8>, FormatErro
     }
 }
 
-/// Writes a mesh file in the format named by the extension.
-pub fn write_mesh_file(path: &Path, mesh: &MeshData) -> Result<(), FormatError> {
+/// The format [`write_mesh_file`] would write to `path`, or why it cannot:
+/// checked before the work that makes the mesh, so a bad `-o` costs nothing.
+pub fn writable_format(path: &Path) -> Result<Format, FormatError> {
     let format = Format::from_path(path).ok_or_else(|| FormatError::UnknownFormat {
         name: path.display().to_string(),
     })?;
+    match format {
+        Format::Obj | Format::Ply | Format::Glb => Ok(format),
+        Format::Stl | Format::Gltf => Err(FormatError::unsupported(format, "writing")),
+    }
+}
+
+/// Writes a mesh file in the format named by the extension.
+pub fn write_mesh_file(path: &Path, mesh: &MeshData) -> Result<(), FormatError> {
+    let format = writable_format(path)?;
     let bytes = write_mesh(mesh, format)?;
     std::fs::write(path, bytes).map_err(|e| io_error(path, &e))
 }

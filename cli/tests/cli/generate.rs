@@ -136,6 +136,32 @@ fn generate_errors_are_one_clear_line() {
     fails_with(&["generate", "/no/such.ply"], "/no/such.ply");
     let rock = fixture("rock.ply");
     fails_with(&["generate", s(&rock), "--faces", "0"], "face budget 0");
+    // An output that cannot be written fails before the work, in one line.
+    fails_with(
+        &["generate", s(&rock), "-o", "out.xyz"],
+        "unknown mesh format",
+    );
+    fails_with(
+        &["generate", s(&rock), "-o", "out.stl"],
+        "unsupported: writing",
+    );
+    fails_with(
+        &["orient", s(&rock), "-o", "out.xyz"],
+        "unknown mesh format",
+    );
+    // A failing write prints no success line first: the error is the only line.
+    let dir = tempfile::tempdir().unwrap();
+    fails_with(
+        &[
+            "sample",
+            s(&rock),
+            "-n",
+            "0",
+            "-o",
+            s(&dir.path().join("none.ply")),
+        ],
+        "none.ply",
+    );
     fails_with(&["generate", s(&rock), "--depth", "12"], "depth 12");
     fails_with(&["generate", s(&rock), "--sampler", "ddim"], "ddim");
     // Step counts are capped: an error, not a run without end.
