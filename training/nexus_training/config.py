@@ -60,12 +60,6 @@ class TrainConfig:
     knn: int = 8  # neighbourhood size for the nearby-vertex negatives
     wedge_negatives: int = 0  # wedge triplets per vertex (two true edges, not a face: losses.wedges), the
     # candidates a false diagonal makes at decoding; ours, not the paper's (0 = the paper's negatives)
-    flip_negatives: bool = False  # both triangles of each edge's flipped diagonal among the face negatives
-    # (losses.flips): the commonest false faces of the decoding; ours, not the paper's
-    graph_negative_weight: float = 0.0  # weight of the mean BCE of the triangles of the true edge graph that are
-    # not faces, added to the face loss (losses.topology_loss); ours, not the paper's (0 = the paper's loss)
-    crowded_face_weight: float = 0.0  # likewise the mean BCE of the faces of non-manifold edges (more than two
-    # faces), which a faces-per-edge cap of 2 loses; ours, not the paper's (0 = the paper's loss)
     val_every: int = 250  # steps between validation passes
     val_meshes: int = 96  # at most this many validation meshes per pass
     val_max_vertices: int = 1000  # validation skips meshes above this size (the CPU decodes all pairs)

@@ -140,10 +140,10 @@ class MeshCollate:
     """
 
     def __init__(self, seed: int = 0, knn: int = 8, knn_negatives: int = 2, random_negatives: int = 2,
-                 triplets: bool = True, augment: str = "none", wedge_negatives: int = 0, flip_negatives: bool = False):
+                 triplets: bool = True, augment: str = "none", wedge_negatives: int = 0):
         self.rng = np.random.default_rng(seed)
         self.knn, self.knn_negatives, self.random_negatives = knn, knn_negatives, random_negatives
-        self.wedge_negatives, self.flip_negatives = wedge_negatives, flip_negatives
+        self.wedge_negatives = wedge_negatives
         self.triplets = triplets
         self.symmetries = symmetry_matrices(augment)
 
@@ -175,7 +175,7 @@ class MeshCollate:
             out["adjacency"][b, e[:, 1], e[:, 0]] = 1.0
             if self.triplets:
                 tris.append(sample_face_triplets(f, p, self.rng, self.knn, self.knn_negatives, self.random_negatives,
-                                                 self.wedge_negatives, self.flip_negatives))
+                                                 self.wedge_negatives))
         batch = {k: torch.from_numpy(v) for k, v in out.items()}
         if self.triplets:
             T = max(len(t[0]) for t in tris)

@@ -17,7 +17,7 @@ TRIANGLE_CHUNK = 4096  # edges per chunk when enumerating triangles of a graph
 EDGE_CAP_PER_VERTEX = 64  # metrics skip face enumeration when a prediction has more edges than this per vertex
 
 # triplet kinds returned by `sample_face_triplets`
-POSITIVE, HARD_GRAPH, HARD_KNN, RANDOM, HARD_WEDGE, HARD_FLIP, CROWDED = 0, 1, 2, 3, 4, 5, 6
+POSITIVE, HARD_GRAPH, HARD_KNN, RANDOM, HARD_WEDGE, CROWDED = 0, 1, 2, 3, 4, 6  # 5 was flip negatives (0002)
 # CROWDED: a face with an edge that has more than two faces (a positive, like POSITIVE)
 
 
@@ -202,10 +202,9 @@ def crowded_faces(faces) -> np.ndarray:
 
 
 def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 8, knn_per_vertex: int = 2,
-                         random_per_vertex: int = 2, wedge_per_vertex: int = 0, flip: bool = False):
+                         random_per_vertex: int = 2, wedge_per_vertex: int = 0):
     """All faces plus negatives: graph triangles that are not faces, nearby-vertex triplets, random ones and
-    (with `wedge_per_vertex`, ours, not the paper's) wedges of the edge graph ([`wedges`]), and (with `flip`,
-    ours) the flipped diagonals of every edge ([`flips`]).
+    (with `wedge_per_vertex`, ours, not the paper's) wedges of the edge graph ([`wedges`]).
 
     Returns (triplets (T,3) int64, labels (T,) float32, kinds (T,) int8; a face is POSITIVE, or CROWDED on a
     non-manifold edge). A sampled triplet that is a face is labelled positive (and dropped as a duplicate of the
@@ -230,8 +229,6 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
         rnd = rng.integers(0, v, size=(v * random_per_vertex, 3))
         parts.append((rnd, RANDOM))
         parts.append((wedges(faces, v, wedge_per_vertex, rng), HARD_WEDGE))
-        if flip:
-            parts.append((flips(faces), HARD_FLIP))
     tri = np.concatenate([p for p, _ in parts])
     kinds = np.concatenate([np.full(len(p), k, dtype=np.int8) for p, k in parts])
     distinct = (tri[:, 0] != tri[:, 1]) & (tri[:, 1] != tri[:, 2]) & (tri[:, 0] != tri[:, 2])
@@ -248,22 +245,19 @@ def sample_face_triplets(faces, positions, rng: np.random.Generator, knn: int = 
 
 
 def autoencoder_loss(model, batch, kl_weight: float, face_weight: float = 1.0, sample: bool = True,
-                     balance: str = "groups", graph_weight: float = 0.0, crowded_weight: float = 0.0):
+                     balance: str = "groups"):
     """Returns (total, parts dict of floats) for a padded batch (see data.collate_meshes)."""
     core = model if hasattr(model, "cfg") else model.module
     mean, logvar, z = model(batch, sample=sample)
-    edge, face = topology_loss(core, z, batch, balance, graph_weight, crowded_weight)
+    edge, face = topology_loss(core, z, batch, balance)
     kl = kl_divergence(mean, logvar, batch["vertex_mask"])
     total = edge + face_weight * face + kl_weight * kl
     return total, {"loss": total.item(), "edge": edge.item(), "face": face.item(), "kl": kl.item()}
 
 
-def topology_loss(core, z, batch, balance: str = "groups", graph_weight: float = 0.0, crowded_weight: float = 0.0):
+def topology_loss(core, z, batch, balance: str = "groups"):
     """Balanced BCE of the decoder's embeddings z (B,V,ce+cf): all vertex pairs for edges, the batch's
-    triplets for faces. `core` is the (unwrapped) autoencoder, for its config and split. With `graph_weight`, the
-    face loss adds that times the mean BCE of the triangles of the true edge graph that are not faces (ours): in
-    the balanced groups they are a few among the many other negatives. With `crowded_weight`, likewise for the
-    faces of non-manifold edges (CROWDED), a few among the many faces."""
+    triplets for faces. `core` is the (unwrapped) autoencoder, for its config and split."""
     cfg = core.cfg
     ze, zf = core.decoder.split(z)
     vm = batch["vertex_mask"]
@@ -276,13 +270,6 @@ def topology_loss(core, z, batch, balance: str = "groups", graph_weight: float =
     gather = [torch.gather(zf, 1, tri[..., i:i + 1].expand(-1, -1, zf.shape[-1])) for i in range(3)]
     f_logits = face_logits(*gather, cfg.interval, core.face_threshold)
     face = balanced_bce(f_logits, batch["triplet_labels"], batch["triplet_mask"], balance)
-    for kind, label, weight in ((HARD_GRAPH, 0.0, graph_weight), (CROWDED, 1.0, crowded_weight)):
-        if weight <= 0:
-            continue
-        chosen = batch["triplet_mask"] & (batch["triplet_kinds"] == kind)
-        if bool(chosen.any()):
-            face = face + weight * F.binary_cross_entropy_with_logits(f_logits[chosen], torch.full_like(
-                f_logits[chosen], label))
     return edge, face
 
 

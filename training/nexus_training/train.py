@@ -288,7 +288,7 @@ def train(args) -> dict:
     collate = MeshCollate(seed=t.seed * 7919 + run.rank + step, knn=t.knn, knn_negatives=t.knn_negatives,
                           random_negatives=t.random_negatives, triplets=args.stage == "autoencoder" or decoder_loss,
                           augment=t.augment if args.stage == "autoencoder" else "none",
-                          wedge_negatives=t.wedge_negatives, flip_negatives=t.flip_negatives)
+                          wedge_negatives=t.wedge_negatives)
     dn_collate = functools.partial(_stack_x0, topology=collate if decoder_loss else None)
     info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
     last_val = resume.get("val") if resume else None
@@ -325,9 +325,7 @@ def train(args) -> dict:
                     group["lr"] = lr_at(step, t)
                 batch = to_device(batch, run.device)
                 if args.stage == "autoencoder":
-                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight, balance=t.balance,
-                                                   graph_weight=t.graph_negative_weight,
-                                                   crowded_weight=t.crowded_face_weight)
+                    loss, parts = autoencoder_loss(net, batch, t.kl_weight, t.face_weight, balance=t.balance)
                 else:
                     loss, parts = flow_loss(net, batch, latent_scale, autoencoder, t)
                 gn = optimizer_step(opt, model, loss, t.grad_clip)
@@ -406,8 +404,7 @@ def flow_loss(net, batch, latent_scale: float, autoencoder=None, t: C.TrainConfi
         return loss, {"loss": loss.item()}
     x0_hat = xt - tt[:, None, None] * v
     z = autoencoder.decoder(x0_hat * latent_scale, batch["positions"], batch["vertex_mask"])
-    edge, face = topology_loss(autoencoder, z, batch, t.balance, t.graph_negative_weight,
-                                t.crowded_face_weight)
+    edge, face = topology_loss(autoencoder, z, batch, t.balance)
     total = loss + t.decoder_weight * (edge + t.face_weight * face)
     return total, {"loss": total.item(), "flow": loss.item(), "edge": edge.item(), "face": face.item()}
 

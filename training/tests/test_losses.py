@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from nexus_training.losses import (HARD_FLIP, HARD_GRAPH, HARD_KNN, HARD_WEDGE, POSITIVE, RANDOM, balanced_bce,
+from nexus_training.losses import (HARD_GRAPH, HARD_KNN, HARD_WEDGE, POSITIVE, RANDOM, balanced_bce,
                                    edge_interval, ensemble_embeddings, face_interval, flips, graph_triangles,
                                    sample_face_triplets, topology_counts, f1_from_counts, unique_edges)
 from shardwriter import icosphere
@@ -82,23 +82,18 @@ def test_nearby_triplets_are_made_of_nearest_neighbours():
         assert any({y, z} <= near[x] for x, y, z in ((a, b, c), (b, a, c), (c, a, b)))
 
 
-def test_flip_triplets_are_the_other_split_of_each_quad():
+def test_flips_are_the_other_split_of_each_quad():
     v, f = icosphere(2)
     edges = {tuple(e) for e in unique_edges(f).tolist()}
     faces = {tuple(sorted(t)) for t in f.tolist()}
-    tri, labels, kinds = sample_face_triplets(f, v, np.random.default_rng(2), flip=True)
-    flip = [tuple(t) for t in tri[kinds == HARD_FLIP].tolist()]
+    flip = {tuple(t) for t in np.sort(flips(f), 1).tolist()}
     # a closed manifold: every edge has two faces, each giving two flipped triangles (shared by neighbours)
-    assert len(flip) > len(edges) and not any(labels[kinds == HARD_FLIP])
+    assert len(flip) > len(edges)
     for a, b, c in flip:
         pairs = [(a, b) in edges, (b, c) in edges, (a, c) in edges]
         assert sum(pairs) == 2 and (a, b, c) not in faces
     # by hand: the quad 0-1-2-3 split by 0-2 flips to the split by 1-3
     assert sorted(map(tuple, np.sort(flips(np.array([[0, 1, 2], [0, 2, 3]])), 1).tolist())) == [(0, 1, 3), (1, 2, 3)]
-    # on a tetrahedron every flip is a face, so none stays a negative
-    tet = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
-    _, _, kinds = sample_face_triplets(tet, np.eye(4, 3, dtype=np.float32), np.random.default_rng(0), flip=True)
-    assert not (kinds == HARD_FLIP).any()
 
 
 def test_wedge_triplets_have_two_true_edges_and_are_labelled():
@@ -174,36 +169,15 @@ def test_flow_loss_adds_the_frozen_decoders_topology_loss():
     assert dn.out.weight.grad is not None and torch.isfinite(dn.out.weight.grad).all()
 
 
-def test_the_graph_negative_weight_adds_the_bce_of_the_graph_triangles_that_are_not_faces():
-    from nexus_training.config import AutoencoderConfig
+def test_the_collate_labels_graph_triangles_and_the_faces_of_non_manifold_edges():
     from nexus_training.data import MeshCollate
-    from nexus_training.losses import face_logits, topology_loss
-    from nexus_training.models.autoencoder import TopologyAutoencoder
-    torch.manual_seed(0)
-    ae = TopologyAutoencoder(AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8,
-                                               face_width=8, latent=4))
+    from nexus_training.losses import CROWDED, crowded_faces
     positions = np.array([[0, 0, 0], [0.5, 0, 0], [0, 0.5, 0], [0, 0, 0.5]], np.float32)
     fan = np.array([[0, 1, 2], [0, 2, 3], [0, 3, 1]])  # its edge graph has the non-face (1, 2, 3)
     batch = MeshCollate(seed=0)([{"id": "fan", "positions": positions, "faces": fan}])
     graph = batch["triplet_mask"] & (batch["triplet_kinds"] == HARD_GRAPH)
     assert batch["triplets"][graph].tolist() == [[1, 2, 3]]
-    z = ae.decoder(torch.randn(1, 4, 4), batch["positions"], batch["vertex_mask"])
-    edge, plain = topology_loss(ae, z, batch)
-    edge2, weighted = topology_loss(ae, z, batch, graph_weight=0.5)
-    _, zf = ae.decoder.split(z)
-    logit = face_logits(zf[:, [1]], zf[:, [2]], zf[:, [3]], ae.cfg.interval, ae.face_threshold).item()
-    assert edge2.item() == edge.item()
-    assert weighted.item() == pytest.approx(plain.item() + 0.5 * bce(logit, 0), rel=1e-5)
-
-
-def test_the_crowded_face_weight_adds_the_bce_of_the_faces_of_non_manifold_edges():
-    from nexus_training.config import AutoencoderConfig
-    from nexus_training.data import MeshCollate
-    from nexus_training.losses import CROWDED, crowded_faces, face_logits, topology_loss
-    from nexus_training.models.autoencoder import TopologyAutoencoder
-    torch.manual_seed(0)
-    ae = TopologyAutoencoder(AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8,
-                                               face_width=8, latent=4))
+    assert batch["triplet_labels"][graph].tolist() == [0.0]
     positions = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [0, -1, 0], [1, 1, 1]], np.float32) / 2
     faces = np.array([[0, 1, 2], [0, 1, 3], [1, 0, 4], [2, 3, 5]])  # three faces on the edge (0, 1)
     assert crowded_faces(faces).tolist() == [True, True, True, False]
@@ -211,10 +185,5 @@ def test_the_crowded_face_weight_adds_the_bce_of_the_faces_of_non_manifold_edges
     crowded = batch["triplet_mask"] & (batch["triplet_kinds"] == CROWDED)
     assert sorted(batch["triplets"][crowded].tolist()) == [[0, 1, 2], [0, 1, 3], [0, 1, 4]]
     assert batch["triplet_labels"][crowded].tolist() == [1.0, 1.0, 1.0]
-    z = ae.decoder(torch.randn(1, 6, 4), batch["positions"], batch["vertex_mask"])
-    _, plain = topology_loss(ae, z, batch)
-    _, weighted = topology_loss(ae, z, batch, crowded_weight=2.0)
-    _, zf = ae.decoder.split(z)
-    logits = [face_logits(zf[:, [0]], zf[:, [1]], zf[:, [k]], ae.cfg.interval, ae.face_threshold).item()
-              for k in (2, 3, 4)]
-    assert weighted.item() == pytest.approx(plain.item() + 2.0 * np.mean([bce(x, 1) for x in logits]), rel=1e-5)
+
+
