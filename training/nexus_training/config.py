@@ -192,9 +192,18 @@ def to_dict(cfg: RunConfig) -> dict:
     return dataclasses.asdict(cfg)
 
 
+# Train options deleted after they measured level (training/experiments/), with the value that meant "off": a
+# checkpoint saved with them off still loads; one that used them says so.
+DELETED_TRAIN_KEYS = {"flip_negatives": False, "graph_negative_weight": 0.0, "crowded_face_weight": 0.0}
+
+
 def from_dict(d: dict) -> RunConfig:
+    train = dict(d["train"])
+    for key, off in DELETED_TRAIN_KEYS.items():
+        if key in train and train.pop(key) != off:
+            raise ValueError(f"this run used train.{key}, which was deleted (see training/experiments/)")
     return RunConfig(
         AutoencoderConfig(**d["autoencoder"]),
         DenoiserConfig(**d["denoiser"]),
-        TrainConfig(**d["train"]),
+        TrainConfig(**train),
     )

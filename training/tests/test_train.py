@@ -126,3 +126,14 @@ def test_faces_beyond_cap_is_the_fewest_faces_to_drop():
     assert faces_beyond_cap(chain, 2, exact_up_to=0) == 1  # beyond the exact search: a lower bound
     assert faces_beyond_cap(np.array([[0, 1, 2], [1, 2, 3]]), 1) == 1
     assert faces_beyond_cap(np.zeros((0, 3), int), 2) == 0
+
+
+def test_checkpoints_with_deleted_options_off_still_load_and_on_say_so():
+    import pytest
+    from nexus_training.config import DELETED_TRAIN_KEYS, SIZES, from_dict, get_config, to_dict
+    d = to_dict(get_config(sorted(SIZES)[0]))
+    d["train"].update(DELETED_TRAIN_KEYS)  # as an older checkpoint recorded them: off
+    assert from_dict(d).train == get_config(sorted(SIZES)[0]).train
+    d["train"]["graph_negative_weight"] = 0.5
+    with pytest.raises(ValueError, match="graph_negative_weight"):
+        from_dict(d)
