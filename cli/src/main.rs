@@ -171,6 +171,17 @@ struct FaceRule {
     min_face_probability: Option<f64>,
 }
 
+/// `--surface`, for the commands that decode faces from embeddings.
+#[derive(Args)]
+struct SurfaceRule {
+    /// Keep the faces that form a surface: greedily by probability, at
+    /// most two per edge, none overlapping or crossing a kept one, then
+    /// small holes closed (the first pass takes the faces above
+    /// --min-face-probability, default 0.0625).
+    #[arg(long, conflicts_with = "faces_per_edge")]
+    surface: bool,
+}
+
 impl FaceRule {
     fn decode_options(&self) -> DecodeOptions {
         DecodeOptions {
@@ -232,12 +243,8 @@ enum TopologyCommand {
         json: bool,
         #[command(flatten)]
         rule: FaceRule,
-        /// Keep the faces that form a surface: greedily by probability, at
-        /// most two per edge, none overlapping or crossing a kept one, then
-        /// small holes closed (the first pass takes the faces above
-        /// --min-face-probability, default 0.0625).
-        #[arg(long, conflicts_with = "faces_per_edge")]
-        surface: bool,
+        #[command(flatten)]
+        surface: SurfaceRule,
     },
     /// Encode and decode a mesh's own topology through the autoencoder;
     /// edge and face precision, recall and F1 against the mesh.
@@ -279,6 +286,8 @@ enum TopologyCommand {
         output: Option<PathBuf>,
         #[command(flatten)]
         rule: FaceRule,
+        #[command(flatten)]
+        surface: SurfaceRule,
         /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
@@ -361,7 +370,7 @@ fn run(cli: Cli) -> Result<()> {
             output.as_deref(),
             json,
             &rule.decode_options(),
-            rule.surface_options(surface).as_ref(),
+            rule.surface_options(surface.surface).as_ref(),
         ),
         Command::Topology(TopologyCommand::Roundtrip {
             mesh,
@@ -385,6 +394,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
             output,
             rule,
+            surface,
             bundle,
         }) => topology_models::generate(&topology_models::GenerateArgs {
             input: &mesh,
@@ -395,6 +405,7 @@ fn run(cli: Cli) -> Result<()> {
             json,
             output: output.as_deref(),
             decode: rule.decode_options(),
+            surface: rule.surface_options(surface.surface),
             bundle: bundle.as_deref(),
         }),
         Command::Sample {

@@ -13,8 +13,10 @@ use nexus_core::{
     mesh::quantize_mesh,
     metrics::{evaluate_meshes, EvalOptions},
     orient::orient_faces,
+    surface::SurfaceOptions,
     topology::{
-        compare_topology, decode_topology, mesh_topology, DecodeOptions, Topology, TopologyScores,
+        compare_topology, decode_surface, decode_topology, mesh_topology, DecodeOptions, Topology,
+        TopologyScores,
     },
     Mesh,
 };
@@ -138,6 +140,8 @@ pub struct GenerateArgs<'a> {
     pub output: Option<&'a Path>,
     /// The faces-per-edge cap and the minimum face probability.
     pub decode: DecodeOptions,
+    /// Decode to a surface (`nexus_core::surface`) instead.
+    pub surface: Option<SurfaceOptions>,
     pub bundle: Option<&'a Path>,
 }
 
@@ -151,10 +155,20 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         sampler: models.flow.sampler,
     };
     let latents = models.sample_latents(&q.positions, flow, args.seed, samples, &mut |_| true)?;
-    let decoded = decode(
-        &models.decode_samples(&latents, &q.positions)?,
-        &args.decode,
-    )?;
+    let embeddings = models.decode_samples(&latents, &q.positions)?;
+    let decoded = match &args.surface {
+        None => decode(&embeddings, &args.decode)?,
+        Some(surface) => decode_surface(
+            &embeddings.edge,
+            embeddings.edge_width,
+            &embeddings.face,
+            embeddings.face_width,
+            &q.positions,
+            &args.decode,
+            surface,
+        )
+        .context("decoding the topology")?,
+    };
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     let mut faces = decoded.faces;
     let stats = orient_faces(&q.positions, &mut faces).context("orienting the generated faces")?;

@@ -30,7 +30,7 @@ from nexus_training.losses import _keys, unique_edges  # noqa: E402
 from nexus_training.predictor.train import attach_features, embeddings, load_predictor  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
-DECODES = {"surface": ["--surface"], "cap2": ["--faces-per-edge", "2"], "threshold": []}  # --shipped: not surface
+DECODES = {"surface": ["--surface"], "cap2": ["--faces-per-edge", "2"], "threshold": []}
 
 
 def edge_stats(faces: np.ndarray) -> tuple[float, float]:
