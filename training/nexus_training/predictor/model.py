@@ -29,7 +29,8 @@ class PredictorConfig:
     face_width: int = 96  # cf ([s, t] halves; likewise)
     neighbours: int = feat.NEIGHBOURS  # K, the vertex itself included
     surface: int = feat.SURFACE  # M surface samples per vertex
-    position_gain: float = 1.0  # initial gain of the time halves' position channels (positions in mesh spacings)
+    position_gain: float = 1.0  # initial gain of the edge time half's position channels (positions in mesh spacings)
+    face_position_gain: float = 1.0  # likewise for the face time half
     conditioned: bool = True  # read the surface samples (p(F | V, C)); False: the vertices alone (p(F | V))
     depth: int = 9  # octree depth of the vertex cells (recorded for the bundle)
 
@@ -103,7 +104,7 @@ class TopologyPredictor(nn.Module):
         learned = cfg.edge_width + cfg.face_width - 2 * (feat.COLOURS + POSITION_CHANNELS)
         self.head = nn.Linear(C, learned)
         self.log_gain = nn.Parameter(torch.tensor(math.log(cfg.position_gain)))  # the edge time part's
-        self.log_face_gain = nn.Parameter(torch.tensor(math.log(cfg.position_gain)))
+        self.log_face_gain = nn.Parameter(torch.tensor(math.log(cfg.face_position_gain)))
         self.log_colour = nn.Parameter(torch.zeros(2))  # a of the edge and of the face space half
 
     def forward(self, positions, neighbours, neighbour_mask, scale, pair, surface, colour):

@@ -236,6 +236,7 @@ def train(args) -> dict:
             if step % t.log_every == 0 or step == 1:
                 run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": gn,
                          "gain": float(model.log_gain.detach().exp()),
+                         "face_gain": float(model.log_face_gain.detach().exp()),
                          "colour_gain": model.log_colour.detach().exp().tolist()} | parts)
             if run.main and (step % t.val_every == 0 or step == t.steps):
                 last_val = validate(model, val_ds.meshes)
