@@ -80,6 +80,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--faces-per-edge", type=int, help="`--faces-per-edge` of ours and topology (default: no cap)")
     p.add_argument("--min-face-probability", type=float,
                    help="`--min-face-probability` of ours and topology (default: the paper's rule)")
+    p.add_argument("--surface", action="store_true",
+                   help="`--surface` of ours and topology: decode to a surface (no overlaps, two faces per edge)")
     p.add_argument("--topology-samples", type=int,
                    help="`--topology-samples` of ours and topology (default: the bundle's)")
     p.add_argument("--topology-steps", type=int,
@@ -179,12 +181,12 @@ def run_method(
             if method == "ours":
                 record["report"] = nexus.generate(points, out, faces, args.seed, args.bundle, args.selection,
                                                    args.faces_per_edge, args.topology_samples, args.topology_steps,
-                                                   args.min_face_probability)
+                                                   args.min_face_probability, args.surface)
             elif method == "topology":
                 gt = args.out / "gt" / f"{item.id}.ply"
                 record["report"] = nexus.topology_generate(gt, out, args.seed, args.bundle, args.faces_per_edge,
                                                             args.topology_samples, args.topology_steps,
-                                                            args.min_face_probability)
+                                                            args.min_face_probability, args.surface)
             else:
                 pc = o3d.io.read_point_cloud(str(points))
                 if not pc.has_normals() or len(pc.points) == 0:

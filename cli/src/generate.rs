@@ -129,6 +129,8 @@ pub struct GenerateArgs<'a> {
     pub faces_per_edge: Option<usize>,
     /// See [`nexus_core::topology::DecodeOptions::min_face_probability`].
     pub min_face_probability: Option<f64>,
+    /// See [`nexus_engine::pipeline::GenerateOptions::surface`].
+    pub surface: Option<nexus_core::surface::SurfaceOptions>,
     pub json: bool,
     pub bundle: Option<&'a Path>,
 }
@@ -153,6 +155,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         depth: args.depth,
         faces_per_edge: args.faces_per_edge,
         min_face_probability: args.min_face_probability,
+        surface: args.surface,
     };
     let evaluations = |steps: Option<usize>, flow: FlowOptions| {
         options

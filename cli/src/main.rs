@@ -73,6 +73,8 @@ enum Command {
         points: Option<usize>,
         #[command(flatten)]
         rule: FaceRule,
+        #[command(flatten)]
+        surface: SurfaceRule,
         /// Print counts and seconds per stage as JSON on stdout.
         #[arg(long)]
         json: bool,
@@ -309,6 +311,7 @@ fn run(cli: Cli) -> Result<()> {
             depth,
             points,
             rule,
+            surface,
             json,
             bundle,
         } => generate::generate(&generate::GenerateArgs {
@@ -325,6 +328,7 @@ fn run(cli: Cli) -> Result<()> {
             points,
             faces_per_edge: rule.faces_per_edge,
             min_face_probability: rule.min_face_probability,
+            surface: rule.surface_options(surface.surface),
             json,
             bundle: bundle.as_deref(),
         }),

@@ -27,7 +27,8 @@ use nexus_core::flow::{FlowOptions, Sampler};
 use nexus_core::mesh::{check_finite, dequantize_point, Bounds, Normalization};
 use nexus_core::octree::Selection;
 use nexus_core::orient::orient_faces;
-use nexus_core::topology::{decode_topology, DecodeOptions};
+use nexus_core::surface::SurfaceOptions;
+use nexus_core::topology::{decode_surface, decode_topology, DecodeOptions};
 use nexus_core::{Mesh, Rng};
 use web_time::Instant;
 
@@ -90,6 +91,10 @@ pub struct GenerateOptions {
     /// of those with all four intervals positive; meant with
     /// `faces_per_edge`. See [`DecodeOptions::min_face_probability`].
     pub min_face_probability: Option<f64>,
+    /// Decode to a surface instead ([`nexus_core::surface`]: at most two
+    /// faces per edge, none overlapping or crossing, holes closed), under
+    /// the same budget; excludes `faces_per_edge`.
+    pub surface: Option<SurfaceOptions>,
 }
 
 /// The result of [`Pipeline::generate`].
@@ -261,8 +266,19 @@ impl Pipeline {
         };
         let decode = |samples: &[(Vec<f32>, Vec<f32>)]| {
             let e = pool_embeddings(samples, dims.edge_width, dims.face_width)?;
-            decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits)
-                .map_err(|e| EngineError::Decode(e.to_string()))
+            match &options.surface {
+                None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits),
+                Some(s) => decode_surface(
+                    &e.edge,
+                    e.edge_width,
+                    &e.face,
+                    e.face_width,
+                    &positions,
+                    &limits,
+                    s,
+                ),
+            }
+            .map_err(|e| EngineError::Decode(e.to_string()))
         };
         let mut topology = decode(&decoded)?;
         // Pooling thins the graph where the samples disagree (the smallest

@@ -80,6 +80,29 @@ fn assert_valid(mesh: &Mesh) {
 }
 
 #[test]
+fn the_surface_decoding_gives_an_edge_manifold_mesh_within_the_budget() {
+    let truth = rock();
+    let (p, n) = cloud(&truth, 2048);
+    let faces = 3 * truth.faces.len() as u32;
+    let plain = run(&p, &n, &quick(faces)).unwrap();
+    let surface = run(
+        &p,
+        &n,
+        &GenerateOptions {
+            surface: Some(nexus_core::surface::SurfaceOptions::default()),
+            ..quick(faces)
+        },
+    )
+    .unwrap();
+    assert_valid(&surface);
+    let info = mesh_info(&surface);
+    assert_eq!(info.non_manifold_edges, 0, "{info:?}");
+    assert!(surface.faces.len() <= faces as usize);
+    // the same vertices and latents: only the decoding differs
+    assert_ne!(surface.faces, plain.faces);
+}
+
+#[test]
 fn a_real_val_mesh_gives_a_valid_mesh_near_it() {
     let truth = rock();
     let (p, n) = cloud(&truth, 2048);

@@ -66,20 +66,21 @@ class Nexus:
     def generate(self, points: Path, out: Path, faces: int, seed: int, bundle: Path | None = None,
                  selection: str | None = None, faces_per_edge: int | None = None,
                  topology_samples: int | None = None, topology_steps: int | None = None,
-                 min_face_probability: float | None = None) -> Any:
+                 min_face_probability: float | None = None, surface: bool = False) -> Any:
         """`nexus generate --json`: its report (counts, seconds per stage)."""
         extra = _options(bundle=bundle, selection=selection, faces_per_edge=faces_per_edge,
                          topology_samples=topology_samples, topology_steps=topology_steps,
-                         min_face_probability=min_face_probability)
+                         min_face_probability=min_face_probability) + ["--surface"] * surface
         stdout = self.run("generate", points, "-o", out, "--faces", str(faces), "--seed", str(seed), "--json", *extra)
         return parse_json_stdout(stdout)
 
     def topology_generate(self, mesh: Path, out: Path, seed: int, bundle: Path | None = None,
                           faces_per_edge: int | None = None, topology_samples: int | None = None,
-                          steps: int | None = None, min_face_probability: float | None = None) -> Any:
+                          steps: int | None = None, min_face_probability: float | None = None,
+                          surface: bool = False) -> Any:
         """`nexus topology generate --json`: faces for the mesh's own quantized vertices."""
         extra = _options(bundle=bundle, faces_per_edge=faces_per_edge, topology_samples=topology_samples,
-                         steps=steps, min_face_probability=min_face_probability)
+                         steps=steps, min_face_probability=min_face_probability) + ["--surface"] * surface
         stdout = self.run("topology", "generate", mesh, "-o", out, "--seed", str(seed), "--json", *extra)
         return parse_json_stdout(stdout)
 

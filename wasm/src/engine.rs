@@ -10,8 +10,10 @@ use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress};
 use wasm_bindgen::prelude::*;
 
 use crate::convert::{
-    bytes, flat_f32, flat_u32, integer, number, object, points, seed, string, triangles, MAX_SEED,
+    boolean, bytes, flat_f32, flat_u32, integer, number, object, points, seed, string, triangles,
+    MAX_SEED,
 };
+use nexus_core::surface::SurfaceOptions;
 
 /// A checked model bundle: `manifest.json` and the single-file ONNX models
 /// it lists, with their sha256 checked.
@@ -194,6 +196,9 @@ fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
         depth: integer(options, "depth", f64::from(u8::MAX))?.map(|x| x as u8),
         faces_per_edge: integer(options, "facesPerEdge", f64::from(u32::MAX))?.map(|x| x as usize),
         min_face_probability: number(options, "minFaceProbability")?,
+        surface: boolean(options, "surface")?
+            .unwrap_or(false)
+            .then(SurfaceOptions::default),
     })
 }
 

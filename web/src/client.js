@@ -119,7 +119,7 @@ export class NexusWorker {
    * Generates a mesh from points and normals (flat Float32Arrays).
    * `options`: the generation options (faces, seed, vertexSteps,
    * topologySteps, topologySamples, sampler, selection, depth, facesPerEdge,
-   * minFaceProbability), plus
+   * minFaceProbability, surface), plus
    * `onProgress(progress)` and an AbortSignal `signal`.
    */
   async generate(points, normals, options = {}) {

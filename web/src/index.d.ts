@@ -167,6 +167,12 @@ export interface GenerateOptions {
    * with `facesPerEdge: 2`.
    */
   minFaceProbability?: number;
+  /**
+   * Keep only faces that form a surface: greedily by probability, at most
+   * two per edge, none overlapping or crossing a kept face, then small holes
+   * closed; under the same face budget. Not with `facesPerEdge`.
+   */
+  surface?: boolean;
 }
 
 export interface Generated {

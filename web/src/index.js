@@ -264,7 +264,7 @@ export class Pipeline {
   /**
    * `input`: { points, normals } (flat Float32Arrays, any frame).
    * `options`: { faces, seed, vertexSteps, topologySteps, topologySamples, sampler, selection, depth, facesPerEdge,
-   *   minFaceProbability }.
+   *   minFaceProbability, surface }.
    * `onProgress({ stage, level, step, steps })` may return false to cancel.
    */
   generate(input, options = {}, onProgress) {
