@@ -629,15 +629,7 @@ pub fn decode_topology(
     }
     let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
     let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
-    let log_p = |x: f32| log_sigmoid64(x as f64);
-    // log σ(d(u,v,w)) + Σ log σ(d(edge)): the log-probability of a face.
-    let face_log_p = |f: &[u32; 3]| {
-        log_p(face_interval(zf(f[0]), zf(f[1]), zf(f[2])))
-            + face_edges(f)
-                .iter()
-                .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
-                .sum::<f64>()
-    };
+    let face_log_p = |f: &[u32; 3]| face_log_probability(edge, edge_width, face, face_width, f);
     let min_probability = match opts.min_face_probability {
         Some(p) if !(p > 0.0 && p < 1.0) => return Err(TopologyError::InvalidFaceProbability(p)),
         p => p,
@@ -714,15 +706,7 @@ pub fn decode_surface(
     }
     let fill = fill.min(main);
     let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
-    let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
-    let log_p = |x: f32| log_sigmoid64(x as f64);
-    let face_log_p = |f: &[u32; 3]| {
-        log_p(face_interval(zf(f[0]), zf(f[1]), zf(f[2])))
-            + face_edges(f)
-                .iter()
-                .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
-                .sum::<f64>()
-    };
+    let face_log_p = |f: &[u32; 3]| face_log_probability(edge, edge_width, face, face_width, f);
     let candidate_edges = strongest_edges_per_vertex(
         edges_above(edge, edge_width, candidate_threshold(fill), opts)?,
         ve,
@@ -762,6 +746,25 @@ pub fn decode_surface(
     edges.sort_unstable();
     edges.dedup();
     Ok(Topology { edges, faces })
+}
+
+/// `log σ(d(u,v,w)) + Σ log σ(d(edge))` over its three edges: the
+/// log-probability of face `f`, the intervals being the trained logits.
+fn face_log_probability(
+    edge: &[f32],
+    edge_width: usize,
+    face: &[f32],
+    face_width: usize,
+    f: &[u32; 3],
+) -> f64 {
+    let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
+    let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
+    let log_p = |x: f32| log_sigmoid64(x as f64);
+    log_p(face_interval(zf(f[0]), zf(f[1]), zf(f[2])))
+        + face_edges(f)
+            .iter()
+            .map(|e| log_p(edge_interval(ze(e[0]), ze(e[1]))))
+            .sum::<f64>()
 }
 
 /// The edges among the `k` strongest (by `score`, ties: the lower index
