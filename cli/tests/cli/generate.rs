@@ -66,6 +66,13 @@ fn generate_from_a_mesh_and_from_its_point_cloud() {
     let again = ok_json(&args);
     assert_eq!(j["faces"], again["faces"]);
     assert_eq!(j["vertices"], again["vertices"]);
+    // --surface: an edge-manifold mesh within the budget
+    args.push("--surface");
+    let surface = ok_json(&args);
+    let info = ok_json(&["info", s(&out)]);
+    assert_eq!(info["faces"], surface["faces"]);
+    assert_eq!(info["non_manifold_edges"], 0, "{info}");
+    assert!(surface["faces"].as_u64().unwrap() <= surface["face_budget"].as_u64().unwrap());
 }
 
 #[test]
