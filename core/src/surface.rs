@@ -481,6 +481,11 @@ mod tests {
         assert_eq!(kept, alloc::vec![[0, 1, 2], [0, 1, 5]]);
     }
 
+    /// Every candidate offered at default options, no budget.
+    fn select_default(pos: &[[f32; 3]], cands: &[[u32; 3]], scores: &[f64]) -> Vec<[u32; 3]> {
+        select_surface(pos, cands, scores, -1.0, None, &SurfaceOptions::default()).unwrap()
+    }
+
     #[test]
     fn at_most_two_faces_on_an_edge() {
         let pos = alloc::vec![
@@ -491,15 +496,7 @@ mod tests {
             [0.5, 0.0, 1.0]
         ];
         let cands = [[0, 1, 2], [0, 1, 3], [0, 1, 4]];
-        let kept = select_surface(
-            &pos,
-            &cands,
-            &[0.0, -0.1, -0.2],
-            -1.0,
-            None,
-            &SurfaceOptions::default(),
-        )
-        .unwrap();
+        let kept = select_default(&pos, &cands, &[0.0, -0.1, -0.2]);
         assert_eq!(kept, alloc::vec![[0, 1, 2], [0, 1, 3]]);
     }
 
@@ -518,15 +515,7 @@ mod tests {
         ];
         // 3-4-5 pierces 0-1-2; 6-7-8 is a plate 0.05 above it
         let cands = [[0, 1, 2], [3, 4, 5], [6, 7, 8]];
-        let kept = select_surface(
-            &pos,
-            &cands,
-            &[0.0, -0.1, -0.2],
-            -1.0,
-            None,
-            &SurfaceOptions::default(),
-        )
-        .unwrap();
+        let kept = select_default(&pos, &cands, &[0.0, -0.1, -0.2]);
         assert_eq!(kept, alloc::vec![[0, 1, 2], [6, 7, 8]]);
     }
 

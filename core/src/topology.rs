@@ -622,11 +622,7 @@ pub fn decode_topology(
     face_width: usize,
     opts: &DecodeOptions,
 ) -> Result<Topology, TopologyError> {
-    let ve = vertex_count(edge.len(), edge_width)?;
-    let vf = vertex_count(face.len(), face_width)?;
-    if ve != vf {
-        return Err(TopologyError::VertexCountMismatch { edge: ve, face: vf });
-    }
+    shared_vertex_count(edge, edge_width, face, face_width)?;
     let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
     let zf = |i: u32| &face[i as usize * face_width..(i as usize + 1) * face_width];
     let face_log_p = |f: &[u32; 3]| face_log_probability(edge, edge_width, face, face_width, f);
@@ -687,11 +683,7 @@ pub fn decode_surface(
     opts: &DecodeOptions,
     surface: &SurfaceOptions,
 ) -> Result<Topology, TopologyError> {
-    let ve = vertex_count(edge.len(), edge_width)?;
-    let vf = vertex_count(face.len(), face_width)?;
-    if ve != vf {
-        return Err(TopologyError::VertexCountMismatch { edge: ve, face: vf });
-    }
+    let ve = shared_vertex_count(edge, edge_width, face, face_width)?;
     if positions.len() != ve {
         return Err(TopologyError::VertexCountMismatch {
             edge: ve,
@@ -746,6 +738,21 @@ pub fn decode_surface(
     edges.sort_unstable();
     edges.dedup();
     Ok(Topology { edges, faces })
+}
+
+/// The vertex count of edge and face embeddings, which must agree.
+fn shared_vertex_count(
+    edge: &[f32],
+    edge_width: usize,
+    face: &[f32],
+    face_width: usize,
+) -> Result<usize, TopologyError> {
+    let ve = vertex_count(edge.len(), edge_width)?;
+    let vf = vertex_count(face.len(), face_width)?;
+    if ve != vf {
+        return Err(TopologyError::VertexCountMismatch { edge: ve, face: vf });
+    }
+    Ok(ve)
 }
 
 /// `log σ(d(u,v,w)) + Σ log σ(d(edge))` over its three edges: the
