@@ -45,6 +45,7 @@ fuzz_target!(|data: &[u8]| {
         faces_per_edge: (header[1] & 0x80 != 0).then_some((header[1] as usize >> 3) & 0x0F),
         min_face_probability: [None, Some(1.0 / 16.0), Some(0.5), Some(0.0)]
             [header[2] as usize >> 6],
+        ..DecodeOptions::default()
     };
     // Orientation of an arbitrary face soup over the same bytes (indices
     // may be out of range, faces degenerate or non-manifold).
