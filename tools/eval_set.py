@@ -80,8 +80,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--faces-per-edge", type=int, help="`--faces-per-edge` of ours and topology (default: no cap)")
     p.add_argument("--min-face-probability", type=float,
                    help="`--min-face-probability` of ours and topology (default: the paper's rule)")
-    p.add_argument("--surface", action="store_true",
-                   help="`--surface` of ours and topology: decode to a surface (no overlaps, two faces per edge)")
+    p.add_argument("--decode", choices=("surface", "threshold"),
+                   help="`--decode` of ours and topology (default: nexus's, the surface)")
+    p.add_argument("--evidence-scale", type=float,
+                   help="`--evidence-scale` of ours and topology (the surface decoding; 0: no input points)")
     p.add_argument("--topology-samples", type=int,
                    help="`--topology-samples` of ours and topology (default: the bundle's)")
     p.add_argument("--topology-steps", type=int,
@@ -178,15 +180,16 @@ def run_method(
         record: dict[str, Any] = {"seconds": None, "error": None}
         start = time.perf_counter()
         try:
+            # the options ours and topology share (`--name value` of both commands)
+            shared = dict(bundle=args.bundle, faces_per_edge=args.faces_per_edge,
+                          topology_samples=args.topology_samples, min_face_probability=args.min_face_probability,
+                          decode=args.decode, evidence_scale=args.evidence_scale)
             if method == "ours":
-                record["report"] = nexus.generate(points, out, faces, args.seed, args.bundle, args.selection,
-                                                   args.faces_per_edge, args.topology_samples, args.topology_steps,
-                                                   args.min_face_probability, args.surface)
+                record["report"] = nexus.generate(points, out, faces, args.seed, selection=args.selection,
+                                                   topology_steps=args.topology_steps, **shared)
             elif method == "topology":
                 gt = args.out / "gt" / f"{item.id}.ply"
-                record["report"] = nexus.topology_generate(gt, out, args.seed, args.bundle, args.faces_per_edge,
-                                                            args.topology_samples, args.topology_steps,
-                                                            args.min_face_probability, args.surface)
+                record["report"] = nexus.topology_generate(gt, out, args.seed, steps=args.topology_steps, **shared)
             else:
                 pc = o3d.io.read_point_cloud(str(points))
                 if not pc.has_normals() or len(pc.points) == 0:

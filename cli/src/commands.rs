@@ -145,6 +145,7 @@ pub fn topology_decode(
             &e.positions,
             opts,
             s,
+            None, // no input points: the intervals alone
         ),
     }
     .with_context(|| format!("decoding {}", input.display()))?;

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
+use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use nexus_core::{
     flow::FlowOptions,
@@ -27,7 +28,7 @@ use nexus_engine::{
 use nexus_formats::MeshData;
 use serde_json::{json, Map, Value};
 
-use crate::{files, sample_mesh, topology_models::bundle_dir};
+use crate::{decoding::Decoding, files, sample_mesh, topology_models::bundle_dir};
 
 /// What the models are given: points with normals, and the mesh they were
 /// sampled from (normalized) when there is one.
@@ -112,62 +113,85 @@ fn print_report(report: Map<String, Value>, json: bool) {
     }
 }
 
-pub struct GenerateArgs<'a> {
-    pub input: Option<&'a Path>,
-    pub output: &'a Path,
-    pub faces: Option<u32>,
-    pub seed: u64,
-    pub steps: Option<usize>,
-    pub topology_steps: Option<usize>,
-    pub topology_samples: Option<usize>,
-    pub sampler: Option<&'a str>,
-    pub selection: Option<&'a str>,
-    pub depth: Option<u8>,
+/// The options of `nexus generate`: one struct, flattened into the
+/// command, turned into the engine's [`GenerateOptions`] by
+/// [`GenerateArgs::options`].
+#[derive(Args)]
+pub struct GenerateArgs {
+    /// A mesh (.ply, .obj, .stl, .gltf, .glb) or a point-cloud PLY with normals.
+    input: Option<PathBuf>,
+    /// Where to write the mesh (.glb, .obj or .ply).
+    #[arg(short, long, default_value = "out.glb")]
+    output: PathBuf,
+    /// Face budget: the face count to aim at (default 1000).
+    #[arg(long)]
+    faces: Option<u32>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Flow steps per octree level (default: the bundle's).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Flow steps of the topology latents (default: the bundle's).
+    #[arg(long)]
+    topology_steps: Option<usize>,
+    /// Topology samples whose decoded edge intervals are averaged, 1 to
+    /// 64 (default: the bundle's).
+    #[arg(long, value_name = "K")]
+    topology_samples: Option<usize>,
+    /// euler, heun or dpm-solver-2 (default: the bundle's).
+    #[arg(long)]
+    sampler: Option<String>,
+    /// threshold (child bits above 0) or budget (per octree level the
+    /// model's expected child count, at most faces / 2 nodes, and only the
+    /// --faces strongest faces); default: the bundle's.
+    #[arg(long)]
+    selection: Option<String>,
+    /// Stop the octree at this level (default: the bundle's depth).
+    #[arg(long)]
+    depth: Option<u8>,
     /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
-    pub points: Option<usize>,
-    /// See [`nexus_core::topology::DecodeOptions::faces_per_edge`].
-    pub faces_per_edge: Option<usize>,
-    /// See [`nexus_core::topology::DecodeOptions::min_face_probability`].
-    pub min_face_probability: Option<f64>,
-    /// See [`nexus_engine::pipeline::GenerateOptions::surface`].
-    pub surface: Option<nexus_core::surface::SurfaceOptions>,
-    pub json: bool,
-    pub bundle: Option<&'a Path>,
+    #[arg(long)]
+    points: Option<usize>,
+    #[command(flatten)]
+    decoding: Decoding,
+    /// Print counts and seconds per stage as JSON on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Model bundle directory (default: models/nexus-tiny).
+    #[arg(long)]
+    bundle: Option<PathBuf>,
 }
 
-pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
-    files::check_output(args.output)?; // before seconds of generation, not after
+impl GenerateArgs {
+    /// The engine's options (names parsed, the decoding chosen).
+    fn options(&self) -> Result<GenerateOptions> {
+        Ok(GenerateOptions {
+            faces: self.faces,
+            seed: self.seed,
+            vertex_steps: self.steps,
+            topology_steps: self.topology_steps,
+            topology_samples: self.topology_samples,
+            sampler: self.sampler.as_deref().map(parse_sampler).transpose()?,
+            selection: self.selection.as_deref().map(parse_selection).transpose()?,
+            depth: self.depth,
+            faces_per_edge: self.decoding.rule.faces_per_edge,
+            min_face_probability: self.decoding.rule.min_face_probability,
+            surface: self.decoding.surface_options()?,
+        })
+    }
+}
+
+pub fn generate(args: &GenerateArgs) -> Result<()> {
+    files::check_output(&args.output)?; // before seconds of generation, not after
     let start = Instant::now();
-    let (dir, bundle) = load_bundle(args.bundle)?;
+    let (dir, bundle) = load_bundle(args.bundle.as_deref())?;
     let pipeline = Pipeline::from_bundle(&bundle)
         .with_context(|| format!("loading the model bundle {}", dir.display()))?;
     let load_s = start.elapsed().as_secs_f64();
+    let options = args.options()?;
+    let total = pipeline.progress_total(&options)?; // checks the options before the input is read
     let count = args.points.unwrap_or(pipeline.vertex.near_points);
-    let input = read_input(args.input, count, args.seed)?;
-    let options = GenerateOptions {
-        faces: args.faces,
-        seed: args.seed,
-        vertex_steps: args.steps,
-        topology_steps: args.topology_steps,
-        topology_samples: args.topology_samples,
-        sampler: args.sampler.map(parse_sampler).transpose()?,
-        selection: args.selection.map(parse_selection).transpose()?,
-        depth: args.depth,
-        faces_per_edge: args.faces_per_edge,
-        min_face_probability: args.min_face_probability,
-        surface: args.surface,
-    };
-    let evaluations = |steps: Option<usize>, flow: FlowOptions| {
-        options
-            .sampler
-            .unwrap_or(flow.sampler)
-            .evaluations(steps.unwrap_or(flow.steps))
-    };
-    let levels = usize::from(args.depth.unwrap_or(pipeline.vertex.depth));
-    let total = 3
-        + levels * evaluations(args.steps, pipeline.vertex.flow)
-        + args.topology_samples.unwrap_or(pipeline.topology.samples)
-            * evaluations(args.topology_steps, pipeline.topology.flow);
+    let input = read_input(args.input.as_deref(), count, args.seed)?;
     let bar = progress_bar(total, args.json);
     let mut on_progress = |p: &Progress| {
         bar.inc(1);
@@ -186,7 +210,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         }
     }
     let (vertices, faces) = (mesh.positions.len(), mesh.faces.len());
-    files::write(args.output, &files::mesh_data(mesh))?;
+    files::write(&args.output, &files::mesh_data(mesh))?;
 
     let mut report = Map::new();
     report.insert("input".into(), json!(input.name));

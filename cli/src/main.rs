@@ -7,11 +7,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Result;
-use clap::{Args, Parser, Subcommand};
-use nexus_core::surface::SurfaceOptions;
-use nexus_core::topology::DecodeOptions;
+use clap::{Parser, Subcommand};
+use decoding::{Decoding, FaceRule};
 
 mod commands;
+mod decoding;
 mod embeddings;
 mod eval;
 mod files;
@@ -36,52 +36,7 @@ enum Command {
     /// Generate a mesh from a point cloud with normals, or from a mesh (a
     /// point cloud is sampled from its surface); without INPUT, from the
     /// built-in sample.
-    Generate {
-        /// A mesh (.ply, .obj, .stl, .gltf, .glb) or a point-cloud PLY with normals.
-        input: Option<PathBuf>,
-        /// Where to write the mesh (.glb, .obj or .ply).
-        #[arg(short, long, default_value = "out.glb")]
-        output: PathBuf,
-        /// Face budget: the face count to aim at.
-        #[arg(long)]
-        faces: Option<u32>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Flow steps per octree level (default: the bundle's).
-        #[arg(long)]
-        steps: Option<usize>,
-        /// Flow steps of the topology latents (default: the bundle's).
-        #[arg(long)]
-        topology_steps: Option<usize>,
-        /// Topology samples whose decoded edge intervals are averaged, 1 to
-        /// 64 (default: the bundle's).
-        #[arg(long, value_name = "K")]
-        topology_samples: Option<usize>,
-        /// euler, heun or dpm-solver-2 (default: the bundle's).
-        #[arg(long)]
-        sampler: Option<String>,
-        /// threshold (child bits above 0) or budget (per octree level the
-        /// model's expected child count, at most faces / 2 nodes, and only
-        /// the faces strongest faces); default: the bundle's.
-        #[arg(long)]
-        selection: Option<String>,
-        /// Stop the octree at this level (default: the bundle's depth).
-        #[arg(long)]
-        depth: Option<u8>,
-        /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
-        #[arg(long)]
-        points: Option<usize>,
-        #[command(flatten)]
-        rule: FaceRule,
-        #[command(flatten)]
-        surface: SurfaceRule,
-        /// Print counts and seconds per stage as JSON on stdout.
-        #[arg(long)]
-        json: bool,
-        /// Model bundle directory (default: models/nexus-tiny).
-        #[arg(long)]
-        bundle: Option<PathBuf>,
-    },
+    Generate(generate::GenerateArgs),
     /// Generate only the vertices (the octree stage) for a mesh or a point
     /// cloud with normals; against a mesh, the Chamfer distance to its
     /// quantized vertices.
@@ -157,57 +112,6 @@ enum Command {
     Prepare(prepare::PrepareArgs),
 }
 
-/// `--faces-per-edge` and `--min-face-probability`, shared by the commands
-/// that decode faces.
-#[derive(Args)]
-struct FaceRule {
-    /// At most N faces on an edge, the likeliest kept (2: edge-manifold
-    /// output); default: no cap, non-manifold faces kept.
-    #[arg(long, value_name = "N")]
-    faces_per_edge: Option<usize>,
-    /// Keep a face when σ(face) times the σ of its three edges exceeds P,
-    /// in (0, 1), instead of when all four intervals are positive; an edge
-    /// a kept face needs comes back with it. 0.0625 keeps every default
-    /// face; meant with --faces-per-edge 2. Default: the paper's rule.
-    #[arg(long, value_name = "P")]
-    min_face_probability: Option<f64>,
-}
-
-/// `--surface`, for the commands that decode faces from embeddings.
-#[derive(Args)]
-struct SurfaceRule {
-    /// Keep the faces that form a surface: greedily by probability, at
-    /// most two per edge, none overlapping or crossing a kept one, then
-    /// small holes closed (the first pass takes the faces above
-    /// --min-face-probability, default 0.0625).
-    #[arg(long, conflicts_with = "faces_per_edge")]
-    surface: bool,
-}
-
-impl FaceRule {
-    fn decode_options(&self) -> DecodeOptions {
-        DecodeOptions {
-            faces_per_edge: self.faces_per_edge,
-            min_face_probability: self.min_face_probability,
-            ..DecodeOptions::default()
-        }
-    }
-
-    /// The surface selection's options, when `surface` asks for it.
-    fn surface_options(&self, surface: bool) -> Option<SurfaceOptions> {
-        let defaults = SurfaceOptions::default();
-        surface.then(|| SurfaceOptions {
-            min_probability: self
-                .min_face_probability
-                .unwrap_or(defaults.min_probability),
-            fill_probability: defaults
-                .fill_probability
-                .min(self.min_face_probability.unwrap_or(1.0)),
-            ..defaults
-        })
-    }
-}
-
 #[derive(Subcommand)]
 enum OctreeCommand {
     /// Normalize and quantize a file's vertices and encode their octree.
@@ -244,9 +148,7 @@ enum TopologyCommand {
         #[arg(long)]
         json: bool,
         #[command(flatten)]
-        rule: FaceRule,
-        #[command(flatten)]
-        surface: SurfaceRule,
+        decoding: Decoding,
     },
     /// Encode and decode a mesh's own topology through the autoencoder;
     /// edge and face precision, recall and F1 against the mesh.
@@ -287,9 +189,7 @@ enum TopologyCommand {
         #[arg(short, long)]
         output: Option<PathBuf>,
         #[command(flatten)]
-        rule: FaceRule,
-        #[command(flatten)]
-        surface: SurfaceRule,
+        decoding: Decoding,
         /// Model bundle directory (default: models/nexus-tiny).
         #[arg(long)]
         bundle: Option<PathBuf>,
@@ -298,40 +198,7 @@ enum TopologyCommand {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Generate {
-            input,
-            output,
-            faces,
-            seed,
-            steps,
-            topology_steps,
-            topology_samples,
-            sampler,
-            selection,
-            depth,
-            points,
-            rule,
-            surface,
-            json,
-            bundle,
-        } => generate::generate(&generate::GenerateArgs {
-            input: input.as_deref(),
-            output: &output,
-            faces,
-            seed,
-            steps,
-            topology_steps,
-            topology_samples,
-            sampler: sampler.as_deref(),
-            selection: selection.as_deref(),
-            depth,
-            points,
-            faces_per_edge: rule.faces_per_edge,
-            min_face_probability: rule.min_face_probability,
-            surface: rule.surface_options(surface.surface),
-            json,
-            bundle: bundle.as_deref(),
-        }),
+        Command::Generate(args) => generate::generate(&args),
         Command::Vertices {
             input,
             output,
@@ -367,14 +234,13 @@ fn run(cli: Cli) -> Result<()> {
             input,
             output,
             json,
-            rule,
-            surface,
+            decoding,
         }) => commands::topology_decode(
             &input,
             output.as_deref(),
             json,
-            &rule.decode_options(),
-            rule.surface_options(surface.surface).as_ref(),
+            &decoding.rule.decode_options(),
+            decoding.surface_options()?.as_ref(),
         ),
         Command::Topology(TopologyCommand::Roundtrip {
             mesh,
@@ -397,8 +263,7 @@ fn run(cli: Cli) -> Result<()> {
             topology_samples,
             json,
             output,
-            rule,
-            surface,
+            decoding,
             bundle,
         }) => topology_models::generate(&topology_models::GenerateArgs {
             input: &mesh,
@@ -408,8 +273,8 @@ fn run(cli: Cli) -> Result<()> {
             topology_samples,
             json,
             output: output.as_deref(),
-            decode: rule.decode_options(),
-            surface: rule.surface_options(surface.surface),
+            decode: decoding.rule.decode_options(),
+            surface: decoding.surface_options()?,
             bundle: bundle.as_deref(),
         }),
         Command::Sample {

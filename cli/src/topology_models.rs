@@ -13,12 +13,13 @@ use nexus_core::{
     mesh::quantize_mesh,
     metrics::{evaluate_meshes, EvalOptions},
     orient::orient_faces,
-    surface::SurfaceOptions,
+    sample::sample_surface,
+    surface::{Evidence, SurfaceOptions},
     topology::{
         compare_topology, decode_surface, decode_topology, mesh_topology, DecodeOptions, Topology,
         TopologyScores,
     },
-    Mesh,
+    Mesh, Rng,
 };
 use nexus_engine::{
     topology::{check_symmetries, Embeddings},
@@ -56,7 +57,7 @@ fn load_models(bundle: Option<&Path>) -> Result<TopologyModels> {
     TopologyModels::from_bundle(&bundle).with_context(context)
 }
 
-/// The input mesh and its normalized, quantized copy (cell centres).
+/// The input mesh normalized, and its quantized copy (cell centres).
 fn quantized_input(path: &Path, depth: u8) -> Result<(Mesh, Mesh)> {
     let mesh = files::read_surface(path)?;
     let (normalized, _) = mesh
@@ -70,7 +71,7 @@ fn quantized_input(path: &Path, depth: u8) -> Result<(Mesh, Mesh)> {
         "{} has no faces left after quantization at depth {depth}",
         path.display()
     );
-    Ok((mesh, quantized))
+    Ok((normalized, quantized))
 }
 
 /// Edges and faces of (pooled) embeddings.
@@ -145,6 +146,10 @@ pub struct GenerateArgs<'a> {
     pub bundle: Option<&'a Path>,
 }
 
+/// Points sampled on the mesh for the surface decoding's evidence: the
+/// shipped bundle's `dims.near_points`, what `nexus generate` gives it.
+const EVIDENCE_POINTS: usize = 8192;
+
 pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     let models = load_models(args.bundle)?;
     let (mesh, q) = quantized_input(args.input, models.dims.depth)?;
@@ -158,16 +163,27 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     let embeddings = models.decode_samples(&latents, &q.positions)?;
     let decoded = match &args.surface {
         None => decode(&embeddings, &args.decode)?,
-        Some(surface) => decode_surface(
-            &embeddings.edge,
-            embeddings.edge_width,
-            &embeddings.face,
-            embeddings.face_width,
-            &q.positions,
-            &args.decode,
-            surface,
-        )
-        .context("decoding the topology")?,
+        Some(surface) => {
+            // the points a user would give: as `nexus generate` samples them
+            let evidence = if surface.evidence_scale > 0.0 {
+                let s = sample_surface(&mesh, EVIDENCE_POINTS, &mut Rng::new(args.seed))
+                    .context("sampling points on the mesh")?;
+                Some(Evidence::new(&s.points, &s.normals)?)
+            } else {
+                None
+            };
+            decode_surface(
+                &embeddings.edge,
+                embeddings.edge_width,
+                &embeddings.face,
+                embeddings.face_width,
+                &q.positions,
+                &args.decode,
+                surface,
+                evidence.as_ref(),
+            )
+            .context("decoding the topology")?
+        }
     };
     let scores = compare_topology(&decoded, &mesh_topology(&q.faces));
     let mut faces = decoded.faces;

@@ -182,6 +182,60 @@ impl KdTree {
         (best.0 as usize, best.1)
     }
 
+    /// The input indices of the `k` points nearest to `q` with their squared
+    /// distances, nearest first (fewer when the tree has fewer points).
+    pub fn nearest_k(&self, q: [f32; 3], k: usize) -> Vec<(usize, f64)> {
+        let mut best: Vec<(u32, f64)> = Vec::with_capacity(k + 1);
+        if k > 0 {
+            self.search_k(0, 0, self.entries.len(), 0, q, k, &mut best);
+        }
+        best.into_iter().map(|(i, d)| (i as usize, d)).collect()
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn search_k(
+        &self,
+        node: usize,
+        lo: usize,
+        hi: usize,
+        level: u32,
+        q: [f32; 3],
+        k: usize,
+        best: &mut Vec<(u32, f64)>,
+    ) {
+        let worst = |best: &Vec<(u32, f64)>| {
+            if best.len() < k {
+                f64::INFINITY
+            } else {
+                best[k - 1].1
+            }
+        };
+        if level == self.depth {
+            for e in &self.entries[lo..hi] {
+                let d = dist2(q, e.p);
+                if d < worst(best) {
+                    let at = best.partition_point(|x| x.1 <= d);
+                    best.insert(at, (e.index, d));
+                    best.truncate(k);
+                }
+            }
+            return;
+        }
+        let mid = lo + (hi - lo) / 2;
+        let axis = self.axes[node] as usize;
+        let diff = q[axis] as f64 - self.splits[node] as f64;
+        let (left, right) = ((2 * node + 1, lo, mid), (2 * node + 2, mid, hi));
+        let (near, far) = if diff < 0.0 {
+            (left, right)
+        } else {
+            (right, left)
+        };
+        self.search_k(near.0, near.1, near.2, level + 1, q, k, best);
+        if diff * diff < worst(best) {
+            self.search_k(far.0, far.1, far.2, level + 1, q, k, best);
+        }
+    }
+
     fn search(
         &self,
         node: usize,
@@ -472,6 +526,25 @@ mod tests {
                 let (i, d) = tree.nearest(q);
                 prop_assert_eq!(d, brute_nearest(&points, q));
                 prop_assert_eq!(d, brute_nearest(&points[i..=i], q));
+            }
+        }
+
+        #[test]
+        fn nearest_k_matches_brute_force(
+            points in proptest::collection::vec(point(), 1..300),
+            queries in proptest::collection::vec(point(), 1..10),
+            k in 0usize..20,
+        ) {
+            let tree = KdTree::new(&points).unwrap();
+            for &q in &queries {
+                let got = tree.nearest_k(q, k);
+                let mut all: Vec<f64> = points.iter().map(|&p| dist2(q, p)).collect();
+                all.sort_by(|a, b| a.total_cmp(b));
+                all.truncate(k);
+                prop_assert_eq!(got.iter().map(|x| x.1).collect::<Vec<_>>(), all);
+                for &(i, d) in &got {
+                    prop_assert_eq!(dist2(q, points[i]), d);
+                }
             }
         }
 

@@ -26,6 +26,7 @@ use alloc::vec::Vec;
 use hashbrown::HashMap;
 
 use crate::math::{cos64, sqrt64};
+use crate::metrics::KdTree;
 
 /// Options of [`select_surface`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,6 +52,17 @@ pub struct SurfaceOptions {
     /// edges and 2 faces per vertex); this bounds the time on weak
     /// embeddings, whose candidates grow as V^3.
     pub candidates_per_vertex: usize,
+    /// With [`Evidence`]: the faces among each vertex's this many nearest
+    /// vertices are candidates too, whatever their edge intervals.
+    pub neighbour_edges: usize,
+    /// With [`Evidence`]: distances from a face to the input points are
+    /// measured in this share of the vertex spacing (the median distance of
+    /// a vertex to its nearest one); see [`Evidence::log_likelihood`].
+    pub evidence_scale: f64,
+    /// With [`Evidence`]: the learned probability of a face counts as at
+    /// least this much, so that weak embeddings cannot veto a face the
+    /// points support.
+    pub min_learned_probability: f64,
 }
 
 impl Default for SurfaceOptions {
@@ -62,20 +74,198 @@ impl Default for SurfaceOptions {
             min_probability: 1.0 / 16.0,
             fill_probability: 1.0 / 256.0,
             candidates_per_vertex: 12,
+            neighbour_edges: 12,
+            evidence_scale: 1.0,
+            min_learned_probability: 1.0 / 16.0,
         }
     }
+}
+
+/// The most nearest vertices per vertex that may join the candidates.
+pub const MAX_NEIGHBOUR_EDGES: usize = 64;
+
+impl SurfaceOptions {
+    /// Every option in its range: probabilities in (0, 1) (the learned
+    /// floor in (0, 1]), a finite non-negative evidence scale, and
+    /// neighbour and candidate counts that bound the work.
+    pub fn check(&self) -> Result<(), SurfaceError> {
+        let bad = |name: &'static str, value: f64| Err(SurfaceError::InvalidOption { name, value });
+        for (name, p) in [
+            ("min_probability", self.min_probability),
+            ("fill_probability", self.fill_probability),
+        ] {
+            if !(p > 0.0 && p < 1.0) {
+                return bad(name, p);
+            }
+        }
+        let floor = self.min_learned_probability;
+        if !(floor > 0.0 && floor <= 1.0) {
+            return bad("min_learned_probability", floor);
+        }
+        if !(self.evidence_scale >= 0.0 && self.evidence_scale.is_finite()) {
+            return bad("evidence_scale", self.evidence_scale);
+        }
+        if self.neighbour_edges > MAX_NEIGHBOUR_EDGES {
+            return bad("neighbour_edges", self.neighbour_edges as f64);
+        }
+        if !(1..=MAX_NEIGHBOUR_EDGES).contains(&self.candidates_per_vertex) {
+            return bad("candidates_per_vertex", self.candidates_per_vertex as f64);
+        }
+        if !(self.shrink >= 0.0 && self.shrink < 1.0) {
+            return bad("shrink", self.shrink);
+        }
+        if !(self.coplanar_angle >= 0.0 && self.coplanar_angle <= core::f64::consts::FRAC_PI_2) {
+            return bad("coplanar_angle", self.coplanar_angle);
+        }
+        Ok(())
+    }
+
+    /// These options with the first pass at `min_probability` when one is
+    /// given (hole filling never above it): how a user's
+    /// `min_face_probability` reaches the surface decoding.
+    pub fn with_min_probability(self, min_probability: Option<f64>) -> SurfaceOptions {
+        let Some(p) = min_probability else {
+            return self;
+        };
+        SurfaceOptions {
+            min_probability: p,
+            fill_probability: self.fill_probability.min(p),
+            ..self
+        }
+    }
+}
+
+/// What the input point cloud (with normals, in the frame of the vertices)
+/// says of a candidate face: the paper's p(F | V, C) read through geometry.
+/// A face that bridges a gap or cuts a corner has points of it far from
+/// every input point, and a face across the surface has a normal across
+/// theirs.
+#[derive(Debug, Clone)]
+pub struct Evidence {
+    tree: KdTree,
+    normals: Vec<P3>,
+}
+
+/// The cost of a face normal at right angles to the points' normals, in the
+/// units of a squared distance of one `evidence_scale`.
+const NORMAL_COST: f64 = 4.0;
+
+impl Evidence {
+    /// From points and their normals (any length but zero; one per point).
+    pub fn new(points: &[[f32; 3]], normals: &[[f32; 3]]) -> Result<Evidence, SurfaceError> {
+        if points.len() != normals.len() {
+            return Err(SurfaceError::EvidenceNormals {
+                points: points.len(),
+                normals: normals.len(),
+            });
+        }
+        let tree = KdTree::new(points).map_err(|_| SurfaceError::EvidencePoints)?;
+        let normals = normals
+            .iter()
+            .map(|n| {
+                let n = n.map(f64::from);
+                let l = norm(n);
+                if l > 0.0 && l.is_finite() {
+                    scale(n, 1.0 / l)
+                } else {
+                    [0.0; 3]
+                }
+            })
+            .collect();
+        Ok(Evidence { tree, normals })
+    }
+
+    /// `-mean((d / (scale h))^2 + NORMAL_COST (1 - |cos|))` over the face's
+    /// centroid and edge midpoints: `d` the distance of each to its nearest
+    /// input point, `cos` between the face's normal and that point's
+    /// normal. 0 for a face lying on the points.
+    fn log_likelihood(&self, corners: [P3; 3], h: f64) -> f64 {
+        let n = cross(sub(corners[1], corners[0]), sub(corners[2], corners[0]));
+        let len = norm(n);
+        let n = if len > 0.0 { scale(n, 1.0 / len) } else { n };
+        let mid = |a: P3, b: P3| scale(add(a, b), 0.5);
+        let probes = [
+            scale(add(add(corners[0], corners[1]), corners[2]), 1.0 / 3.0),
+            mid(corners[0], corners[1]),
+            mid(corners[1], corners[2]),
+            mid(corners[0], corners[2]),
+        ];
+        let cost: f64 = probes
+            .iter()
+            .map(|q| {
+                let (i, d2) = self.tree.nearest(q.map(|x| x as f32));
+                d2 / (h * h) + NORMAL_COST * (1.0 - dot(n, self.normals[i]).abs())
+            })
+            .sum();
+        -cost / probes.len() as f64
+    }
+
+    /// The log-likelihood of a face `[i, j, k]` of `positions` (indices in
+    /// range), distances in `opts.evidence_scale` of the vertex spacing.
+    pub fn face_scorer<'a>(
+        &'a self,
+        positions: &'a [[f32; 3]],
+        opts: &SurfaceOptions,
+    ) -> impl Fn(&[u32; 3]) -> f64 + 'a {
+        let h = (opts.evidence_scale * vertex_spacing(positions)).max(1e-9);
+        move |f| self.log_likelihood(f.map(|i| positions[i as usize].map(f64::from)), h)
+    }
+}
+
+/// The median distance of a vertex to its nearest other vertex (0 for
+/// fewer than two).
+pub fn vertex_spacing(positions: &[[f32; 3]]) -> f64 {
+    let Ok(tree) = KdTree::new(positions) else {
+        return 0.0;
+    };
+    let mut d: Vec<f64> = positions
+        .iter()
+        .filter_map(|&p| tree.nearest_k(p, 2).get(1).map(|x| sqrt64(x.1)))
+        .collect();
+    if d.is_empty() {
+        return 0.0;
+    }
+    let mid = d.len() / 2;
+    d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    d[mid]
+}
+
+/// Each vertex's `k` nearest vertices as edges `[i, j]`, `i < j`, sorted
+/// and without repeats.
+pub fn neighbour_edges(positions: &[[f32; 3]], k: usize) -> Vec<[u32; 2]> {
+    let Ok(tree) = KdTree::new(positions) else {
+        return Vec::new();
+    };
+    let mut edges: Vec<[u32; 2]> = Vec::new();
+    for (i, &p) in positions.iter().enumerate() {
+        for (j, _) in tree.nearest_k(p, k + 1) {
+            if j != i {
+                let (a, b) = (i.min(j) as u32, i.max(j) as u32);
+                edges.push([a, b]);
+            }
+        }
+    }
+    edges.sort_unstable();
+    edges.dedup();
+    edges
 }
 
 /// Errors of [`select_surface`].
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum SurfaceError {
-    /// `scores` and `candidates` differ in length.
+    /// `scores` (or the first-pass flags) and `candidates` differ in length.
     ScoreCountMismatch { candidates: usize, scores: usize },
     /// A candidate refers to a vertex that does not exist.
     IndexOutOfRange { face: usize, index: u32 },
     /// A position is NaN or infinite.
     NonFinite { vertex: usize },
+    /// The evidence has no points, or a NaN or infinite one.
+    EvidencePoints,
+    /// The evidence has not one normal per point.
+    EvidenceNormals { points: usize, normals: usize },
+    /// An option out of its range ([`SurfaceOptions::check`]).
+    InvalidOption { name: &'static str, value: f64 },
 }
 
 impl core::fmt::Display for SurfaceError {
@@ -89,6 +279,15 @@ impl core::fmt::Display for SurfaceError {
             }
             SurfaceError::NonFinite { vertex } => {
                 write!(f, "vertex {vertex} has a NaN or infinite coordinate")
+            }
+            SurfaceError::EvidencePoints => {
+                f.write_str("the input points are empty or not all finite")
+            }
+            SurfaceError::EvidenceNormals { points, normals } => {
+                write!(f, "{points} input points but {normals} normals")
+            }
+            SurfaceError::InvalidOption { name, value } => {
+                write!(f, "the surface option {name} cannot be {value}")
             }
         }
     }
@@ -308,6 +507,9 @@ struct Surface<'a> {
     tris: &'a [Option<Tri>],
     kept: Vec<usize>,
     faces_on: HashMap<u64, u8>,
+    /// Per vertex: kept faces on it, and its edges with one kept face. A
+    /// vertex with faces and no such edge has a closed fan.
+    fan: Vec<(u32, u32)>,
     grid: Grid,
     cos_coplanar: f64,
     scratch: Vec<usize>,
@@ -325,6 +527,13 @@ impl Surface<'_> {
         if on.iter().any(|&n| n >= 2) || on.iter().filter(|&&n| n == 1).count() < need_boundary {
             return false;
         }
+        // a face on a closed fan would make its vertex non-manifold
+        if t.ids.iter().any(|&v| {
+            let (faces, open) = self.fan[v as usize];
+            faces > 0 && open == 0
+        }) {
+            return false;
+        }
         let mut near = core::mem::take(&mut self.scratch);
         self.grid.near(t, &mut near);
         let clash = near.iter().any(|&k| {
@@ -337,8 +546,21 @@ impl Surface<'_> {
         if clash {
             return false;
         }
-        for e in edges {
-            *self.faces_on.entry(e).or_insert(0) += 1;
+        let ends = [
+            [t.ids[0], t.ids[1]],
+            [t.ids[1], t.ids[2]],
+            [t.ids[0], t.ids[2]],
+        ];
+        for (e, [a, b]) in edges.into_iter().zip(ends) {
+            let n = self.faces_on.entry(e).or_insert(0);
+            *n += 1;
+            for v in [a, b] {
+                let open = &mut self.fan[v as usize].1;
+                *open = if *n == 1 { *open + 1 } else { *open - 1 };
+            }
+        }
+        for &v in &t.ids {
+            self.fan[v as usize].0 += 1;
         }
         self.grid.insert(t, self.kept.len());
         self.kept.push(i);
@@ -361,11 +583,28 @@ pub fn select_surface(
     budget: Option<usize>,
     opts: &SurfaceOptions,
 ) -> Result<Vec<[u32; 3]>, SurfaceError> {
-    if scores.len() != candidates.len() {
-        return Err(SurfaceError::ScoreCountMismatch {
-            candidates: candidates.len(),
-            scores: scores.len(),
-        });
+    let first: Vec<bool> = scores.iter().map(|&s| s >= min_score).collect();
+    select_surface_from(positions, candidates, scores, &first, budget, opts)
+}
+
+/// [`select_surface`] with the first pass's candidates named by `first`
+/// (one flag per candidate) rather than by a score floor: the order is the
+/// score's, what may start the surface another rule's.
+pub fn select_surface_from(
+    positions: &[[f32; 3]],
+    candidates: &[[u32; 3]],
+    scores: &[f64],
+    first: &[bool],
+    budget: Option<usize>,
+    opts: &SurfaceOptions,
+) -> Result<Vec<[u32; 3]>, SurfaceError> {
+    for n in [scores.len(), first.len()] {
+        if n != candidates.len() {
+            return Err(SurfaceError::ScoreCountMismatch {
+                candidates: candidates.len(),
+                scores: n,
+            });
+        }
     }
     if let Some(v) = positions
         .iter()
@@ -390,8 +629,8 @@ pub fn select_surface(
         .collect();
     let mut lengths: Vec<f64> = candidates
         .iter()
-        .zip(scores)
-        .filter(|(_, &s)| s >= min_score)
+        .zip(first)
+        .filter(|(_, &f)| f)
         .map(|(f, _)| norm(sub(p(f[0]), p(f[1]))))
         .filter(|l| *l > 0.0)
         .collect();
@@ -416,13 +655,16 @@ pub fn select_surface(
         },
         cos_coplanar: cos64(opts.coplanar_angle),
         scratch: Vec::new(),
+        fan: alloc::vec![(0, 0); positions.len()],
     };
     let mut taken = alloc::vec![false; candidates.len()];
     for &i in &order {
-        if s.kept.len() >= budget || scores[i] < min_score {
+        if s.kept.len() >= budget {
             break;
         }
-        taken[i] = s.offer(i, 0);
+        if first[i] {
+            taken[i] = s.offer(i, 0);
+        }
     }
     if opts.fill_holes {
         for _ in 0..FILL_PASSES {
@@ -446,6 +688,85 @@ pub fn select_surface(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A 21 x 21 grid of points on the unit square of z = 0, normals +z.
+    fn square_evidence() -> Evidence {
+        let mut points = Vec::new();
+        for i in 0..21 {
+            for j in 0..21 {
+                points.push([i as f32 / 20.0, j as f32 / 20.0, 0.0]);
+            }
+        }
+        let normals = alloc::vec![[0.0, 0.0, 2.0]; points.len()]; // any length
+        Evidence::new(&points, &normals).unwrap()
+    }
+
+    #[test]
+    fn evidence_favours_a_face_on_the_points() {
+        let evidence = square_evidence();
+        let positions = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+            [0.5, 0.0, 0.8],
+        ];
+        let score = evidence.face_scorer(&positions, &SurfaceOptions::default());
+        let on = score(&[0, 1, 2]);
+        let standing = score(&[0, 1, 4]); // off the points, its normal across theirs
+        assert!(on > -0.05, "{on}");
+        assert!(standing < -3.0, "{standing}");
+        assert!(score(&[1, 2, 3]) > standing);
+    }
+
+    #[test]
+    fn evidence_refuses_what_it_cannot_use() {
+        let p = [[0.0f32; 3]; 2];
+        assert!(matches!(
+            Evidence::new(&p, &p[..1]),
+            Err(SurfaceError::EvidenceNormals {
+                points: 2,
+                normals: 1
+            })
+        ));
+        assert!(matches!(
+            Evidence::new(&[], &[]),
+            Err(SurfaceError::EvidencePoints)
+        ));
+        assert!(matches!(
+            Evidence::new(&[[f32::NAN, 0.0, 0.0]], &[[0.0, 0.0, 1.0]]),
+            Err(SurfaceError::EvidencePoints)
+        ));
+    }
+
+    #[test]
+    fn options_out_of_range_are_refused() {
+        assert_eq!(SurfaceOptions::default().check(), Ok(()));
+        let bad = [
+            SurfaceOptions {
+                min_probability: 1.0,
+                ..SurfaceOptions::default()
+            },
+            SurfaceOptions {
+                min_learned_probability: 0.0,
+                ..SurfaceOptions::default()
+            },
+            SurfaceOptions {
+                evidence_scale: -1.0,
+                ..SurfaceOptions::default()
+            },
+            SurfaceOptions {
+                neighbour_edges: MAX_NEIGHBOUR_EDGES + 1,
+                ..SurfaceOptions::default()
+            },
+        ];
+        for o in bad {
+            assert!(
+                matches!(o.check(), Err(SurfaceError::InvalidOption { .. })),
+                "{o:?}"
+            );
+        }
+    }
 
     fn quad() -> Vec<[f32; 3]> {
         alloc::vec![

@@ -45,7 +45,10 @@ use core::fmt;
 
 use crate::interval::{edge_interval, face_interval};
 use crate::math::log_sigmoid64;
-use crate::surface::{select_surface, SurfaceError, SurfaceOptions};
+use crate::mesh::MeshError;
+use crate::surface::{
+    neighbour_edges, select_surface_from, Evidence, SurfaceError, SurfaceOptions,
+};
 
 /// Default cap on decoded edges: 8 Mi pairs (64 MiB as `[u32; 2]`), far more
 /// than an artist mesh has (a 100k-vertex mesh has about 300k edges).
@@ -674,6 +677,12 @@ pub fn decode_topology(
 /// `faces_per_edge` and `min_face_probability` are not used (the surface
 /// has at most two faces per edge, and its own probabilities). The edges
 /// are those of the kept faces.
+///
+/// With `evidence` (the input points), each vertex's
+/// `surface.neighbour_edges` nearest vertices join the candidate edges, and
+/// a face scores `max(log p, log min_learned_probability)` plus its
+/// [`Evidence`] log-likelihood.
+#[allow(clippy::too_many_arguments)]
 pub fn decode_surface(
     edge: &[f32],
     edge_width: usize,
@@ -682,6 +691,7 @@ pub fn decode_surface(
     positions: &[[f32; 3]],
     opts: &DecodeOptions,
     surface: &SurfaceOptions,
+    evidence: Option<&Evidence>,
 ) -> Result<Topology, TopologyError> {
     let ve = shared_vertex_count(edge, edge_width, face, face_width)?;
     if positions.len() != ve {
@@ -690,26 +700,57 @@ pub fn decode_surface(
             face: positions.len(),
         });
     }
+    surface.check().map_err(TopologyError::Surface)?;
     let (main, fill) = (surface.min_probability, surface.fill_probability);
-    for p in [main, fill] {
-        if !(p > 0.0 && p < 1.0) {
-            return Err(TopologyError::InvalidFaceProbability(p));
+    let fill = fill.min(main);
+    let floor = surface.min_learned_probability;
+    if evidence.is_some() {
+        if let Err(MeshError::NonFinite { vertex }) = crate::mesh::check_finite(positions) {
+            return Err(TopologyError::Surface(SurfaceError::NonFinite { vertex }));
         }
     }
-    let fill = fill.min(main);
     let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
     let face_log_p = |f: &[u32; 3]| face_log_probability(edge, edge_width, face, face_width, f);
-    let candidate_edges = strongest_edges_per_vertex(
+    let mut candidate_edges = strongest_edges_per_vertex(
         edges_above(edge, edge_width, candidate_threshold(fill), opts)?,
         ve,
         surface.candidates_per_vertex,
         |e| edge_interval(ze(e[0]), ze(e[1])),
     );
+    let geometry = evidence.map(|ev| ev.face_scorer(positions, surface));
+    if evidence.is_some() {
+        candidate_edges.extend(neighbour_edges(positions, surface.neighbour_edges));
+        candidate_edges.sort_unstable();
+        candidate_edges.dedup();
+    }
+    let log_floor = if geometry.is_some() {
+        libm::log(floor)
+    } else {
+        f64::NEG_INFINITY
+    };
     let min_log_p = libm::log(fill);
+    // A candidate passes the fill floor on each part: the learned one first
+    // (cheap), then the evidence; it scores their sum.
     let candidates = triangles_where(face, face_width, &candidate_edges, opts, |f| {
-        face_log_p(f) > min_log_p
+        face_log_p(f).max(log_floor) > min_log_p
     })?;
-    let mut scored: Vec<([u32; 3], f64)> = candidates.iter().map(|f| (*f, face_log_p(f))).collect();
+    // (face, score, whether the first pass may take it: its learned part
+    // above `main`); the score adds the evidence, which only orders
+    let log_main = libm::log(main);
+    let mut scored: Vec<([u32; 3], f64, bool)> = candidates
+        .iter()
+        .filter_map(|f| {
+            let learned = face_log_p(f).max(log_floor);
+            let first = learned >= log_main;
+            match &geometry {
+                None => Some((*f, learned, first)),
+                Some(g) => {
+                    let e = g(f);
+                    (e > min_log_p).then_some((*f, learned + e, first))
+                }
+            }
+        })
+        .collect();
     let cap = surface
         .candidates_per_vertex
         .saturating_mul(positions.len());
@@ -723,12 +764,14 @@ pub fn decode_surface(
         order.sort_unstable();
         scored = order.into_iter().map(|i| scored[i]).collect();
     }
-    let (candidates, scores): (Vec<[u32; 3]>, Vec<f64>) = scored.into_iter().unzip();
-    let mut faces = select_surface(
+    let candidates: Vec<[u32; 3]> = scored.iter().map(|c| c.0).collect();
+    let scores: Vec<f64> = scored.iter().map(|c| c.1).collect();
+    let first: Vec<bool> = scored.iter().map(|c| c.2).collect();
+    let mut faces = select_surface_from(
         positions,
         &candidates,
         &scores,
-        libm::log(main),
+        &first,
         opts.budget,
         surface,
     )
@@ -1054,6 +1097,65 @@ mod tests {
 
     fn icosahedron() -> Vec<[u32; 3]> {
         crate::test_shapes::icosahedron().1
+    }
+
+    /// Uninformative embeddings (every interval 0: each face has probability
+    /// 1/16) for `v` vertices.
+    fn flat_embeddings(v: usize) -> Vec<f32> {
+        alloc::vec![0.0; v * 8]
+    }
+
+    #[test]
+    fn evidence_alone_recovers_a_sphere_from_uninformative_embeddings() {
+        let (positions, truth) = crate::test_shapes::icosphere();
+        let mesh = crate::Mesh {
+            positions: positions.clone(),
+            faces: truth.clone(),
+        };
+        let s = crate::sample::sample_surface(&mesh, 4000, &mut Rng::new(3)).unwrap();
+        let evidence = Evidence::new(&s.points, &s.normals).unwrap();
+        let z = flat_embeddings(positions.len());
+        let decode = |evidence: Option<&Evidence>| {
+            decode_surface(
+                &z,
+                8,
+                &z,
+                8,
+                &positions,
+                &DecodeOptions::default(),
+                &SurfaceOptions::default(),
+                evidence,
+            )
+            .unwrap()
+        };
+        let with = decode(Some(&evidence));
+        let scores = compare_topology(&with, &mesh_topology(&truth));
+        assert!(scores.face.f1 > 0.95, "{scores:?}");
+        // the intervals alone say nothing here
+        let without = compare_topology(&decode(None), &mesh_topology(&truth));
+        assert!(without.face.f1 < 0.5, "{without:?}");
+        // a bad option is an error, not a panic
+        let err = decode_surface(
+            &z,
+            8,
+            &z,
+            8,
+            &positions,
+            &DecodeOptions::default(),
+            &SurfaceOptions {
+                evidence_scale: f64::NAN,
+                ..SurfaceOptions::default()
+            },
+            Some(&evidence),
+        )
+        .unwrap_err();
+        assert!(matches!(
+            err,
+            TopologyError::Surface(SurfaceError::InvalidOption {
+                name: "evidence_scale",
+                ..
+            })
+        ));
     }
 
     fn octahedron() -> Vec<[u32; 3]> {

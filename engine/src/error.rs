@@ -95,6 +95,11 @@ pub enum EngineError {
     Symmetries { symmetries: usize, max: usize },
     /// A minimum face probability outside `(0, 1)`.
     FaceProbability { probability: f64 },
+    /// A cap of faces per edge asked of the surface decoding, which keeps at
+    /// most two by construction.
+    FacesPerEdgeWithSurface,
+    /// A surface decoding option out of its range, or its evidence unusable.
+    Surface(nexus_core::surface::SurfaceError),
     /// The models generated too few vertices or no face.
     NothingGenerated { vertices: usize },
     /// Decoding or orienting the generated topology failed (a cap was hit).
@@ -196,6 +201,10 @@ impl fmt::Display for EngineError {
             EngineError::Symmetries { symmetries, max } => {
                 write!(f, "{symmetries} symmetries is outside 1..={max}")
             }
+            EngineError::Surface(e) => write!(f, "the surface decoding: {e}"),
+            EngineError::FacesPerEdgeWithSurface => f.write_str(
+                "faces per edge applies to the threshold decoding; the surface decoding keeps at most two",
+            ),
             EngineError::FaceProbability { probability } => write!(
                 f,
                 "the minimum face probability {probability} is not strictly between 0 and 1"

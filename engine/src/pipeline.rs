@@ -27,7 +27,7 @@ use nexus_core::flow::{FlowOptions, Sampler};
 use nexus_core::mesh::{check_finite, dequantize_point, Bounds, Normalization};
 use nexus_core::octree::Selection;
 use nexus_core::orient::orient_faces;
-use nexus_core::surface::SurfaceOptions;
+use nexus_core::surface::{Evidence, SurfaceOptions};
 use nexus_core::topology::{decode_surface, decode_topology, DecodeOptions};
 use nexus_core::{Mesh, Rng};
 use web_time::Instant;
@@ -61,7 +61,7 @@ pub fn face_cap(budget: u32) -> usize {
 const TOPOLOGY_STREAM: u64 = 0x746f_706f_6c6f_6779;
 
 /// Options of [`Pipeline::generate`]; `None` takes the bundle's default.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct GenerateOptions {
     /// Target face count, `1..=MAX_FACE_BUDGET` (default [`DEFAULT_FACE_BUDGET`]).
     pub faces: Option<u32>,
@@ -91,10 +91,42 @@ pub struct GenerateOptions {
     /// of those with all four intervals positive; meant with
     /// `faces_per_edge`. See [`DecodeOptions::min_face_probability`].
     pub min_face_probability: Option<f64>,
-    /// Decode to a surface instead ([`nexus_core::surface`]: at most two
-    /// faces per edge, none overlapping or crossing, holes closed), under
-    /// the same budget; excludes `faces_per_edge`.
+    /// The surface decoding ([`nexus_core::surface`]: at most two faces per
+    /// edge, none overlapping or crossing, holes closed), under the same
+    /// budget: the default, since it gives the closer mesh (CD 0.0495
+    /// against 0.0606 on val). `None`: the paper's threshold rule, with
+    /// `faces_per_edge`, which the surface decoding excludes.
     pub surface: Option<SurfaceOptions>,
+}
+
+impl Default for GenerateOptions {
+    fn default() -> GenerateOptions {
+        GenerateOptions {
+            faces: None,
+            seed: 0,
+            vertex_steps: None,
+            topology_steps: None,
+            topology_samples: None,
+            sampler: None,
+            selection: None,
+            depth: None,
+            faces_per_edge: None,
+            min_face_probability: None,
+            surface: Some(SurfaceOptions::default()),
+        }
+    }
+}
+
+/// [`GenerateOptions`] checked, with the bundle's defaults filled in.
+struct Resolved {
+    faces: u32,
+    level: u8,
+    vertex_flow: FlowOptions,
+    topology_flow: FlowOptions,
+    selection: Selection,
+    samples: usize,
+    /// With the user's `min_face_probability` applied.
+    surface: Option<SurfaceOptions>,
 }
 
 /// The result of [`Pipeline::generate`].
@@ -133,16 +165,9 @@ impl Pipeline {
         Ok(pipeline)
     }
 
-    /// Generates a mesh from points with normals (any frame; normals need
-    /// not be unit length). `progress` sees every model evaluation and may
-    /// cancel by returning `false`.
-    pub fn generate(
-        &self,
-        points: &[[f32; 3]],
-        normals: &[[f32; 3]],
-        options: &GenerateOptions,
-        progress: &mut ProgressFn<'_>,
-    ) -> Result<Generated, EngineError> {
+    /// Checks `options` against the bundle and fills in the bundle's
+    /// defaults: every option is checked here, before any work.
+    fn resolve(&self, options: &GenerateOptions) -> Result<Resolved, EngineError> {
         let faces = options.faces.unwrap_or(DEFAULT_FACE_BUDGET);
         if faces == 0 || faces > MAX_FACE_BUDGET {
             return Err(EngineError::FaceBudget {
@@ -163,19 +188,68 @@ impl Pipeline {
             sampler: options.sampler.unwrap_or(default.sampler),
         };
         let vertex_flow = flow(options.vertex_steps, self.vertex.flow);
-        let selection = options.selection.unwrap_or(self.vertex.selection);
         let topology_flow = flow(options.topology_steps, self.topology.flow);
         for f in [vertex_flow, topology_flow] {
             f.check().map_err(EngineError::Flow)?;
         }
         let samples = options.topology_samples.unwrap_or(self.topology.samples);
-        check_topology_samples(samples)?; // before the vertex stage runs
+        check_topology_samples(samples)?;
         if let Some(p) = options
             .min_face_probability
             .filter(|p| !(*p > 0.0 && *p < 1.0))
         {
             return Err(EngineError::FaceProbability { probability: p });
         }
+        if options.surface.is_some() && options.faces_per_edge.is_some() {
+            return Err(EngineError::FacesPerEdgeWithSurface);
+        }
+        let surface = options
+            .surface
+            .map(|s| s.with_min_probability(options.min_face_probability));
+        if let Some(s) = &surface {
+            s.check().map_err(EngineError::Surface)?;
+        }
+        Ok(Resolved {
+            surface,
+            faces,
+            level,
+            vertex_flow,
+            topology_flow,
+            selection: options.selection.unwrap_or(self.vertex.selection),
+            samples,
+        })
+    }
+
+    /// How many times [`Pipeline::generate`] calls its progress callback
+    /// with these options: a progress bar's length, so that the count of
+    /// calls so far over it is a monotone fraction of the work.
+    pub fn progress_total(&self, options: &GenerateOptions) -> Result<usize, EngineError> {
+        let r = self.resolve(options)?;
+        let evaluations = |f: FlowOptions| f.sampler.evaluations(f.steps);
+        // condition, decode and orient report once each
+        Ok(3 + usize::from(r.level) * evaluations(r.vertex_flow)
+            + r.samples * evaluations(r.topology_flow))
+    }
+
+    /// Generates a mesh from points with normals (any frame; normals need
+    /// not be unit length). `progress` sees every model evaluation and may
+    /// cancel by returning `false`.
+    pub fn generate(
+        &self,
+        points: &[[f32; 3]],
+        normals: &[[f32; 3]],
+        options: &GenerateOptions,
+        progress: &mut ProgressFn<'_>,
+    ) -> Result<Generated, EngineError> {
+        let Resolved {
+            faces,
+            level,
+            vertex_flow,
+            topology_flow,
+            selection,
+            samples,
+            surface,
+        } = self.resolve(options)?;
         let PreparedPoints {
             normalization,
             points,
@@ -264,9 +338,16 @@ impl Pipeline {
             min_face_probability: options.min_face_probability,
             ..DecodeOptions::default()
         };
+        // the input points, as the surface decoding's evidence
+        let evidence = match &surface {
+            Some(s) if s.evidence_scale > 0.0 => {
+                Some(Evidence::new(&points, &normals).map_err(EngineError::Surface)?)
+            }
+            _ => None,
+        };
         let decode = |samples: &[(Vec<f32>, Vec<f32>)]| {
             let e = pool_embeddings(samples, dims.edge_width, dims.face_width)?;
-            match &options.surface {
+            match &surface {
                 None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits),
                 Some(s) => decode_surface(
                     &e.edge,
@@ -276,6 +357,7 @@ impl Pipeline {
                     &positions,
                     &limits,
                     s,
+                    evidence.as_ref(),
                 ),
             }
             .map_err(|e| EngineError::Decode(e.to_string()))

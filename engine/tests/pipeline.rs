@@ -84,16 +84,17 @@ fn the_surface_decoding_gives_an_edge_manifold_mesh_within_the_budget() {
     let truth = rock();
     let (p, n) = cloud(&truth, 2048);
     let faces = 3 * truth.faces.len() as u32;
-    let plain = run(&p, &n, &quick(faces)).unwrap();
-    let surface = run(
+    let plain = run(
         &p,
         &n,
         &GenerateOptions {
-            surface: Some(nexus_core::surface::SurfaceOptions::default()),
+            surface: None,
             ..quick(faces)
         },
     )
     .unwrap();
+    assert!(GenerateOptions::default().surface.is_some(), "the default");
+    let surface = run(&p, &n, &quick(faces)).unwrap();
     assert_valid(&surface);
     let info = mesh_info(&surface);
     assert_eq!(info.non_manifold_edges, 0, "{info:?}");
@@ -196,6 +197,7 @@ fn a_cap_of_two_faces_per_edge_gives_an_edge_manifold_mesh() {
             &n,
             &GenerateOptions {
                 faces_per_edge: Some(2),
+                surface: None,
                 ..quick(faces)
             },
         )
@@ -204,6 +206,24 @@ fn a_cap_of_two_faces_per_edge_gives_an_edge_manifold_mesh() {
         assert_eq!(mesh_info(&capped).non_manifold_edges, 0);
         assert!(capped.faces.len() <= faces as usize);
     }
+    // the surface decoding (the default) takes no cap: refused before any work
+    let mut evaluations = 0;
+    let err = pipeline()
+        .generate(
+            &p,
+            &n,
+            &GenerateOptions {
+                faces_per_edge: Some(2),
+                ..quick(102)
+            },
+            &mut |_| {
+                evaluations += 1;
+                true
+            },
+        )
+        .unwrap_err();
+    assert!(matches!(err, EngineError::FacesPerEdgeWithSurface), "{err}");
+    assert_eq!(evaluations, 0);
 }
 
 #[test]
@@ -212,6 +232,7 @@ fn a_minimum_face_probability_decodes_a_valid_mesh_and_refuses_bad_values() {
     let options = GenerateOptions {
         faces_per_edge: Some(2),
         min_face_probability: Some(1.0 / 16.0),
+        surface: None,
         ..quick(300)
     };
     let mesh = run(&p, &n, &options).unwrap();
@@ -323,6 +344,8 @@ fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
         .collect();
     assert_eq!(levels, want, "one report per step of every level");
     assert!(seen.iter().all(|p| p.step < p.steps));
+    // the bar's length: exactly the number of reports
+    assert_eq!(pipeline().progress_total(&quick(300)).unwrap(), seen.len());
 }
 
 #[test]

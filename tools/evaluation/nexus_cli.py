@@ -63,25 +63,17 @@ class Nexus:
     def sample(self, mesh: Path, out: Path, count: int, seed: int) -> None:
         self.run("sample", mesh, "--count", str(count), "--seed", str(seed), "-o", out)
 
-    def generate(self, points: Path, out: Path, faces: int, seed: int, bundle: Path | None = None,
-                 selection: str | None = None, faces_per_edge: int | None = None,
-                 topology_samples: int | None = None, topology_steps: int | None = None,
-                 min_face_probability: float | None = None, surface: bool = False) -> Any:
-        """`nexus generate --json`: its report (counts, seconds per stage)."""
-        extra = _options(bundle=bundle, selection=selection, faces_per_edge=faces_per_edge,
-                         topology_samples=topology_samples, topology_steps=topology_steps,
-                         min_face_probability=min_face_probability) + ["--surface"] * surface
-        stdout = self.run("generate", points, "-o", out, "--faces", str(faces), "--seed", str(seed), "--json", *extra)
+    def generate(self, points: Path, out: Path, faces: int, seed: int, **options: Any) -> Any:
+        """`nexus generate --json`: its report (counts, seconds per stage). `options`: `--name value` flags
+        (`_` for `-`; None leaves a flag out)."""
+        stdout = self.run("generate", points, "-o", out, "--faces", str(faces), "--seed", str(seed), "--json",
+                          *_options(**options))
         return parse_json_stdout(stdout)
 
-    def topology_generate(self, mesh: Path, out: Path, seed: int, bundle: Path | None = None,
-                          faces_per_edge: int | None = None, topology_samples: int | None = None,
-                          steps: int | None = None, min_face_probability: float | None = None,
-                          surface: bool = False) -> Any:
-        """`nexus topology generate --json`: faces for the mesh's own quantized vertices."""
-        extra = _options(bundle=bundle, faces_per_edge=faces_per_edge, topology_samples=topology_samples,
-                         steps=steps, min_face_probability=min_face_probability) + ["--surface"] * surface
-        stdout = self.run("topology", "generate", mesh, "-o", out, "--seed", str(seed), "--json", *extra)
+    def topology_generate(self, mesh: Path, out: Path, seed: int, **options: Any) -> Any:
+        """`nexus topology generate --json`: faces for the mesh's own quantized vertices; `options` as `generate`'s."""
+        stdout = self.run("topology", "generate", mesh, "-o", out, "--seed", str(seed), "--json",
+                          *_options(**options))
         return parse_json_stdout(stdout)
 
     def eval_set(self, pred_dir: Path, gt_dir: Path, samples: int, seed: int) -> dict[str, dict[str, Any]]:

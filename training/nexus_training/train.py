@@ -86,11 +86,11 @@ class Run:
                 f.write(json.dumps(row) + "\n")
             print(json.dumps(row), flush=True)
 
-    def save(self, state: dict) -> None:
+    def save(self, state: dict, name: str = "ckpt.pt") -> None:
         if self.main:
-            tmp = self.out / "ckpt.pt.tmp"
+            tmp = self.out / (name + ".tmp")
             torch.save(state, tmp)
-            os.replace(tmp, self.out / "ckpt.pt")
+            os.replace(tmp, self.out / name)
 
     def close(self) -> None:
         if self.distributed:

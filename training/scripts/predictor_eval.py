@@ -5,7 +5,7 @@
 
 With --shipped instead of --checkpoint, the shipped stage (`nexus topology generate`, the bundle's denoiser) is
 scored the same way, for the comparison. For each val mesh of SHARDS (its quantized vertices and its surface samples with normals): the predictor's
-embeddings go to OUT/npz/, `nexus topology decode` decodes and orients them (`--surface`, or `--faces-per-edge 2`,
+embeddings go to OUT/npz/, `nexus topology decode` decodes and orients them (`--decode surface`, or `--faces-per-edge 2`,
 or the paper's threshold) into OUT/pred/<id>.obj, and `nexus eval` compares OUT/pred with the original meshes
 (CD, HD, ECD, NC at 50,000 samples). Face and edge F1 are against the quantized true faces (the vertex sets are the
 same), with the share of non-manifold and boundary edges and #F against the true #F. Prints one JSON summary (means
@@ -30,7 +30,8 @@ from nexus_training.losses import _keys, unique_edges  # noqa: E402
 from nexus_training.predictor.train import attach_features, embeddings, load_predictor  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
-DECODES = {"surface": ["--surface"], "cap2": ["--faces-per-edge", "2"], "threshold": []}
+DECODES = {"surface": ["--decode", "surface"], "cap2": ["--decode", "threshold", "--faces-per-edge", "2"],
+           "threshold": ["--decode", "threshold"]}
 
 
 def edge_stats(faces: np.ndarray) -> tuple[float, float]:

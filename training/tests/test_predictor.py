@@ -99,7 +99,7 @@ def test_the_predictor_learns_the_faces_of_a_sphere():
     opt = torch.optim.Adam(model.parameters(), lr=3e-3)
     first = None
     for _ in range(300):
-        loss, parts = predictor_loss(model, collate([m]), t.face_weight)
+        loss, parts = predictor_loss(model, collate([m]), t.face_weight, t.logit_clip)
         first = first or parts["loss"]
         opt.zero_grad()
         loss.backward()
@@ -127,3 +127,5 @@ def test_a_run_writes_its_learning_curve_and_resumes(shards, tmp_path):
     assert seconds == sorted(seconds)
     ck = torch.load(out / "ckpt.pt", weights_only=False)
     assert ck["step"] == 5 and ck["dataset"]
+    best = torch.load(out / "best.pt", weights_only=False)  # the best by val cap-2 face F1
+    assert best["step"] in (3, 5) and best["best_face_f1"] == max(v["val"]["cap2"]["face_f1"] for v in vals)

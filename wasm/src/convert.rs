@@ -78,11 +78,6 @@ pub fn number(options: &JsValue, key: &str) -> Result<Option<f64>, JsError> {
     typed(options, key, "a number", JsValue::as_f64)
 }
 
-/// An optional boolean option.
-pub fn boolean(options: &JsValue, key: &str) -> Result<Option<bool>, JsError> {
-    typed(options, key, "a boolean", JsValue::as_bool)
-}
-
 /// An optional string option.
 pub fn string(options: &JsValue, key: &str) -> Result<Option<String>, JsError> {
     typed(options, key, "a string", JsValue::as_string)

@@ -6,12 +6,11 @@ use std::collections::BTreeMap;
 use js_sys::{Array, Function, Map, Object, Reflect};
 use nexus_engine::topology::parse_sampler;
 use nexus_engine::vertex::parse_selection;
-use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress};
+use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress, Stage};
 use wasm_bindgen::prelude::*;
 
 use crate::convert::{
-    boolean, bytes, flat_f32, flat_u32, integer, number, object, points, seed, string, triangles,
-    MAX_SEED,
+    bytes, flat_f32, flat_u32, integer, number, object, points, seed, string, triangles, MAX_SEED,
 };
 use nexus_core::surface::SurfaceOptions;
 
@@ -196,18 +195,27 @@ fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
         depth: integer(options, "depth", f64::from(u8::MAX))?.map(|x| x as u8),
         faces_per_edge: integer(options, "facesPerEdge", f64::from(u32::MAX))?.map(|x| x as usize),
         min_face_probability: number(options, "minFaceProbability")?,
-        surface: boolean(options, "surface")?
-            .unwrap_or(false)
-            .then(SurfaceOptions::default),
+        surface: match string(options, "decode")?.as_deref() {
+            None | Some("surface") => Some(SurfaceOptions::default()),
+            Some("threshold") => None,
+            Some(other) => {
+                return Err(JsError::new(&format!(
+                    "decode must be \"surface\" or \"threshold\", not {other:?}"
+                )))
+            }
+        },
     })
 }
 
-fn progress_object(p: &Progress) -> JsValue {
+/// `done` of `total` is the whole generation's share finished, monotone.
+fn progress_object(p: &Progress, done: usize, total: usize) -> JsValue {
     object(&[
         ("stage", p.stage.as_str().into()),
         ("level", p.level.map_or(JsValue::NULL, JsValue::from)),
         ("step", JsValue::from_f64(p.step as f64)),
         ("steps", JsValue::from_f64(p.steps as f64)),
+        ("done", JsValue::from_f64(done as f64)),
+        ("total", JsValue::from_f64(total as f64)),
     ])
 }
 
@@ -224,10 +232,13 @@ impl Pipeline {
 
     /// Generates a mesh. `options`: `{ faces, seed, vertexSteps,
     /// topologySteps, topologySamples, sampler ("euler", "heun" or "dpm-solver-2"), selection
-    /// ("threshold" or "budget"), depth, facesPerEdge (2: edge-manifold),
-    /// minFaceProbability (in (0, 1), with facesPerEdge) }`,
-    /// each optional. `progress({ stage, level, step, steps })` is called
-    /// before every model evaluation; returning `false` cancels (the error
+    /// ("threshold" or "budget"), depth, decode ("surface", the default, or
+    /// "threshold", the paper's rule), facesPerEdge (with decode
+    /// "threshold"; 2: edge-manifold), minFaceProbability (in (0, 1)) }`,
+    /// each optional. `progress({ stage, level, step, steps, done, total })`
+    /// is called before every model evaluation (`done / total`: the share of
+    /// the whole generation finished, monotone) and once more at the end
+    /// with `done == total`; returning `false` cancels (the error
     /// is then named `AbortError`), and an exception it throws ends the
     /// generation with that exception.
     ///
@@ -243,10 +254,17 @@ impl Pipeline {
         let cloud = points(points_flat, "points")?;
         let normals = points(normals_flat, "normals")?;
         let options = generate_options(&options)?;
+        let total = self
+            .pipeline
+            .progress_total(&options)
+            .map_err(JsError::from)?;
         let mut thrown: Option<JsValue> = None;
+        let mut done = 0;
         let mut callback = |p: &Progress| -> bool {
             let Some(f) = &progress else { return true };
-            match f.call1(&JsValue::NULL, &progress_object(p)) {
+            let report = progress_object(p, done, total);
+            done = (done + 1).min(total);
+            match f.call1(&JsValue::NULL, &report) {
                 Ok(answer) => answer != JsValue::FALSE,
                 Err(e) => {
                     thrown = Some(e);
@@ -269,6 +287,16 @@ impl Pipeline {
             }
             Err(e) => return Err(JsError::from(e).into()),
         };
+        if let Some(f) = &progress {
+            // the last report: all of the work done
+            let last = Progress {
+                stage: Stage::Orient,
+                level: None,
+                step: 1,
+                steps: 1,
+            };
+            f.call1(&JsValue::NULL, &progress_object(&last, total, total))?;
+        }
         let stage_seconds = Object::new();
         for (stage, seconds) in &generated.stage_seconds {
             // Setting a property on a fresh plain object cannot fail.

@@ -11,7 +11,6 @@ const bundleUrl = new URL(params.get('bundle') ?? '../../models/nexus-tiny/', lo
 /** Points sampled on an input mesh: `?points=N`, else 4096 or the bundle's
  * `dims.near_points` (the `near` input reads more points than the encoder). */
 let samplePoints = Number(params.get('points') ?? 4096);
-const STAGES = ['condition', 'vertices', 'topology', 'decode', 'orient'];
 
 const $ = (id) => document.getElementById(id);
 const ui = {
@@ -23,7 +22,7 @@ const ui = {
   depth: $('depth'),
   selection: $('selection'),
   topologySamples: $('topology-samples'),
-  manifold: $('manifold'),
+  decode: $('decode'),
   generate: $('generate'),
   cancel: $('cancel'),
   progress: $('progress'),
@@ -254,13 +253,7 @@ ui.view.addEventListener('drop', async (e) => {
 // --- generation ---------------------------------------------------------------
 
 function onProgress(p) {
-  const stage = Math.max(0, STAGES.indexOf(p.stage));
-  let within = p.steps > 0 ? p.step / p.steps : 0;
-  if (p.stage === 'vertices' && p.level) {
-    // The vertex stage runs once per octree level.
-    within = (p.level - 1 + within) / Math.max(1, Number(ui.depth.value) || 1);
-  }
-  ui.progress.value = (stage + within) / STAGES.length;
+  ui.progress.value = p.total > 0 ? p.done / p.total : 0;
   const level = p.level !== undefined && p.level !== null ? ` level ${p.level}` : '';
   ui.status.textContent = `${p.stage}${level}: ${p.step} / ${p.steps}`;
 }
@@ -297,7 +290,8 @@ ui.generate.addEventListener('click', async () => {
       depth: Number(ui.depth.value) || undefined,
       selection: ui.selection.value || undefined,
       topologySamples: Number(ui.topologySamples.value) || undefined,
-      facesPerEdge: ui.manifold.checked ? 2 : undefined,
+      decode: ui.decode.value === 'surface' ? 'surface' : 'threshold',
+      facesPerEdge: ui.decode.value === 'manifold' ? 2 : undefined,
       onProgress,
       signal: running.signal,
     });

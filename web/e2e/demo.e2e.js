@@ -59,7 +59,7 @@ try {
   await page.getByTestId('depth').fill('9');
   await page.getByTestId('selection').selectOption('budget');
   await page.getByTestId('topology-samples').fill('2');
-  await page.getByTestId('manifold').check();
+  await page.getByTestId('decode').selectOption('manifold');
   await page.getByTestId('generate').click();
   await page.waitForFunction(
     () => document.querySelector('[data-testid=face-count]').textContent !== '' ||

@@ -118,8 +118,8 @@ export class NexusWorker {
   /**
    * Generates a mesh from points and normals (flat Float32Arrays).
    * `options`: the generation options (faces, seed, vertexSteps,
-   * topologySteps, topologySamples, sampler, selection, depth, facesPerEdge,
-   * minFaceProbability, surface), plus
+   * topologySteps, topologySamples, sampler, selection, depth, decode,
+   * facesPerEdge, minFaceProbability), plus
    * `onProgress(progress)` and an AbortSignal `signal`.
    */
   async generate(points, normals, options = {}) {

@@ -132,6 +132,13 @@ export interface Progress {
   level: number | null;
   step: number;
   steps: number;
+  /**
+   * Of `total` reports, how many came before this one: `done / total` is
+   * the share of the whole generation finished, monotone, and the last
+   * report has `done === total`.
+   */
+  done: number;
+  total: number;
 }
 
 export interface GenerateOptions {
@@ -156,23 +163,24 @@ export interface GenerateOptions {
   /** Stop the octree at this level (coarser vertices). */
   depth?: number;
   /**
-   * At most this many faces on an edge, the likeliest kept: 2 gives an
-   * edge-manifold mesh (default: no cap, non-manifold faces kept).
+   * How faces are chosen from the intervals. 'surface' (the default, the
+   * closer mesh): greedily by probability, at most two per edge, none
+   * overlapping or crossing a kept face, then small holes closed, under the
+   * face budget. 'threshold': the paper's rule, every face whose four
+   * intervals are positive.
+   */
+  decode?: 'surface' | 'threshold';
+  /**
+   * With `decode: 'threshold'`: at most this many faces on an edge, the
+   * likeliest kept (2 gives an edge-manifold mesh; default: no cap).
    */
   facesPerEdge?: number;
   /**
    * Keep a face when σ(face) times the σ of its three edges exceeds this, in
-   * (0, 1), instead of when all four intervals are positive (0.0625 keeps
-   * every default face and adds those one missed edge would lose); meant
-   * with `facesPerEdge: 2`.
+   * (0, 1): the surface decoding's first pass (default 0.0625), or, with
+   * 'threshold', instead of all four intervals positive.
    */
   minFaceProbability?: number;
-  /**
-   * Keep only faces that form a surface: greedily by probability, at most
-   * two per edge, none overlapping or crossing a kept face, then small holes
-   * closed; under the same face budget. Not with `facesPerEdge`.
-   */
-  surface?: boolean;
 }
 
 export interface Generated {

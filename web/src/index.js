@@ -263,9 +263,10 @@ export class Pipeline {
 
   /**
    * `input`: { points, normals } (flat Float32Arrays, any frame).
-   * `options`: { faces, seed, vertexSteps, topologySteps, topologySamples, sampler, selection, depth, facesPerEdge,
-   *   minFaceProbability, surface }.
-   * `onProgress({ stage, level, step, steps })` may return false to cancel.
+   * `options`: { faces, seed, vertexSteps, topologySteps, topologySamples, sampler, selection, depth, decode,
+   *   facesPerEdge, minFaceProbability }.
+   * `onProgress({ stage, level, step, steps, done, total })` may return false to cancel; `done / total` is the
+   *   share finished.
    */
   generate(input, options = {}, onProgress) {
     return call('generate', () => this.inner.generate(f32(input.points), f32(input.normals), options, onProgress));

@@ -175,6 +175,11 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   assert.deepEqual(Object.keys(r.stageSeconds), ['condition', 'vertices', 'topology', 'decode', 'orient']);
   assert.deepEqual([...new Set(seen.map((p) => p.stage))], Object.keys(r.stageSeconds));
   assert.ok(seen.filter((p) => p.stage === 'vertices').every((p) => p.level >= 1 && p.level <= 9));
+  // one overall fraction: the same total throughout, done counting up to it
+  const total = seen[0].total;
+  assert.ok(total > 5 && seen.every((p) => p.total === total));
+  assert.deepEqual(seen.map((p) => p.done), [...Array(seen.length).keys()]);
+  assert.equal(seen.at(-1).done, total);
   // In the frame of the input: inside the cube that normalization maps to
   // [-1, 1]^3 (the bounding box's centre, half its longest side).
   const axes = [0, 1, 2].map((k) => {
@@ -191,6 +196,22 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
     message: 'generation cancelled',
   });
   assert.throws(() => pipeline.generate(input, { faces: 0 }), { message: /face budget/ });
+  // the surface decoding (the default) is edge-manifold; the threshold rule takes a cap
+  const edgeUses = (indices) => {
+    const uses = new Map();
+    for (let f = 0; f < indices.length; f += 3) {
+      for (let k = 0; k < 3; k++) {
+        const [a, b] = [indices[f + k], indices[f + (k + 1) % 3]].sort((x, y) => x - y);
+        uses.set(`${a},${b}`, (uses.get(`${a},${b}`) ?? 0) + 1);
+      }
+    }
+    return Math.max(...uses.values());
+  };
+  assert.ok(edgeUses(r.indices) <= 2);
+  const capped = pipeline.generate(input, { ...quick, decode: 'threshold', facesPerEdge: 2 });
+  assert.ok(capped.indices.length > 0 && edgeUses(capped.indices) <= 2);
+  assert.throws(() => pipeline.generate(input, { ...quick, facesPerEdge: 2 }), { message: /threshold decoding/ });
+  assert.throws(() => pipeline.generate(input, { ...quick, decode: 'poisson' }), { message: /decode must be/ });
   const pooled = pipeline.generate(input, { ...quick, topologySamples: 2 });
   assert.ok(pooled.indices.length > 0 && pooled.indices.every((i) => i < pooled.positions.length / 3));
   assert.throws(() => pipeline.generate(input, { ...quick, topologySamples: 0 }), { message: /topology samples/ });

@@ -172,16 +172,17 @@ fn topology_decode_caps_the_faces_per_edge() {
     assert_eq!((count(&one, "edges"), count(&one, "faces")), (6, 1));
     // every edge of it has exactly two faces: a cap of 2 keeps them all
     assert_eq!(count(&decode("2"), "faces"), 4);
-    // a closed tetrahedron is a surface: --surface keeps it whole, and its
-    // edges are those of the kept faces
-    let surface = ok_json(&["topology", "decode", s(&input), "--json", "--surface"]);
+    // a closed tetrahedron is a surface: the surface decoding (the default)
+    // keeps it whole, and its edges are those of the kept faces
+    let surface = ok_json(&["topology", "decode", s(&input), "--json"]);
     assert_eq!((count(&surface, "edges"), count(&surface, "faces")), (6, 4));
     let both = nexus(&[
         "topology",
         "decode",
         s(&input),
         "--json",
-        "--surface",
+        "--decode",
+        "surface",
         "--faces-per-edge",
         "2",
     ]);

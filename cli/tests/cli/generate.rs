@@ -66,13 +66,18 @@ fn generate_from_a_mesh_and_from_its_point_cloud() {
     let again = ok_json(&args);
     assert_eq!(j["faces"], again["faces"]);
     assert_eq!(j["vertices"], again["vertices"]);
-    // --surface: an edge-manifold mesh within the budget
-    args.push("--surface");
-    let surface = ok_json(&args);
+    // the default, the surface decoding: an edge-manifold mesh within the
+    // budget
     let info = ok_json(&["info", s(&out)]);
-    assert_eq!(info["faces"], surface["faces"]);
+    assert_eq!(info["faces"], j["faces"]);
     assert_eq!(info["non_manifold_edges"], 0, "{info}");
-    assert!(surface["faces"].as_u64().unwrap() <= surface["face_budget"].as_u64().unwrap());
+    assert!(j["faces"].as_u64().unwrap() <= j["face_budget"].as_u64().unwrap());
+    args.extend(["--decode", "threshold"]);
+    let threshold = ok_json(&args);
+    assert_eq!(ok_json(&["info", s(&out)])["faces"], threshold["faces"]);
+    args.extend(["--faces-per-edge", "2"]);
+    let capped = ok_json(&args);
+    assert_eq!(ok_json(&["info", s(&out)])["faces"], capped["faces"]);
 }
 
 #[test]

@@ -156,9 +156,10 @@ fn a_cap_of_two_faces_per_edge_writes_an_edge_manifold_mesh() {
     let rt = ["topology", "roundtrip", rock.to_str().unwrap(), "--json"];
     let rt_capped = ok_json(&[&rt[..], &["--faces-per-edge", "2"]].concat());
     check_scores(&rt_capped);
-    // --surface: edge-manifold too, and the written mesh is what it reports
+    // the surface decoding: edge-manifold too, and the written mesh is what
+    // it reports
     let surface_out = dir.path().join("surface.ply");
-    let surface = generate(&["--surface", "-o", surface_out.to_str().unwrap()]);
+    let surface = generate(&["--decode", "surface", "-o", surface_out.to_str().unwrap()]);
     check_scores(&surface);
     assert_eq!(
         surface["non_manifold_share"].as_f64(),

@@ -7,7 +7,8 @@ Each step draws `batch_size` train meshes (the predictor is exactly invariant to
 neighbours, the true edges, random pairs) plus that of the face interval over candidate triplets (the faces, the
 edge graph's other triangles, wedges, flipped diagonals, neighbour and random triplets): O(V K) per mesh, never
 O(V^2). Validation decodes all pairs of each val mesh as core does (threshold, and the cap of two faces per edge).
-Logs: OUT/log.jsonl, with the training seconds of every row (the learning curve); checkpoint OUT/ckpt.pt.
+Logs: OUT/log.jsonl, with the training seconds of every row (the learning curve); checkpoints OUT/ckpt.pt (the last) and
+OUT/best.pt (the best by val cap-2 face F1).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ class PredictorTrainConfig:
     grad_clip: float = 1.0
     max_vertices: int = 3000  # train meshes with more vertices are skipped
     face_weight: float = 1.0
+    logit_clip: float = 8.0  # logits clamped to [-clip, clip] before the BCE: pairs beyond it stop pulling
     random_pairs: int = 2  # random negative pairs per vertex
     knn_triplets: int = 4  # triplets (i, two neighbours of i) per vertex
     wedge_triplets: int = 2  # wedges of the true edge graph per vertex
@@ -122,15 +124,19 @@ class PredictorCollate:
         return out
 
 
-def predictor_loss(model, batch, face_weight: float):
+def predictor_loss(model, batch, face_weight: float, logit_clip: float):
+    """Label-balanced BCE of the edge and face intervals. The logits are clamped (zero gradient outside), so a true
+    edge or face whose position term puts it at -10 to -100 (a long edge, a large face) stops raising every
+    interval: in experiment 0001 those pulled val F1 down after step 400."""
     core = model if hasattr(model, "cfg") else model.module
     z = model(*batch_inputs(batch))
     ze, zf = core.split(z)
     e = batch["pairs"]
-    edge = balanced_bce(edge_interval(ze[e[:, 0]], ze[e[:, 1]]), batch["pair_labels"], balance="label")
+    edge_logits = edge_interval(ze[e[:, 0]], ze[e[:, 1]]).clamp(-logit_clip, logit_clip)
+    edge = balanced_bce(edge_logits, batch["pair_labels"], balance="label")
     t = batch["triplets"]
-    face = balanced_bce(face_interval(zf[t[:, 0]], zf[t[:, 1]], zf[t[:, 2]]), batch["triplet_labels"],
-                        balance="label")
+    face_logits = face_interval(zf[t[:, 0]], zf[t[:, 1]], zf[t[:, 2]]).clamp(-logit_clip, logit_clip)
+    face = balanced_bce(face_logits, batch["triplet_labels"], balance="label")
     total = edge + face_weight * face
     return total, {"loss": total.item(), "edge": edge.item(), "face": face.item()}
 
@@ -199,11 +205,12 @@ def train(args) -> dict:
              "features_s": round(time.time() - t0, 1), "hardware": hardware(), "resume": resume is not None})
     model = TopologyPredictor(mc).to(run.device)
     opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
-    step, seconds, last_val = 0, 0.0, None
+    step, seconds, last_val, best = 0, 0.0, None, -1.0
     if resume:
         model.load_state_dict(resume["model"])
         opt.load_state_dict(resume["optimizer"])
         step, seconds, last_val = resume["step"], resume["seconds"], resume.get("val")
+        best = resume.get("best_face_f1", -1.0)
     net = model
     if run.distributed:
         net = torch.nn.parallel.DistributedDataParallel(model)
@@ -211,10 +218,10 @@ def train(args) -> dict:
     rng = np.random.default_rng(t.seed * 104729 + run.rank + step)
     info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
 
-    def checkpoint():
+    def checkpoint(name="ckpt.pt"):
         run.save({"stage": "predictor", "config": {k: dataclasses.asdict(v) for k, v in cfg.items()},
                   "model": model.state_dict(), "optimizer": opt.state_dict(), "step": step, "seconds": seconds,
-                  "val": last_val} | info)
+                  "val": last_val, "best_face_f1": best} | info, name)
 
     n = len(train_ds)
     shard = np.arange(run.rank, n, run.world)  # each process its own meshes
@@ -227,7 +234,7 @@ def train(args) -> dict:
                 group["lr"] = lr_at(step, t)
             batch = collate([train_ds.meshes[i] for i in rng.choice(shard, size=t.batch_size)])
             batch = {k: v.to(run.device) for k, v in batch.items()}
-            loss, parts = predictor_loss(net, batch, t.face_weight)
+            loss, parts = predictor_loss(net, batch, t.face_weight, t.logit_clip)
             gn = optimizer_step(opt, model, loss, t.grad_clip)
             step += 1
             now = time.time()
@@ -241,6 +248,9 @@ def train(args) -> dict:
             if run.main and (step % t.val_every == 0 or step == t.steps):
                 last_val = validate(model, val_ds.meshes)
                 run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
+                if last_val["cap2"]["face_f1"] > best:  # the run keeps its best model by val, not its last
+                    best = last_val["cap2"]["face_f1"]
+                    checkpoint("best.pt")
                 tick = time.time()  # validation time is not training time
             if step % t.ckpt_every == 0 or step == t.steps:
                 checkpoint()
