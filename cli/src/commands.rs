@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use nexus_core::{
     mesh::{self, mesh_info, quantize_mesh, MeshInfo},
     octree::{encode_octree, Octree},
@@ -175,6 +175,10 @@ pub fn topology_decode(
 
 pub fn sample(input: &Path, count: usize, seed: u64, output: &Path) -> Result<()> {
     files::check_output(output)?;
+    let limit = nexus_engine::pipeline::MAX_POINTS;
+    if count > limit {
+        bail!("--count {count} is above the limit of {limit} points");
+    }
     let mesh = files::read_surface(input)?;
     let samples = sample_surface(&mesh, count, &mut Rng::new(seed))
         .with_context(|| format!("sampling {}", input.display()))?;

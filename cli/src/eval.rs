@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use nexus_core::metrics::{evaluate_meshes, EvalOptions, EvalReport};
+use nexus_core::metrics::{evaluate_meshes, EvalOptions, EvalReport, MAX_EVAL_SAMPLES};
 use serde_json::{json, Value};
 
 use crate::files;
@@ -31,8 +31,8 @@ fn mesh_files(root: &Path) -> Result<BTreeMap<PathBuf, PathBuf>> {
 }
 
 pub fn run(pred: &Path, gt: &Path, samples: usize, seed: u64, json_out: bool) -> Result<()> {
-    if samples == 0 {
-        bail!("--samples must be at least 1");
+    if !(1..=MAX_EVAL_SAMPLES).contains(&samples) {
+        bail!("--samples must be from 1 to {MAX_EVAL_SAMPLES}, not {samples}");
     }
     let options = EvalOptions { samples, seed };
     match (pred.is_dir(), gt.is_dir()) {

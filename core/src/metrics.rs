@@ -42,7 +42,13 @@ pub enum MetricsError {
     NoAdjacentFaces,
     /// `EvalOptions::samples` is zero.
     ZeroSamples,
+    /// `EvalOptions::samples` is above [`MAX_EVAL_SAMPLES`].
+    TooManySamples { samples: usize, limit: usize },
 }
+
+/// Most points [`evaluate_meshes`] samples per surface: 200 times the
+/// paper's 50,000, so a typo cannot run for minutes.
+pub const MAX_EVAL_SAMPLES: usize = 10_000_000;
 
 impl fmt::Display for MetricsError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -59,6 +65,10 @@ impl fmt::Display for MetricsError {
                 "normal consistency is undefined: no two positive-area faces share an edge",
             ),
             MetricsError::ZeroSamples => f.write_str("the number of evaluation samples is zero"),
+            MetricsError::TooManySamples { samples, limit } => write!(
+                f,
+                "{samples} evaluation samples is above the limit of {limit}"
+            ),
         }
     }
 }
@@ -446,6 +456,12 @@ pub fn evaluate_meshes(
 ) -> Result<EvalReport, MetricsError> {
     if opts.samples == 0 {
         return Err(MetricsError::ZeroSamples);
+    }
+    if opts.samples > MAX_EVAL_SAMPLES {
+        return Err(MetricsError::TooManySamples {
+            samples: opts.samples,
+            limit: MAX_EVAL_SAMPLES,
+        });
     }
     let normalize = |m: &Mesh, which| {
         m.normalized()

@@ -29,7 +29,7 @@ use tract_onnx::prelude::{tensor1, Tensor};
 use crate::bundle::{sym, Bundle, Dim, Io};
 use crate::error::EngineError;
 use crate::model::{matrix, values, OnnxModel};
-use crate::pipeline::{prepare_points, PreparedPoints};
+use crate::pipeline::{prepare_points, PreparedPoints, MAX_FACE_BUDGET};
 use crate::progress::{ProgressFn, Stage, Watched};
 use crate::topology::parse_sampler;
 
@@ -255,10 +255,10 @@ impl VertexModels {
                 max: self.depth,
             });
         }
-        if !(options.faces >= 1.0 && options.faces <= f32::from(u16::MAX)) {
+        if !(options.faces >= 1.0 && options.faces <= MAX_FACE_BUDGET as f32) {
             return Err(EngineError::FaceBudget {
                 faces: options.faces as u64,
-                max: u32::from(u16::MAX),
+                max: MAX_FACE_BUDGET,
             });
         }
         let mut rng = Rng::new(options.seed);

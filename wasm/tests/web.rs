@@ -67,8 +67,8 @@ fn bad_files_are_js_errors_with_clear_messages() {
         b"v 0 0 0\nv 1 0 0\nf 1 2 7\n",
         Some("obj".into()),
     ));
-    // OBJ indices are 1-based: 7 is vertex 6 of 0..2.
-    assert!(m.contains("refers to vertex 6"), "{m}");
+    // the index as written (OBJ's are 1-based), with its line
+    assert!(m.contains("line 3: vertex index 7"), "{m}");
     let m = message(read_mesh(
         b"ply\nformat ascii 1.0\nelement vertex 3\n",
         None,
@@ -575,7 +575,11 @@ fn the_selection_option_reaches_the_vertex_stage() {
 fn faces_per_edge_caps_the_faces_on_every_edge() {
     let pipeline = generation_pipeline();
     let (points, normals, _, _) = rock_cloud();
-    let opts = options(&[("faces", 102.into()), ("facesPerEdge", 2.into())]);
+    let opts = options(&[
+        ("faces", 102.into()),
+        ("decode", "threshold".into()),
+        ("facesPerEdge", 2.into()),
+    ]);
     let r = pipeline.generate(&points, &normals, opts, None).unwrap();
     let info = mesh_info(&f32s(&r, "positions"), &u32s(&r, "indices")).unwrap();
     assert!(get(&info, "faces").as_f64().unwrap() > 0.0);
@@ -583,6 +587,7 @@ fn faces_per_edge_caps_the_faces_on_every_edge() {
     // faces by probability under the same cap: still edge-manifold
     let opts = options(&[
         ("faces", 102.into()),
+        ("decode", "threshold".into()),
         ("facesPerEdge", 2.into()),
         ("minFaceProbability", 0.0625.into()),
     ]);

@@ -175,6 +175,27 @@ fn generate_errors_are_one_clear_line() {
         "none.ply",
     );
     fails_with(&["generate", s(&rock), "--depth", "12"], "depth 12");
+    // argument errors too: one line, exit 1 (clap's own are several, exit 2)
+    fails_with(&["generate", s(&rock), "--seed", "-1"], "'-1'");
+    fails_with(&["generate", s(&rock), "--faces", "-1"], "'-1'");
+    fails_with(&["generate", s(&rock), "--depth", "300"], "--depth");
+    fails_with(&["generate", s(&rock), "--decode", "poisson"], "poisson");
+    fails_with(&["topology", "decode", s(&rock)], "--output");
+    fails_with(&["no-such-command"], "no-such-command");
+    // counts are checked before anything is allocated
+    fails_with(
+        &["sample", s(&rock), "-n", "100000000", "-o", "x.ply"],
+        "above the limit",
+    );
+    fails_with(
+        &["eval", s(&rock), s(&rock), "--samples", "100000000"],
+        "--samples",
+    );
+    // the vertex stage takes the pipeline's face budget
+    fails_with(
+        &["vertices", s(&rock), "--faces", "30000"],
+        "face budget 30000",
+    );
     fails_with(&["generate", s(&rock), "--sampler", "ddim"], "ddim");
     // Step counts are capped: an error, not a run without end.
     fails_with(
