@@ -187,63 +187,25 @@ impl KdTree {
     /// infinite.
     pub fn nearest(&self, q: [f32; 3]) -> (usize, f64) {
         let first = self.entries[0];
-        let mut best = (first.index, dist2(q, first.p));
+        let mut best = Best((first.index, dist2(q, first.p)));
         self.search(0, 0, self.entries.len(), 0, q, &mut best);
-        (best.0 as usize, best.1)
+        (best.0 .0 as usize, best.0 .1)
     }
 
     /// The input indices of the `k` points nearest to `q` with their squared
     /// distances, nearest first (fewer when the tree has fewer points).
     pub fn nearest_k(&self, q: [f32; 3], k: usize) -> Vec<(usize, f64)> {
-        let mut best: Vec<(u32, f64)> = Vec::with_capacity(k + 1);
+        let mut best = BestK {
+            k,
+            found: Vec::with_capacity(k + 1),
+        };
         if k > 0 {
-            self.search_k(0, 0, self.entries.len(), 0, q, k, &mut best);
+            self.search(0, 0, self.entries.len(), 0, q, &mut best);
         }
-        best.into_iter().map(|(i, d)| (i as usize, d)).collect()
-    }
-
-    #[allow(clippy::too_many_arguments)]
-    fn search_k(
-        &self,
-        node: usize,
-        lo: usize,
-        hi: usize,
-        level: u32,
-        q: [f32; 3],
-        k: usize,
-        best: &mut Vec<(u32, f64)>,
-    ) {
-        let worst = |best: &Vec<(u32, f64)>| {
-            if best.len() < k {
-                f64::INFINITY
-            } else {
-                best[k - 1].1
-            }
-        };
-        if level == self.depth {
-            for e in &self.entries[lo..hi] {
-                let d = dist2(q, e.p);
-                if d < worst(best) {
-                    let at = best.partition_point(|x| x.1 <= d);
-                    best.insert(at, (e.index, d));
-                    best.truncate(k);
-                }
-            }
-            return;
-        }
-        let mid = lo + (hi - lo) / 2;
-        let axis = self.axes[node] as usize;
-        let diff = q[axis] as f64 - self.splits[node] as f64;
-        let (left, right) = ((2 * node + 1, lo, mid), (2 * node + 2, mid, hi));
-        let (near, far) = if diff < 0.0 {
-            (left, right)
-        } else {
-            (right, left)
-        };
-        self.search_k(near.0, near.1, near.2, level + 1, q, k, best);
-        if diff * diff < worst(best) {
-            self.search_k(far.0, far.1, far.2, level + 1, q, k, best);
-        }
+        best.found
+            .into_iter()
+            .map(|(i, d)| (i as usize, d))
+            .collect()
     }
 
     fn search(
@@ -253,14 +215,11 @@ impl KdTree {
         hi: usize,
         level: u32,
         q: [f32; 3],
-        best: &mut (u32, f64),
+        best: &mut impl Found,
     ) {
         if level == self.depth {
             for e in &self.entries[lo..hi] {
-                let d = dist2(q, e.p);
-                if d < best.1 {
-                    *best = (e.index, d);
-                }
+                best.offer(e.index, dist2(q, e.p));
             }
             return;
         }
@@ -276,8 +235,52 @@ impl KdTree {
             (right, left)
         };
         self.search(near.0, near.1, near.2, level + 1, q, best);
-        if diff * diff < best.1 {
+        if diff * diff < best.bound() {
             self.search(far.0, far.1, far.2, level + 1, q, best);
+        }
+    }
+}
+
+/// What a [`KdTree`] search keeps of the points it visits.
+trait Found {
+    /// Squared distance beyond which no point is kept.
+    fn bound(&self) -> f64;
+    fn offer(&mut self, index: u32, d2: f64);
+}
+
+/// The nearest point so far.
+struct Best((u32, f64));
+
+impl Found for Best {
+    fn bound(&self) -> f64 {
+        self.0 .1
+    }
+    fn offer(&mut self, index: u32, d2: f64) {
+        if d2 < self.0 .1 {
+            self.0 = (index, d2);
+        }
+    }
+}
+
+/// The `k` nearest points so far, nearest first.
+struct BestK {
+    k: usize,
+    found: Vec<(u32, f64)>,
+}
+
+impl Found for BestK {
+    fn bound(&self) -> f64 {
+        if self.found.len() < self.k {
+            f64::INFINITY
+        } else {
+            self.found[self.k - 1].1
+        }
+    }
+    fn offer(&mut self, index: u32, d2: f64) {
+        if d2 < self.bound() {
+            let at = self.found.partition_point(|x| x.1 <= d2);
+            self.found.insert(at, (index, d2));
+            self.found.truncate(self.k);
         }
     }
 }
