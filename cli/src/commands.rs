@@ -40,7 +40,7 @@ pub fn info(path: &Path) -> Result<()> {
     let mesh = data.into_mesh();
     mesh.validate()
         .with_context(|| format!("reading {}", path.display()))?;
-    println!(
+    out!(
         "{}",
         serde_json::to_string_pretty(&info_json(&mesh_info(&mesh), normals))?
     );
@@ -73,7 +73,7 @@ pub fn octree_encode(input: &Path, depth: u8, output: Option<&Path>) -> Result<(
                 out.display()
             );
         }
-        None => println!(
+        None => out!(
             "{}",
             json!({"depth": depth, "vertices": octree.vertex_count(), "levels": octree.levels})
         ),
@@ -152,7 +152,7 @@ pub fn topology_decode(
     let mut faces = topology.faces;
     orient_faces(&e.positions, &mut faces)?;
     if json {
-        println!("{}", json!({"edges": topology.edges, "faces": faces}));
+        out!("{}", json!({"edges": topology.edges, "faces": faces}));
     }
     let summary = format!(
         "{} vertices: {} edges, {} faces",

@@ -39,10 +39,10 @@ pub fn run(pred: &Path, gt: &Path, samples: usize, seed: u64, json_out: bool) ->
         (false, false) => {
             let row = evaluate_pair(pred, gt, &options)?;
             if json_out {
-                println!("{row}");
+                out!("{row}");
             } else {
                 for key in ["cd", "hd", "ecd", "nc", "verts", "faces"] {
-                    println!("{key:>6}: {}", row[key]);
+                    out!("{key:>6}: {}", row[key]);
                 }
             }
             Ok(())
@@ -92,21 +92,21 @@ fn run_set(pred: &Path, gt: &Path, options: &EvalOptions, json_out: bool) -> Res
         .collect();
     let failures = rows.len() - ok.len();
     if json_out {
-        println!(
+        out!(
             "{}",
             json!({"count": ok.len(), "failures": failures, "mean": means, "meshes": rows})
         );
     } else {
-        println!("| mesh | CD | HD | ECD | NC | #V | #F |");
-        println!("|---|---|---|---|---|---|---|");
+        out!("| mesh | CD | HD | ECD | NC | #V | #F |");
+        out!("|---|---|---|---|---|---|---|");
         for r in &rows {
             match r.get("error") {
-                Some(e) => println!(
+                Some(e) => out!(
                     "| {} | failed: {} |||||",
                     r["path"].as_str().unwrap_or(""),
                     e
                 ),
-                None => println!(
+                None => out!(
                     "| {} | {:.5} | {:.5} | {:.5} | {} | {} | {} |",
                     r["path"].as_str().unwrap_or(""),
                     r["cd"].as_f64().unwrap_or(f64::NAN),
@@ -120,7 +120,7 @@ fn run_set(pred: &Path, gt: &Path, options: &EvalOptions, json_out: bool) -> Res
                 ),
             }
         }
-        println!(
+        out!(
             "| **mean** ({} ok, {failures} failed) | {:.5} | {:.5} | {:.5} | {:.5} | {:.1} | {:.1} |",
             ok.len(),
             mean("cd"),

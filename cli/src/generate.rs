@@ -103,16 +103,6 @@ fn describe(p: &Progress) -> String {
     }
 }
 
-fn print_report(report: Map<String, Value>, json: bool) {
-    if json {
-        println!("{}", Value::Object(report));
-    } else {
-        for (k, v) in &report {
-            println!("{k:>20}  {v}");
-        }
-    }
-}
-
 /// The options of `nexus generate`: one struct, flattened into the
 /// command, turned into the engine's [`GenerateOptions`] by
 /// [`GenerateArgs::options`].
@@ -245,8 +235,7 @@ pub fn generate(args: &GenerateArgs) -> Result<()> {
             args.output.display()
         );
     }
-    print_report(report, args.json);
-    Ok(())
+    crate::print_report(report, args.json, 20)
 }
 
 pub struct VerticesArgs<'a> {
@@ -387,8 +376,7 @@ pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
             },
         )?;
     }
-    print_report(report, args.json);
-    Ok(())
+    crate::print_report(report, args.json, 20)
 }
 
 #[cfg(test)]

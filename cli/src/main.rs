@@ -10,6 +10,40 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use decoding::{Decoding, FaceRule};
 
+/// `println!` for the commands' output: a closed pipe (`nexus ... --json |
+/// head`) becomes an error that ends the command quietly (see `main`),
+/// where `println!` would panic. Only in functions that return `Result`.
+macro_rules! out {
+    ($($t:tt)*) => {
+        $crate::write_line(format_args!($($t)*))?
+    };
+}
+
+/// One line on stdout.
+fn write_line(line: std::fmt::Arguments<'_>) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut stdout = std::io::stdout().lock();
+    stdout.write_fmt(line)?;
+    stdout.write_all(b"\n")
+}
+
+/// A report as one JSON object (`json`), or as `key  value` lines with the
+/// keys right-aligned in `width`.
+fn print_report(
+    report: serde_json::Map<String, serde_json::Value>,
+    json: bool,
+    width: usize,
+) -> Result<()> {
+    if json {
+        out!("{}", serde_json::Value::Object(report));
+    } else {
+        for (k, v) in &report {
+            out!("{k:>width$}  {v}");
+        }
+    }
+    Ok(())
+}
+
 mod commands;
 mod decoding;
 mod embeddings;
@@ -339,6 +373,13 @@ fn main() -> ExitCode {
     };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        // the reader went away (`| head`): nothing more to say
+        Err(e)
+            if e.downcast_ref::<std::io::Error>()
+                .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             // `{:#}` joins the context chain into one line.
             eprintln!("error: {e:#}");

@@ -90,17 +90,6 @@ fn scores_json(s: &TopologyScores) -> Map<String, Value> {
     m
 }
 
-fn print_report(report: Map<String, Value>, json: bool) -> Result<()> {
-    if json {
-        println!("{}", Value::Object(report));
-    } else {
-        for (k, v) in &report {
-            println!("{k:>16}  {v}");
-        }
-    }
-    Ok(())
-}
-
 /// `symmetries`: how many yaw symmetries of the mesh are encoded and decoded,
 /// their embeddings pooled (1: the mesh as it is).
 pub fn roundtrip(
@@ -126,7 +115,7 @@ pub fn roundtrip(
         decoded.faces.len(),
         q.faces.len()
     );
-    print_report(scores_json(&scores), json)
+    crate::print_report(scores_json(&scores), json, 16)
 }
 
 pub struct GenerateArgs<'a> {
@@ -229,5 +218,5 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         files::write(out, &files::mesh_data(generated))?;
         eprintln!("-> {}", out.display());
     }
-    print_report(report, args.json)
+    crate::print_report(report, args.json, 16)
 }

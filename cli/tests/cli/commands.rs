@@ -377,3 +377,21 @@ fn bad_input_fails_with_one_clear_line() {
     fails_with(&["eval", s(&rock), "/no/such/gt.ply"], "gt.ply");
     fails_with(&["eval", s(&rock), s(&rock), "--samples", "0"], "--samples");
 }
+
+#[test]
+fn a_closed_pipe_ends_the_output_quietly() {
+    use std::process::{Command, Stdio};
+    // `nexus info x --json | head -c 0`: the reader is gone before the write
+    let rock = fixture("rock.ply");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_nexus"))
+        .args(["info", s(&rock)])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

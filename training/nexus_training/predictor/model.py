@@ -29,7 +29,7 @@ class PredictorConfig:
     face_width: int = 96  # cf ([s, t] halves; likewise)
     neighbours: int = feat.NEIGHBOURS  # K, the vertex itself included
     surface: int = feat.SURFACE  # M surface samples per vertex
-    position_gain: float = 0.6  # gain of the edge time half's position channels (positions in mesh spacings), fixed
+    position_gain: float = 1.0  # initial gain of the edge time half's position channels (positions in mesh spacings)
     face_position_gain: float = 1.0  # likewise for the face time half
     conditioned: bool = True  # read the surface samples (p(F | V, C)); False: the vertices alone (p(F | V))
     depth: int = 9  # octree depth of the vertex cells (recorded for the bundle)
@@ -84,9 +84,9 @@ class TopologyPredictor(nn.Module):
     Each space half starts with `a * onehot(colour)` (a learned, one per half): every two neighbours start at the
     same interval, which the rest corrects (features.py says why). Each time half ends with `gain * x`, so the edge
     interval subtracts gain^2 |x_u - x_v|^2 and the face interval grows with the triangle's area: with x in mesh
-    spacings and edge gain 0.6 (near where the learned gains were best), the colours' 2 a^2 = 2 balances it at 2.4 spacings, and vertices 5 apart start at -7,
-    so far vertices are never joined, an inductive bias that lets embeddings trained on nearby pairs decode all
-    pairs (DESIGN.md section 3) without far false edges. The gains are fixed (see __init__).
+    spacings and gain 1, the colours' 2 a^2 = 2 balances it at 1.4 spacings, and vertices 3 apart start at -7, so
+    far vertices are never joined, an inductive bias that lets embeddings trained on nearby pairs decode all pairs (DESIGN.md
+    section 3) without far false edges.
     """
 
     def __init__(self, cfg: PredictorConfig):
@@ -103,10 +103,8 @@ class TopologyPredictor(nn.Module):
         self.norm = nn.LayerNorm(C)
         learned = cfg.edge_width + cfg.face_width - 2 * (feat.COLOURS + POSITION_CHANNELS)
         self.head = nn.Linear(C, learned)
-        # Fixed, not learned: training sees few far pairs, so a learned gain drifted down (0.81 -> 0.21 in 1,800
-        # steps of experiment 0001) and decoding all pairs joined far vertices (val F1 fell after step 400-800).
-        self.register_buffer("log_gain", torch.tensor(math.log(cfg.position_gain)))  # the edge time part's
-        self.register_buffer("log_face_gain", torch.tensor(math.log(cfg.face_position_gain)))
+        self.log_gain = nn.Parameter(torch.tensor(math.log(cfg.position_gain)))  # the edge time part's
+        self.log_face_gain = nn.Parameter(torch.tensor(math.log(cfg.face_position_gain)))
         self.log_colour = nn.Parameter(torch.zeros(2))  # a of the edge and of the face space half
 
     def forward(self, positions, neighbours, neighbour_mask, scale, pair, surface, colour):
