@@ -103,6 +103,30 @@ fn describe(p: &Progress) -> String {
     }
 }
 
+/// The vertex stage's options, shared by `generate` and `vertices`.
+#[derive(Args)]
+pub struct VertexStageArgs {
+    /// Face budget: the face count to aim at, 1 to 20000 (default 1000).
+    #[arg(long)]
+    faces: Option<u32>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Flow steps per octree level (default: the bundle's).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// threshold (child bits above 0) or budget (per octree level the
+    /// model's expected child count, at most faces / 2 nodes; `generate`
+    /// then keeps only the --faces strongest faces); default: the bundle's.
+    #[arg(long)]
+    selection: Option<String>,
+    /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
+    #[arg(long)]
+    points: Option<usize>,
+    /// Model bundle directory (default: models/nexus-tiny).
+    #[arg(long)]
+    bundle: Option<PathBuf>,
+}
+
 /// The options of `nexus generate`: one struct, flattened into the
 /// command, turned into the engine's [`GenerateOptions`] by
 /// [`GenerateArgs::options`].
@@ -113,14 +137,8 @@ pub struct GenerateArgs {
     /// Where to write the mesh (.glb, .obj or .ply).
     #[arg(short, long, default_value = "out.glb")]
     output: PathBuf,
-    /// Face budget: the face count to aim at (default 1000).
-    #[arg(long)]
-    faces: Option<u32>,
-    #[arg(long, default_value_t = 0)]
-    seed: u64,
-    /// Flow steps per octree level (default: the bundle's).
-    #[arg(long)]
-    steps: Option<usize>,
+    #[command(flatten)]
+    stage: VertexStageArgs,
     /// Flow steps of the topology latents (default: the bundle's).
     #[arg(long)]
     topology_steps: Option<usize>,
@@ -131,38 +149,45 @@ pub struct GenerateArgs {
     /// euler, heun or dpm-solver-2 (default: the bundle's).
     #[arg(long)]
     sampler: Option<String>,
-    /// threshold (child bits above 0) or budget (per octree level the
-    /// model's expected child count, at most faces / 2 nodes, and only the
-    /// --faces strongest faces); default: the bundle's.
-    #[arg(long)]
-    selection: Option<String>,
     /// Stop the octree at this level (default: the bundle's depth).
     #[arg(long)]
     depth: Option<u8>,
-    /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
-    #[arg(long)]
-    points: Option<usize>,
     #[command(flatten)]
     decoding: Decoding,
     /// Print counts and seconds per stage as JSON on stdout.
     #[arg(long)]
     json: bool,
-    /// Model bundle directory (default: models/nexus-tiny).
+}
+
+/// The options of `nexus vertices`.
+#[derive(Args)]
+pub struct VerticesArgs {
+    input: PathBuf,
+    /// Write the vertices as a point PLY (normalized frame of a mesh input).
+    #[arg(short, long)]
+    output: Option<PathBuf>,
+    #[command(flatten)]
+    stage: VertexStageArgs,
     #[arg(long)]
-    bundle: Option<PathBuf>,
+    json: bool,
 }
 
 impl GenerateArgs {
     /// The engine's options (names parsed, the decoding chosen).
     fn options(&self) -> Result<GenerateOptions> {
         Ok(GenerateOptions {
-            faces: self.faces,
-            seed: self.seed,
-            vertex_steps: self.steps,
+            faces: self.stage.faces,
+            seed: self.stage.seed,
+            vertex_steps: self.stage.steps,
             topology_steps: self.topology_steps,
             topology_samples: self.topology_samples,
             sampler: self.sampler.as_deref().map(parse_sampler).transpose()?,
-            selection: self.selection.as_deref().map(parse_selection).transpose()?,
+            selection: self
+                .stage
+                .selection
+                .as_deref()
+                .map(parse_selection)
+                .transpose()?,
             depth: self.depth,
             faces_per_edge: self.decoding.rule.faces_per_edge,
             min_face_probability: self.decoding.rule.min_face_probability,
@@ -174,14 +199,14 @@ impl GenerateArgs {
 pub fn generate(args: &GenerateArgs) -> Result<()> {
     files::check_output(&args.output)?; // before seconds of generation, not after
     let start = Instant::now();
-    let (dir, bundle) = load_bundle(args.bundle.as_deref())?;
+    let (dir, bundle) = load_bundle(args.stage.bundle.as_deref())?;
     let pipeline = Pipeline::from_bundle(&bundle)
         .with_context(|| format!("loading the model bundle {}", dir.display()))?;
     let load_s = start.elapsed().as_secs_f64();
     let options = args.options()?;
     let total = pipeline.progress_total(&options)?; // checks the options before the input is read
-    let count = args.points.unwrap_or(pipeline.vertex.near_points);
-    let input = read_input(args.input.as_deref(), count, args.seed)?;
+    let count = args.stage.points.unwrap_or(pipeline.vertex.near_points);
+    let input = read_input(args.input.as_deref(), count, args.stage.seed)?;
     let bar = progress_bar(total, args.json);
     let mut on_progress = |p: &Progress| {
         bar.inc(1);
@@ -208,10 +233,11 @@ pub fn generate(args: &GenerateArgs) -> Result<()> {
     report.insert(
         "face_budget".into(),
         json!(args
+            .stage
             .faces
             .unwrap_or(nexus_engine::pipeline::DEFAULT_FACE_BUDGET)),
     );
-    report.insert("seed".into(), json!(args.seed));
+    report.insert("seed".into(), json!(args.stage.seed));
     report.insert("vertices".into(), json!(vertices));
     report.insert("faces".into(), json!(faces));
     report.insert(
@@ -238,18 +264,6 @@ pub fn generate(args: &GenerateArgs) -> Result<()> {
     crate::print_report(report, args.json, 20)
 }
 
-pub struct VerticesArgs<'a> {
-    pub input: &'a Path,
-    pub output: Option<&'a Path>,
-    pub faces: Option<u32>,
-    pub seed: u64,
-    pub steps: Option<usize>,
-    pub selection: Option<&'a str>,
-    pub points: Option<usize>,
-    pub json: bool,
-    pub bundle: Option<&'a Path>,
-}
-
 /// The share of `cells` with a cell of `truth` at Chebyshev distance <= 1.
 fn within_one_cell(cells: &[[u32; 3]], truth: &[[u32; 3]]) -> f64 {
     let set: HashSet<[u32; 3]> = truth.iter().copied().collect();
@@ -270,28 +284,30 @@ fn within_one_cell(cells: &[[u32; 3]], truth: &[[u32; 3]]) -> f64 {
     cells.iter().filter(|&&q| near(q)).count() as f64 / cells.len() as f64
 }
 
-pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
-    if let Some(out) = args.output {
+pub fn vertices(args: &VerticesArgs) -> Result<()> {
+    if let Some(out) = &args.output {
         files::check_output(out)?;
     }
-    let (dir, bundle) = load_bundle(args.bundle)?;
+    let stage = &args.stage;
+    let (dir, bundle) = load_bundle(stage.bundle.as_deref())?;
     let models = VertexModels::from_bundle(&bundle)
         .with_context(|| format!("loading the vertex models of {}", dir.display()))?;
-    let count = args.points.unwrap_or(models.near_points);
-    let input = read_input(Some(args.input), count, args.seed)?;
-    let prepared = models.prepare(&input.points, &input.normals, args.seed)?;
-    let faces = args
+    let count = stage.points.unwrap_or(models.near_points);
+    let input = read_input(Some(&args.input), count, stage.seed)?;
+    let prepared = models.prepare(&input.points, &input.normals, stage.seed)?;
+    let faces = stage
         .faces
         .unwrap_or(nexus_engine::pipeline::DEFAULT_FACE_BUDGET);
-    let selection = args
+    let selection = stage
         .selection
+        .as_deref()
         .map(parse_selection)
         .transpose()?
         .unwrap_or(models.selection);
     let start = Instant::now();
     let condition = models.condition(&prepared.points, &prepared.normals)?;
     let flow = FlowOptions {
-        steps: args.steps.unwrap_or(models.flow.steps),
+        steps: stage.steps.unwrap_or(models.flow.steps),
         sampler: models.flow.sampler,
     };
     let bar = progress_bar(
@@ -317,7 +333,7 @@ pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
                 level: models.depth,
                 flow,
                 selection,
-                seed: args.seed,
+                seed: stage.seed,
             },
             &mut on_progress,
         )
@@ -362,7 +378,7 @@ pub fn vertices(args: &VerticesArgs<'_>) -> Result<()> {
             json!(within_one_cell(&grown.cells, &quantized.cells)),
         );
     }
-    if let Some(out) = args.output {
+    if let Some(out) = &args.output {
         let positions = normalized
             .iter()
             .map(|&p| prepared.normalization.invert(p))

@@ -74,31 +74,7 @@ enum Command {
     /// Generate only the vertices (the octree stage) for a mesh or a point
     /// cloud with normals; against a mesh, the Chamfer distance to its
     /// quantized vertices.
-    Vertices {
-        input: PathBuf,
-        /// Write the vertices as a point PLY (normalized frame of a mesh input).
-        #[arg(short, long)]
-        output: Option<PathBuf>,
-        #[arg(long)]
-        faces: Option<u32>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Flow steps per level (default: the bundle's).
-        #[arg(long)]
-        steps: Option<usize>,
-        /// threshold (child bits above 0) or budget (per level the model's
-        /// expected child count, at most faces / 2 nodes); default: the bundle's.
-        #[arg(long)]
-        selection: Option<String>,
-        /// Points sampled from a mesh input (default: the bundle's dims.near_points, else dims.points).
-        #[arg(long)]
-        points: Option<usize>,
-        #[arg(long)]
-        json: bool,
-        /// Model bundle directory (default: models/nexus-tiny).
-        #[arg(long)]
-        bundle: Option<PathBuf>,
-    },
+    Vertices(generate::VerticesArgs),
     /// Counts, bounding box, components, manifold and watertight flags (JSON).
     Info {
         /// A mesh or point file (.ply, .obj, .stl, .gltf, .glb).
@@ -233,27 +209,7 @@ enum TopologyCommand {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Generate(args) => generate::generate(&args),
-        Command::Vertices {
-            input,
-            output,
-            faces,
-            seed,
-            steps,
-            selection,
-            points,
-            json,
-            bundle,
-        } => generate::vertices(&generate::VerticesArgs {
-            input: &input,
-            output: output.as_deref(),
-            faces,
-            seed,
-            steps,
-            selection: selection.as_deref(),
-            points,
-            json,
-            bundle: bundle.as_deref(),
-        }),
+        Command::Vertices(args) => generate::vertices(&args),
         Command::Info { file } => commands::info(&file),
         Command::Octree(OctreeCommand::Encode {
             input,
