@@ -4,7 +4,7 @@
     python -m nexus_training.predictor.train --data SHARDS --out runs/predictor --resume --steps 20000
 
 Each step draws `batch_size` train meshes (the predictor is exactly invariant to rotations, so none are drawn). The loss is the label-balanced BCE of the edge interval over candidate pairs (each vertex's
-neighbours, their neighbours, the true edges, random pairs) plus that of the face interval over candidate triplets (the faces, the
+neighbours, the true edges, random pairs) plus that of the face interval over candidate triplets (the faces, the
 edge graph's other triangles, wedges, flipped diagonals, neighbour and random triplets): O(V K) per mesh, never
 O(V^2). Validation decodes all pairs of each val mesh as core does (threshold, and the cap of two faces per edge).
 Logs: OUT/log.jsonl, with the training seconds of every row (the learning curve); checkpoints OUT/ckpt.pt (the last) and
@@ -43,7 +43,6 @@ class PredictorTrainConfig:
     face_weight: float = 1.0
     logit_clip: float = 8.0  # logits clamped to [-clip, clip] before the BCE: pairs beyond it stop pulling
     random_pairs: int = 2  # random negative pairs per vertex
-    hop_pairs: int = 4  # pairs per vertex with a neighbour's neighbour: the mid-range pairs decoding meets
     knn_triplets: int = 4  # triplets (i, two neighbours of i) per vertex
     wedge_triplets: int = 2  # wedges of the true edge graph per vertex
     random_triplets: int = 1  # random triplets per vertex
@@ -77,11 +76,6 @@ class PredictorCollate:
         true = unique_edges(m["faces"])
         cand.append(true)
         cand.append(self.rng.integers(0, V, size=(V * self.t.random_pairs, 2)))
-        if self.t.hop_pairs:
-            real = mask[:, 1:].sum(1)
-            i = np.repeat(np.arange(V), self.t.hop_pairs)
-            pick = lambda rows: nb[rows, 1 + (self.rng.random(len(rows)) * np.maximum(real[rows], 1)).astype(np.int64)]
-            cand.append(np.stack([i, pick(pick(i))], 1))
         e = np.sort(np.concatenate(cand), 1)
         e = e[e[:, 0] != e[:, 1]]
         keys = np.unique(e[:, 0] * V + e[:, 1])
