@@ -201,53 +201,50 @@ impl Evidence {
     }
 
     /// The log-likelihood of a face `[i, j, k]` of `positions` (indices in
-    /// range), distances in `opts.evidence_scale` of the vertex spacing.
+    /// range), distances in `opts.evidence_scale` of `spacing` (the vertex
+    /// spacing of [`nearest_vertices`]).
     pub fn face_scorer<'a>(
         &'a self,
         positions: &'a [[f32; 3]],
+        spacing: f64,
         opts: &SurfaceOptions,
     ) -> impl Fn(&[u32; 3]) -> f64 + 'a {
-        let h = (opts.evidence_scale * vertex_spacing(positions)).max(1e-9);
+        let h = (opts.evidence_scale * spacing).max(1e-9);
         move |f| self.log_likelihood(f.map(|i| positions[i as usize].map(f64::from)), h)
     }
 }
 
-/// The median distance of a vertex to its nearest other vertex (0 for
-/// fewer than two).
-pub fn vertex_spacing(positions: &[[f32; 3]]) -> f64 {
+/// From one k-d tree over `positions`: each vertex's `k` nearest vertices as
+/// edges `[i, j]` (`i < j`, sorted, without repeats), and the vertex spacing,
+/// the median distance of a vertex to its nearest other vertex (0 for fewer
+/// than two, or for positions that are not finite).
+pub fn nearest_vertices(positions: &[[f32; 3]], k: usize) -> (Vec<[u32; 2]>, f64) {
     let Ok(tree) = KdTree::new(positions) else {
-        return 0.0;
-    };
-    let mut d: Vec<f64> = positions
-        .iter()
-        .filter_map(|&p| tree.nearest_k(p, 2).get(1).map(|x| sqrt64(x.1)))
-        .collect();
-    if d.is_empty() {
-        return 0.0;
-    }
-    let mid = d.len() / 2;
-    d.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
-    d[mid]
-}
-
-/// Each vertex's `k` nearest vertices as edges `[i, j]`, `i < j`, sorted
-/// and without repeats.
-pub fn neighbour_edges(positions: &[[f32; 3]], k: usize) -> Vec<[u32; 2]> {
-    let Ok(tree) = KdTree::new(positions) else {
-        return Vec::new();
+        return (Vec::new(), 0.0);
     };
     let mut edges: Vec<[u32; 2]> = Vec::new();
+    let mut nearest: Vec<f64> = Vec::with_capacity(positions.len());
     for (i, &p) in positions.iter().enumerate() {
-        for (j, _) in tree.nearest_k(p, k + 1) {
+        let found = tree.nearest_k(p, k.max(1) + 1);
+        if let Some(&(_, d2)) = found.get(1) {
+            nearest.push(sqrt64(d2));
+        }
+        for &(j, _) in found.iter().take(k + 1) {
             if j != i {
-                let (a, b) = (i.min(j) as u32, i.max(j) as u32);
-                edges.push([a, b]);
+                edges.push([i.min(j) as u32, i.max(j) as u32]);
             }
         }
     }
     edges.sort_unstable();
     edges.dedup();
-    edges
+    let spacing = if nearest.is_empty() {
+        0.0
+    } else {
+        let mid = nearest.len() / 2;
+        nearest.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+        nearest[mid]
+    };
+    (edges, spacing)
 }
 
 /// Errors of [`select_surface`].
@@ -711,7 +708,8 @@ mod tests {
             [1.0, 1.0, 0.0],
             [0.5, 0.0, 0.8],
         ];
-        let score = evidence.face_scorer(&positions, &SurfaceOptions::default());
+        let spacing = nearest_vertices(&positions, 0).1;
+        let score = evidence.face_scorer(&positions, spacing, &SurfaceOptions::default());
         let on = score(&[0, 1, 2]);
         let standing = score(&[0, 1, 4]); // off the points, its normal across theirs
         assert!(on > -0.05, "{on}");

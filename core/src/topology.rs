@@ -45,9 +45,8 @@ use core::fmt;
 
 use crate::interval::{edge_interval, face_interval};
 use crate::math::log_sigmoid64;
-use crate::mesh::MeshError;
 use crate::surface::{
-    neighbour_edges, select_surface_from, Evidence, SurfaceError, SurfaceOptions,
+    nearest_vertices, select_surface_from, Evidence, SurfaceError, SurfaceOptions,
 };
 
 /// Default cap on decoded edges: 8 Mi pairs (64 MiB as `[u32; 2]`), far more
@@ -704,11 +703,6 @@ pub fn decode_surface(
     let (main, fill) = (surface.min_probability, surface.fill_probability);
     let fill = fill.min(main);
     let floor = surface.min_learned_probability;
-    if evidence.is_some() {
-        if let Err(MeshError::NonFinite { vertex }) = crate::mesh::check_finite(positions) {
-            return Err(TopologyError::Surface(SurfaceError::NonFinite { vertex }));
-        }
-    }
     let ze = |i: u32| &edge[i as usize * edge_width..(i as usize + 1) * edge_width];
     let face_log_p = |f: &[u32; 3]| face_log_probability(edge, edge_width, face, face_width, f);
     let mut candidate_edges = strongest_edges_per_vertex(
@@ -717,12 +711,15 @@ pub fn decode_surface(
         surface.candidates_per_vertex,
         |e| edge_interval(ze(e[0]), ze(e[1])),
     );
-    let geometry = evidence.map(|ev| ev.face_scorer(positions, surface));
-    if evidence.is_some() {
-        candidate_edges.extend(neighbour_edges(positions, surface.neighbour_edges));
+    // Non-finite positions give no neighbours here; select_surface_from
+    // refuses them below.
+    let geometry = evidence.map(|ev| {
+        let (near, spacing) = nearest_vertices(positions, surface.neighbour_edges);
+        candidate_edges.extend(near);
         candidate_edges.sort_unstable();
         candidate_edges.dedup();
-    }
+        ev.face_scorer(positions, spacing, surface)
+    });
     let log_floor = if geometry.is_some() {
         libm::log(floor)
     } else {
