@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The browser half of the test suite (tools/test.sh calls it): the wasm
 # crate under node and headless Chromium (wasm-pack test), the node tests of
-# the npm package, and the Playwright end-to-end test of the demo. It
+# the npm package, production builds of a small app that uses the package
+# (Vite, webpack 5), and the Playwright end-to-end test of the demo. It
 # installs what it needs, once, and never lets a tool download a browser or
 # a binary:
 #   - the rustup target wasm32-unknown-unknown;
@@ -61,6 +62,9 @@ WASM_BINDGEN_USE_BROWSER=1 wasm-pack test --mode no-install --headless --chrome 
 
 step "node tests of the npm package"
 (cd web && node --test test/)
+
+step "production builds of an app with the package (Vite, webpack 5), run in Debian's chromium"
+node web/e2e/bundlers.e2e.js
 
 step "Playwright end-to-end test of the demo (Debian's chromium)"
 node web/e2e/demo.e2e.js

@@ -7,9 +7,9 @@
 // E2E_SCREENSHOT=path keeps the screenshot).
 import assert from 'node:assert/strict';
 import { writeFile } from 'node:fs/promises';
-import { chromium } from 'playwright-core';
 
 import { serve } from '../scripts/serve.js';
+import { launchChromium, watchPage } from './chromium.js';
 import { decodePng } from './png.js';
 
 const BACKGROUND = [0x1b, 0x1d, 0x21];
@@ -29,26 +29,11 @@ function inspect(png) {
 }
 
 const { server, url } = await serve(0);
-const browser = await chromium.launch({
-  executablePath: process.env.CHROMIUM ?? '/usr/bin/chromium',
-  args: [
-    '--no-sandbox',
-    '--disable-gpu',
-    '--disable-background-networking',
-    '--disable-component-update',
-    '--disable-sync',
-    // WebGL without a GPU: Chromium's software renderer.
-    '--enable-unsafe-swiftshader',
-  ],
-});
+// WebGL without a GPU: Chromium's software renderer.
+const browser = await launchChromium(['--enable-unsafe-swiftshader']);
 const failures = [];
 try {
-  const page = await browser.newPage({ viewport: { width: 1200, height: 800 } });
-  page.on('pageerror', (e) => failures.push(`page error: ${e.message}`));
-  page.on('crash', () => failures.push('the page crashed'));
-  page.on('console', (m) => {
-    if (m.type() === 'error') failures.push(`console error: ${m.text()}`);
-  });
+  const page = watchPage(await browser.newPage({ viewport: { width: 1200, height: 800 } }), failures);
   await page.goto(`${url}/web/demo/${process.env.E2E_QUERY ?? ''}`);
 
   // Load the built-in sample; Generate is enabled once the models are loaded too.

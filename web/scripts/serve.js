@@ -3,12 +3,13 @@
 // on localhost. It sends the COOP/COEP headers that make the page
 // cross-origin isolated, so the worker can be cancelled through shared
 // memory. Usage: node web/scripts/serve.js [port]  (0 picks a free port).
+// serve(port, dir) serves another folder (e2e/bundlers.e2e.js: a built app).
 import { createServer } from 'node:http';
 import { readFile, stat } from 'node:fs/promises';
 import { extname, join, normalize, sep } from 'node:path';
 import { fileURLToPath } from 'node:url';
 
-const root = fileURLToPath(new URL('../../', import.meta.url));
+const repoRoot = fileURLToPath(new URL('../../', import.meta.url));
 
 const TYPES = {
   '.html': 'text/html; charset=utf-8',
@@ -25,8 +26,9 @@ const TYPES = {
   '.png': 'image/png',
 };
 
-/** Starts the server; resolves to { server, url }. */
-export function serve(port = 0) {
+/** Starts the server of `dir` (default: the repository root); resolves to { server, url }. */
+export function serve(port = 0, dir = repoRoot) {
+  const root = join(dir, sep);
   const server = createServer(async (req, res) => {
     const headers = {
       'Cross-Origin-Opener-Policy': 'same-origin',
@@ -55,5 +57,5 @@ export function serve(port = 0) {
 
 if (process.argv[1] === fileURLToPath(import.meta.url)) {
   const { url } = await serve(Number(process.argv[2] ?? 8080));
-  console.log(`serving ${root} at ${url}; the demo is ${url}/web/demo/`);
+  console.log(`serving ${repoRoot} at ${url}; the demo is ${url}/web/demo/`);
 }

@@ -4,9 +4,14 @@ import type { BundleFiles, Generated, GenerateOptions, Mesh, MeshFormat, MeshInf
 export interface WorkerOptions {
   /** A bundle folder URL, or its files. */
   bundle?: string | URL | BundleFiles;
-  /** Where the worker loads the wasm from (default: next to the package). */
+  /** Where the worker loads the wasm from (default: the package's .wasm, which Vite and webpack 5 emit as an asset). */
   wasm?: string | URL | BufferSource | WebAssembly.Module;
-  /** The worker script (default: this package's worker.js). */
+  /**
+   * The worker script, for unusual setups only: a bundler that does not bundle workers (esbuild: build
+   * `nexus-web/worker-entry` as an entry point), or a worker served from elsewhere. Default: this package's
+   * worker.js, started as `new Worker(new URL('./worker.js', import.meta.url), { type: 'module' })`, which
+   * Vite and webpack 5 bundle with its imports and the wasm, with no configuration.
+   */
   workerUrl?: string | URL;
 }
 

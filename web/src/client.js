@@ -23,7 +23,10 @@ const canShare = () => typeof SharedArrayBuffer !== 'undefined' && globalThis.cr
  * - `bundle`: URL of a bundle folder, or a Map of file name to bytes;
  * - `wasm`: where the worker loads the wasm from (URL, bytes or
  *   WebAssembly.Module); default: next to the package's files;
- * - `workerUrl`: the worker script (default: this package's worker.js).
+ * - `workerUrl`: the worker script, for unusual setups only (a bundler
+ *   that does not bundle workers, such as esbuild, or a worker served from
+ *   elsewhere); default: this package's worker.js, which Vite and webpack 5
+ *   bundle themselves.
  */
 export function createWorker(options = {}) {
   return new NexusWorker(options);
@@ -39,8 +42,13 @@ export class NexusWorker {
   }
 
   start() {
-    const url = this.options.workerUrl ?? new URL('./worker.js', import.meta.url);
-    this.worker = new Worker(url, { type: 'module' });
+    // The default is written inline, `new Worker(new URL('./worker.js', import.meta.url), ...)`, the form
+    // that bundlers (Vite, webpack 5) recognise: they bundle worker.js and its imports (the wasm glue and
+    // the .wasm asset) as a worker. A URL computed apart from `new Worker` is only an asset to them, copied
+    // or inlined without its imports, and the worker fails to load (e2e/bundlers.e2e.js).
+    this.worker = this.options.workerUrl != null
+      ? new Worker(this.options.workerUrl, { type: 'module' })
+      : new Worker(new URL('./worker.js', import.meta.url), { type: 'module' });
     this.worker.onmessage = (e) => this.receive(e.data);
     this.worker.onerror = (e) => {
       const error = new Error(`nexus worker failed: ${e.message ?? 'script error'}`);
