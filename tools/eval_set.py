@@ -84,6 +84,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="`--decode` of ours and topology (default: nexus's, the surface)")
     p.add_argument("--evidence-scale", type=float,
                    help="`--evidence-scale` of ours and topology (the surface decoding; 0: no input points)")
+    p.add_argument("--vertices", choices=("farthest", "learned"),
+                   help="`nexus generate --vertices` of ours (default: its own, farthest)")
+    p.add_argument("--cover", type=float,
+                   help="`nexus generate --cover` of ours, with `--vertices learned` (default: off)")
     p.add_argument("--topology-samples", type=int,
                    help="`--topology-samples` of ours and topology (default: the bundle's)")
     p.add_argument("--topology-steps", type=int,
@@ -186,7 +190,8 @@ def run_method(
                           decode=args.decode, evidence_scale=args.evidence_scale)
             if method == "ours":
                 record["report"] = nexus.generate(points, out, faces, args.seed, selection=args.selection,
-                                                   topology_steps=args.topology_steps, **shared)
+                                                   topology_steps=args.topology_steps, vertices=args.vertices,
+                                                   cover=args.cover, **shared)
             elif method == "topology":
                 gt = args.out / "gt" / f"{item.id}.ply"
                 record["report"] = nexus.topology_generate(gt, out, args.seed, steps=args.topology_steps, **shared)

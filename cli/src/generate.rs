@@ -22,7 +22,7 @@ use nexus_core::{
 use nexus_engine::{
     pipeline::GenerateOptions,
     topology::parse_sampler,
-    vertex::{parse_selection, GrowOptions},
+    vertex::{parse_selection, GrowOptions, VertexSource},
     Bundle, Pipeline, Progress, VertexModels,
 };
 use nexus_formats::MeshData;
@@ -152,6 +152,16 @@ pub struct GenerateArgs {
     /// Stop the octree at this level (default: the bundle's depth).
     #[arg(long)]
     depth: Option<u8>,
+    /// Where the vertices come from: farthest (farthest point sampling of
+    /// the input points, faces / 2 of them; no model) or learned (the
+    /// bundle's vertex models grow the octree).
+    #[arg(long, default_value = "farthest", value_name = "SOURCE")]
+    vertices: String,
+    /// With --vertices learned: give the parts of the surface that the
+    /// models left bare vertices from the input points, until every point
+    /// lies within FACTOR median vertex spacings of a vertex (default: off).
+    #[arg(long, value_name = "FACTOR")]
+    cover: Option<f32>,
     #[command(flatten)]
     decoding: Decoding,
     /// Print counts and seconds per stage as JSON on stdout.
@@ -192,6 +202,7 @@ impl GenerateArgs {
             faces_per_edge: self.decoding.rule.faces_per_edge,
             min_face_probability: self.decoding.rule.min_face_probability,
             surface: self.decoding.surface_options()?,
+            vertices: VertexSource::from_name(&self.vertices, self.cover)?,
         })
     }
 }
@@ -238,6 +249,7 @@ pub fn generate(args: &GenerateArgs) -> Result<()> {
             .unwrap_or(nexus_engine::pipeline::DEFAULT_FACE_BUDGET)),
     );
     report.insert("seed".into(), json!(args.stage.seed));
+    report.insert("vertex_source".into(), json!(options.vertices.name()));
     report.insert("vertices".into(), json!(vertices));
     report.insert("faces".into(), json!(faces));
     report.insert(

@@ -291,19 +291,83 @@ pub fn farthest_point_sampling(
         });
     }
     let count = count.min(points.len());
-    let mut chosen = Vec::with_capacity(count);
     if count == 0 {
-        return Ok(chosen);
+        return Ok(Vec::new());
     }
-    // Distance from each point to the chosen set; chosen points hold -1 so
-    // that they are never picked again, even among duplicates at distance 0.
     let mut min_d2 = alloc::vec![f64::INFINITY; points.len()];
-    let mut next = start;
-    for _ in 0..count {
+    Ok(farthest_points(
+        points,
+        &mut min_d2,
+        start,
+        count,
+        f64::NEG_INFINITY,
+    ))
+}
+
+/// The input points that cover the gaps of a vertex set: farthest point
+/// sampling of `points` continued from `vertices`, until every point lies
+/// within `radius` of a vertex or a chosen point, or `max_added` are chosen.
+/// The generated vertices of a learned stage can leave parts of the surface
+/// bare; this gives those parts vertices, and nothing else. `O(N * added)`
+/// time after an `O(N log V)` k-d tree query, deterministic as
+/// [`farthest_point_sampling`].
+pub fn cover_points(
+    points: &[[f32; 3]],
+    vertices: &[[f32; 3]],
+    radius: f32,
+    max_added: usize,
+) -> Result<Vec<u32>, SampleError> {
+    check_finite(points)?;
+    if points.len() > u32::MAX as usize {
+        return Err(SampleError::TooManyPoints(points.len()));
+    }
+    let stop = f64::from(radius.max(0.0)).powi(2);
+    let mut min_d2: Vec<f64> = match crate::metrics::KdTree::new(vertices) {
+        Ok(tree) => points.iter().map(|&p| tree.nearest(p).1).collect(),
+        // no vertices (or not finite ones): everything is a gap
+        Err(_) => alloc::vec![f64::INFINITY; points.len()],
+    };
+    let Some(first) = farthest(&min_d2).filter(|&(d2, _)| d2 > stop) else {
+        return Ok(Vec::new());
+    };
+    Ok(farthest_points(
+        points,
+        &mut min_d2,
+        first.1,
+        max_added,
+        stop,
+    ))
+}
+
+/// The largest entry and its lowest index, `None` when all are chosen (-1).
+fn farthest(min_d2: &[f64]) -> Option<(f64, usize)> {
+    let mut best: Option<(f64, usize)> = None;
+    for (i, &m) in min_d2.iter().enumerate() {
+        if m >= 0.0 && best.is_none_or(|b| m > b.0) {
+            best = Some((m, i));
+        }
+    }
+    best
+}
+
+/// Farthest point sampling from `next`, given each point's squared distance
+/// to what is already chosen: at most `count` picks, stopping once the
+/// farthest point is within `sqrt(stop)`.
+fn farthest_points(
+    points: &[[f32; 3]],
+    min_d2: &mut [f64],
+    mut next: usize,
+    count: usize,
+    stop: f64,
+) -> Vec<u32> {
+    let mut chosen = Vec::with_capacity(count.min(points.len()));
+    while chosen.len() < count {
         chosen.push(next as u32);
         let c = points[next];
+        // chosen points hold -1, so that they are never picked again, even
+        // among duplicates at distance 0
         min_d2[next] = -1.0;
-        let mut best = (f64::NEG_INFINITY, 0);
+        let mut best = (f64::NEG_INFINITY, usize::MAX);
         for (i, (p, m)) in points.iter().zip(min_d2.iter_mut()).enumerate() {
             if *m >= 0.0 {
                 *m = m.min(dist2_64(*p, c));
@@ -312,9 +376,12 @@ pub fn farthest_point_sampling(
                 best = (*m, i);
             }
         }
+        if best.1 == usize::MAX || best.0 <= stop {
+            break;
+        }
         next = best.1;
     }
-    Ok(chosen)
+    chosen
 }
 
 #[cfg(test)]
@@ -601,6 +668,42 @@ mod tests {
             farthest_point_sampling(&[[f32::NAN; 3]], 1, 0),
             Err(SampleError::Mesh(MeshError::NonFinite { vertex: 0 }))
         );
+    }
+
+    #[test]
+    fn cover_fills_the_bare_stretch_of_a_line() {
+        // Points 0..=20 on x; vertices cover 0..=5 only.
+        let pts: Vec<[f32; 3]> = (0..=20).map(|i| [i as f32, 0.0, 0.0]).collect();
+        let vertices = [[0.0, 0.0, 0.0], [5.0, 0.0, 0.0]];
+        // Within 3: the farthest point 20 first, then 12 (7 from 5; its tie
+        // 13 is 7 from 20, and the lower index wins), then the middles of
+        // the gaps left, until every point is within 3.
+        let added = cover_points(&pts, &vertices, 3.0, 100).unwrap();
+        assert_eq!(added[..2], [20, 12]);
+        let mut all: Vec<f32> = vertices.iter().map(|v| v[0]).collect();
+        all.extend(added.iter().map(|&i| pts[i as usize][0]));
+        for p in &pts {
+            let gap = all
+                .iter()
+                .map(|v| (v - p[0]).abs())
+                .fold(f32::MAX, f32::min);
+            assert!(gap <= 3.0, "{p:?} is {gap} from the vertices");
+        }
+        // nothing on the covered part: every added point lies beyond x = 5
+        assert!(added.iter().all(|&i| i > 5), "{added:?}");
+        // the cap holds, and a covered set gets nothing
+        assert_eq!(cover_points(&pts, &vertices, 3.0, 1).unwrap(), vec![20]);
+        assert!(cover_points(&pts, &vertices, 20.0, 100).unwrap().is_empty());
+        assert!(cover_points(&pts, &vertices, 3.0, 0).unwrap().is_empty());
+        // no vertices: the plain farthest point sampling from point 0
+        assert_eq!(
+            cover_points(&pts, &[], 0.5, 3).unwrap(),
+            farthest_point_sampling(&pts, 3, 0).unwrap()
+        );
+        assert!(matches!(
+            cover_points(&[[f32::NAN; 3]], &vertices, 1.0, 1),
+            Err(SampleError::Mesh(_))
+        ));
     }
 
     proptest! {

@@ -728,7 +728,17 @@ pub fn decode_surface(
     let min_log_p = libm::log(fill);
     // A candidate passes the fill floor on each part: the learned one first
     // (cheap), then the evidence; it scores their sum.
-    let candidates = triangles_where(face, face_width, &candidate_edges, opts, |f| {
+    // The candidate graph has a bounded degree, so its triangles grow with
+    // the vertices, not the budget: the cap of the threshold decoding would
+    // refuse a budget's worth of extra vertices.
+    let per_vertex = surface.candidates_per_vertex + surface.neighbour_edges;
+    let bounded = DecodeOptions {
+        max_faces: opts
+            .max_faces
+            .max(positions.len().saturating_mul(per_vertex * per_vertex / 2)),
+        ..*opts
+    };
+    let candidates = triangles_where(face, face_width, &candidate_edges, &bounded, |f| {
         face_log_p(f).max(log_floor) > min_log_p
     })?;
     // (face, score, whether the first pass may take it: its learned part

@@ -95,6 +95,12 @@ pub enum EngineError {
     Symmetries { symmetries: usize, max: usize },
     /// A minimum face probability outside `(0, 1)`.
     FaceProbability { probability: f64 },
+    /// A cover factor that is not a positive finite number.
+    Cover { factor: f32 },
+    /// A cover asked of vertices that no model generated.
+    CoverWithoutModels,
+    /// A vertex source other than `farthest` and `learned`.
+    UnknownVertexSource { name: String },
     /// A cap of faces per edge asked of the surface decoding, which keeps at
     /// most two by construction.
     FacesPerEdgeWithSurface,
@@ -208,6 +214,17 @@ impl fmt::Display for EngineError {
             EngineError::FaceProbability { probability } => write!(
                 f,
                 "the minimum face probability {probability} is not strictly between 0 and 1"
+            ),
+            EngineError::Cover { factor } => write!(
+                f,
+                "the cover factor {factor} is not a positive number of vertex spacings"
+            ),
+            EngineError::CoverWithoutModels => f.write_str(
+                "the cover fills the gaps of the learned vertices; farthest point sampling leaves none",
+            ),
+            EngineError::UnknownVertexSource { name } => write!(
+                f,
+                "unknown vertex source {name:?} (farthest or learned)"
             ),
             EngineError::NothingGenerated { vertices } => write!(
                 f,

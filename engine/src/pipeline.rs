@@ -36,7 +36,7 @@ use crate::bundle::Bundle;
 use crate::error::EngineError;
 use crate::progress::{report, Progress, ProgressFn, Stage};
 use crate::topology::{check_topology_samples, pool_embeddings, TopologyModels, MAX_VERTICES};
-use crate::vertex::{GrowOptions, VertexModels};
+use crate::vertex::{budget_vertices, farthest_vertices, GrowOptions, VertexModels, VertexSource};
 
 /// Fewest input points: below this a point cloud says too little of a shape.
 pub const MIN_POINTS: usize = 16;
@@ -97,6 +97,11 @@ pub struct GenerateOptions {
     /// against 0.0606 on val). `None`: the paper's threshold rule, with
     /// `faces_per_edge`, which the surface decoding excludes.
     pub surface: Option<SurfaceOptions>,
+    /// Where the vertices come from: farthest point sampling of the input
+    /// (the default) or the bundle's vertex models. `vertex_steps`,
+    /// `selection`'s octree reading and `sampler` for the vertices apply to
+    /// the models only.
+    pub vertices: VertexSource,
 }
 
 impl Default for GenerateOptions {
@@ -113,6 +118,7 @@ impl Default for GenerateOptions {
             faces_per_edge: None,
             min_face_probability: None,
             surface: Some(SurfaceOptions::default()),
+            vertices: VertexSource::default(),
         }
     }
 }
@@ -200,6 +206,14 @@ impl Pipeline {
         {
             return Err(EngineError::FaceProbability { probability: p });
         }
+        if let VertexSource::Learned {
+            cover: Some(factor),
+        } = options.vertices
+        {
+            if !(factor.is_finite() && factor > 0.0) {
+                return Err(EngineError::Cover { factor });
+            }
+        }
         if options.surface.is_some() && options.faces_per_edge.is_some() {
             return Err(EngineError::FacesPerEdgeWithSurface);
         }
@@ -227,8 +241,11 @@ impl Pipeline {
         let r = self.resolve(options)?;
         let evaluations = |f: FlowOptions| f.sampler.evaluations(f.steps);
         // condition, decode and orient report once each
-        Ok(3 + usize::from(r.level) * evaluations(r.vertex_flow)
-            + r.samples * evaluations(r.topology_flow))
+        let vertices = match options.vertices {
+            VertexSource::Farthest => 1,
+            VertexSource::Learned { .. } => usize::from(r.level) * evaluations(r.vertex_flow),
+        };
+        Ok(3 + vertices + r.samples * evaluations(r.topology_flow))
     }
 
     /// Generates a mesh from points with normals (any frame; normals need
@@ -271,7 +288,11 @@ impl Pipeline {
             steps: 1,
         };
         report(progress, one_step(Stage::Condition))?;
-        let condition = self.vertex.condition(&points, &normals)?;
+        // the condition encoder serves the vertex models only
+        let condition = match options.vertices {
+            VertexSource::Learned { .. } => Some(self.vertex.condition(&points, &normals)?),
+            VertexSource::Farthest => None,
+        };
         lap(Stage::Condition, &mut stage_seconds);
 
         let mut level_seconds = Vec::with_capacity(usize::from(level));
@@ -284,17 +305,30 @@ impl Pipeline {
             }
             progress(p)
         };
-        let grown = self.vertex.grow(
-            &condition,
-            &GrowOptions {
-                faces: faces as f32,
-                level,
-                flow: vertex_flow,
-                selection,
-                seed: options.seed,
-            },
-            &mut timed,
-        )?;
+        let grown = match (options.vertices, &condition) {
+            // (the condition exists exactly for the learned source)
+            (VertexSource::Learned { cover }, Some(condition)) => {
+                let mut grown = self.vertex.grow(
+                    condition,
+                    &GrowOptions {
+                        faces: faces as f32,
+                        level,
+                        flow: vertex_flow,
+                        selection,
+                        seed: options.seed,
+                    },
+                    &mut timed,
+                )?;
+                if let Some(factor) = cover {
+                    grown.cover(&points, factor, budget_vertices(faces as f32))?;
+                }
+                grown
+            }
+            _ => {
+                report(&mut timed, one_step(Stage::Vertices))?;
+                farthest_vertices(&points, budget_vertices(faces as f32), level)?
+            }
+        };
         level_seconds.push(level_clock.elapsed().as_secs_f64());
         lap(Stage::Vertices, &mut stage_seconds);
         if grown.cells.len() > MAX_VERTICES {

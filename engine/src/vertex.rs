@@ -20,9 +20,11 @@
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, VelocityField};
 use nexus_core::mesh::check_finite;
+use nexus_core::mesh::{dequantize_point, quantize_point};
 use nexus_core::metrics::KdTree;
+use nexus_core::octree::morton_encode;
 use nexus_core::octree::{child_cells, child_distances, node_centre, Selection};
-use nexus_core::sample::farthest_point_sampling;
+use nexus_core::sample::{cover_points, farthest_point_sampling};
 use nexus_core::Rng;
 use tract_onnx::prelude::{tensor1, Tensor};
 
@@ -76,6 +78,74 @@ pub struct Grown {
     pub level: u8,
     /// Occupied nodes after each level `1..=level`.
     pub per_level: Vec<usize>,
+}
+
+/// Where the vertices of a generation come from.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum VertexSource {
+    /// Farthest point sampling of the input points,
+    /// [`budget_vertices`]`(faces)` of them, on the grid of the final level:
+    /// no model runs. The default, since it gives the closer mesh: on the
+    /// 96 val meshes CD 0.017 and HD 0.117, against the shipped vertex
+    /// models' 0.039 and 0.266 (`training/experiments/0006-vertex-source.md`).
+    #[default]
+    Farthest,
+    /// The bundle's vertex models grow the octree ([`VertexModels::grow`]);
+    /// with `cover`, [`Grown::cover`] gives the parts of the surface they
+    /// left bare vertices, `cover` median vertex spacings apart.
+    Learned { cover: Option<f32> },
+}
+
+impl VertexSource {
+    /// The source of a name, `farthest` or `learned` (with `cover`).
+    pub fn from_name(name: &str, cover: Option<f32>) -> Result<VertexSource, EngineError> {
+        match (name, cover) {
+            ("farthest", None) => Ok(VertexSource::Farthest),
+            ("learned", cover) => Ok(VertexSource::Learned { cover }),
+            ("farthest", Some(_)) => Err(EngineError::CoverWithoutModels),
+            _ => Err(EngineError::UnknownVertexSource {
+                name: name.to_string(),
+            }),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            VertexSource::Farthest => "farthest",
+            VertexSource::Learned { .. } => "learned",
+        }
+    }
+}
+
+/// The `count` input points farthest apart (farthest point sampling from
+/// point 0) as cells of `level`, in Morton order, duplicates merged.
+pub fn farthest_vertices(
+    points: &[[f32; 3]],
+    count: usize,
+    level: u8,
+) -> Result<Grown, EngineError> {
+    let chosen = farthest_point_sampling(points, count, 0)
+        .map_err(|e| EngineError::Points(e.to_string()))?;
+    let mut cells: Vec<[u32; 3]> = chosen
+        .iter()
+        .map(|&i| quantize_point(points[i as usize], level))
+        .collect();
+    cells.sort_unstable_by_key(|&q| morton_encode(q));
+    cells.dedup();
+    // the octree nodes of each level: runs of equal Morton prefixes
+    let per_level = (1..=level)
+        .map(|l| {
+            let shift = 3 * u32::from(level - l);
+            let mut codes: Vec<u64> = cells.iter().map(|&q| morton_encode(q) >> shift).collect();
+            codes.dedup();
+            codes.len()
+        })
+        .collect();
+    Ok(Grown {
+        cells,
+        level,
+        per_level,
+    })
 }
 
 /// How [`VertexModels::grow`] samples.
@@ -312,6 +382,47 @@ impl VertexModels {
             level: options.level,
             per_level,
         })
+    }
+}
+
+impl Grown {
+    /// Gives the bare parts of the surface vertices: the input points that
+    /// [`cover_points`] picks to bring every point within `factor` times the
+    /// median vertex spacing of a vertex, at most `max_added`, as cells of
+    /// the final level (duplicates merged, Morton order kept). Returns how
+    /// many cells were added.
+    pub fn cover(
+        &mut self,
+        points: &[[f32; 3]],
+        factor: f32,
+        max_added: usize,
+    ) -> Result<usize, EngineError> {
+        let positions: Vec<[f32; 3]> = self
+            .cells
+            .iter()
+            .map(|&q| dequantize_point(q, self.level))
+            .collect();
+        let tree = KdTree::new(&positions).map_err(|e| EngineError::Points(e.to_string()))?;
+        let mut spacing: Vec<f64> = positions
+            .iter()
+            .filter_map(|&p| tree.nearest_k(p, 2).get(1).map(|n| n.1.sqrt()))
+            .collect();
+        if spacing.is_empty() {
+            return Ok(0);
+        }
+        let mid = spacing.len() / 2;
+        let median = *spacing.select_nth_unstable_by(mid, f64::total_cmp).1;
+        let added = cover_points(points, &positions, factor * median as f32, max_added)
+            .map_err(|e| EngineError::Points(e.to_string()))?;
+        let before = self.cells.len();
+        self.cells.extend(
+            added
+                .iter()
+                .map(|&i| quantize_point(points[i as usize], self.level)),
+        );
+        self.cells.sort_unstable_by_key(|&q| morton_encode(q));
+        self.cells.dedup();
+        Ok(self.cells.len() - before)
     }
 }
 

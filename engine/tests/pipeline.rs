@@ -15,7 +15,7 @@ use nexus_core::octree::Selection;
 use nexus_core::sample::sample_surface;
 use nexus_core::{Mesh, Rng};
 use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_POINTS};
-use nexus_engine::vertex::{budget_vertices, GrowOptions};
+use nexus_engine::vertex::{budget_vertices, GrowOptions, VertexSource};
 use nexus_engine::{Bundle, EngineError, Pipeline, Progress, Stage};
 
 /// CD (normalized frame, DESIGN.md protocol) the rock must come within. The
@@ -49,6 +49,14 @@ fn quick(faces: u32) -> GenerateOptions {
     GenerateOptions {
         faces: Some(faces),
         ..GenerateOptions::default()
+    }
+}
+
+/// The vertex models' vertices, optionally covered.
+fn learned(faces: u32, cover: Option<f32>) -> GenerateOptions {
+    GenerateOptions {
+        vertices: VertexSource::Learned { cover },
+        ..quick(faces)
     }
 }
 
@@ -311,14 +319,15 @@ fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
 fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
     let (p, n) = cloud(&rock(), 1000);
     let mut seen: Vec<Progress> = Vec::new();
+    let options = learned(300, None);
     let a = pipeline()
-        .generate(&p, &n, &quick(300), &mut |p| {
+        .generate(&p, &n, &options, &mut |p| {
             seen.push(*p);
             true
         })
         .unwrap()
         .mesh;
-    let b = run(&p, &n, &quick(300)).unwrap();
+    let b = run(&p, &n, &options).unwrap();
     assert_eq!(a.positions, b.positions);
     assert_eq!(a.faces, b.faces);
     let order = |s: Stage| {
@@ -344,8 +353,63 @@ fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
         .collect();
     assert_eq!(levels, want, "one report per step of every level");
     assert!(seen.iter().all(|p| p.step < p.steps));
-    // the bar's length: exactly the number of reports
-    assert_eq!(pipeline().progress_total(&quick(300)).unwrap(), seen.len());
+    // the bar's length: exactly the number of reports, for either source
+    assert_eq!(pipeline().progress_total(&options).unwrap(), seen.len());
+    let mut reports = 0;
+    let c = pipeline()
+        .generate(&p, &n, &quick(300), &mut |_| {
+            reports += 1;
+            true
+        })
+        .unwrap()
+        .mesh;
+    assert_eq!(pipeline().progress_total(&quick(300)).unwrap(), reports);
+    assert_eq!(c.faces, run(&p, &n, &quick(300)).unwrap().faces);
+}
+
+#[test]
+fn farthest_vertices_spread_evenly_and_learned_ones_can_be_covered() {
+    let truth = rock();
+    let (p, n) = cloud(&truth, 2048);
+    let faces = 3 * truth.faces.len() as u32;
+    assert_eq!(GenerateOptions::default().vertices, VertexSource::Farthest);
+    let farthest = run(&p, &n, &quick(faces)).unwrap();
+    assert_valid(&farthest);
+    // the budget's vertex count (cells shared by two points merge)
+    let count = farthest.positions.len();
+    assert!(
+        (budget_vertices(faces as f32) * 4 / 5..=budget_vertices(faces as f32)).contains(&count),
+        "{count}"
+    );
+    let learned_alone = run(&p, &n, &learned(faces, None)).unwrap();
+    let covered = run(&p, &n, &learned(faces, Some(1.0))).unwrap();
+    assert_valid(&covered);
+    assert!(
+        covered.positions.len() > learned_alone.positions.len(),
+        "{} vertices covered, {} alone",
+        covered.positions.len(),
+        learned_alone.positions.len()
+    );
+    // a cover of nothing learned, or of no positive size, is refused before any work
+    assert!(matches!(
+        VertexSource::from_name("farthest", Some(2.0)),
+        Err(EngineError::CoverWithoutModels)
+    ));
+    assert!(matches!(
+        VertexSource::from_name("octree", None),
+        Err(EngineError::UnknownVertexSource { .. })
+    ));
+    for bad in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+        let mut evaluations = 0;
+        let err = pipeline()
+            .generate(&p, &n, &learned(faces, Some(bad)), &mut |_| {
+                evaluations += 1;
+                true
+            })
+            .unwrap_err();
+        assert!(matches!(err, EngineError::Cover { .. }), "{err}");
+        assert_eq!(evaluations, 0);
+    }
 }
 
 #[test]

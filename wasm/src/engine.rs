@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use js_sys::{Array, Function, Map, Object, Reflect};
 use nexus_engine::topology::parse_sampler;
-use nexus_engine::vertex::parse_selection;
+use nexus_engine::vertex::{parse_selection, VertexSource};
 use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress, Stage};
 use wasm_bindgen::prelude::*;
 
@@ -195,6 +195,12 @@ fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
         depth: integer(options, "depth", f64::from(u8::MAX))?.map(|x| x as u8),
         faces_per_edge: integer(options, "facesPerEdge", f64::from(u32::MAX))?.map(|x| x as usize),
         min_face_probability: number(options, "minFaceProbability")?,
+        vertices: VertexSource::from_name(
+            string(options, "vertices")?
+                .as_deref()
+                .unwrap_or("farthest"),
+            number(options, "cover")?.map(|c| c as f32),
+        )?,
         surface: match string(options, "decode")?.as_deref() {
             None | Some("surface") => Some(SurfaceOptions::default()),
             Some("threshold") => None,
@@ -230,7 +236,10 @@ impl Pipeline {
         })
     }
 
-    /// Generates a mesh. `options`: `{ faces, seed, vertexSteps,
+    /// Generates a mesh. `options`: `{ faces, seed, vertices ("farthest",
+    /// the default: farthest point sampling of the points; or "learned": the
+    /// vertex models), cover (with "learned": vertices for the parts they
+    /// left bare, this many median spacings apart), vertexSteps,
     /// topologySteps, topologySamples, sampler ("euler", "heun" or "dpm-solver-2"), selection
     /// ("threshold" or "budget"), depth, decode ("surface", the default, or
     /// "threshold", the paper's rule), facesPerEdge (with decode

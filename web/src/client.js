@@ -125,7 +125,7 @@ export class NexusWorker {
 
   /**
    * Generates a mesh from points and normals (flat Float32Arrays).
-   * `options`: the generation options (faces, seed, vertexSteps,
+   * `options`: the generation options (faces, seed, vertices, cover, vertexSteps,
    * topologySteps, topologySamples, sampler, selection, depth, decode,
    * facesPerEdge, minFaceProbability), plus
    * `onProgress(progress)` and an AbortSignal `signal`.

@@ -145,7 +145,19 @@ export interface GenerateOptions {
   /** Face budget, 1 to 20000 (default 1000). */
   faces?: number;
   seed?: number;
-  /** Flow steps per octree level (default: the bundle's). */
+  /**
+   * Where the vertices come from: 'farthest' (the default, the closer
+   * mesh): farthest point sampling of the input points, faces / 2 of them,
+   * no model; 'learned': the bundle's vertex models grow the octree.
+   */
+  vertices?: 'farthest' | 'learned';
+  /**
+   * With `vertices: 'learned'`: give the parts of the surface the models
+   * left bare vertices from the points, until every point is within this
+   * many median vertex spacings of one (default: off).
+   */
+  cover?: number;
+  /** Flow steps per octree level, with `vertices: 'learned'` (default: the bundle's). */
   vertexSteps?: number;
   /** Flow steps of the topology latents (default: the bundle's). */
   topologySteps?: number;

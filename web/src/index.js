@@ -263,7 +263,7 @@ export class Pipeline {
 
   /**
    * `input`: { points, normals } (flat Float32Arrays, any frame).
-   * `options`: { faces, seed, vertexSteps, topologySteps, topologySamples, sampler, selection, depth, decode,
+   * `options`: { faces, seed, vertices, cover, vertexSteps, topologySteps, topologySamples, sampler, selection, depth, decode,
    *   facesPerEdge, minFaceProbability }.
    * `onProgress({ stage, level, step, steps, done, total })` may return false to cancel; `done / total` is the
    *   share finished.

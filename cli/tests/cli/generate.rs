@@ -26,10 +26,23 @@ fn generate_without_input_writes_out_glb_from_the_sample() {
     assert_eq!(info["faces"], j["faces"]);
     assert!(j["faces"].as_u64().unwrap() > 0, "{j}");
     assert_eq!(j["vertices_per_level"].as_array().unwrap().len(), 9);
-    assert_eq!(j["level_s"].as_array().unwrap().len(), 9);
+    // farthest point sampling, the default, is one step; the models take a level each
+    assert_eq!(j["vertex_source"], "farthest");
+    assert_eq!(j["level_s"].as_array().unwrap().len(), 1);
     for stage in ["condition", "vertices", "topology", "decode", "orient"] {
         assert!(j["stage_s"][stage].as_f64().unwrap() >= 0.0, "{stage}: {j}");
     }
+    let learned = ok_json(&["generate", "--vertices", "learned", "-o", s(&glb), "--json"]);
+    assert_eq!(learned["vertex_source"], "learned");
+    assert_eq!(learned["level_s"].as_array().unwrap().len(), 9);
+    fails_with(
+        &["generate", "--cover", "2", "-o", s(&glb)],
+        "farthest point sampling leaves none",
+    );
+    fails_with(
+        &["generate", "--vertices", "octree", "-o", s(&glb)],
+        "unknown vertex source",
+    );
 }
 
 #[test]
