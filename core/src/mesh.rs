@@ -364,56 +364,77 @@ fn find_root(parent: &mut [u32], mut i: u32) -> u32 {
     i
 }
 
+/// The undirected edge of a half-edge `a -> b` packed as `a << 32 | b`: the
+/// same packing of `min(a, b) -> max(a, b)`, the order [`mesh_info`] sorts by.
+fn undirected(half_edge: u64) -> u64 {
+    let (a, b) = (half_edge >> 32, half_edge & 0xFFFF_FFFF);
+    (a.min(b) << 32) | a.max(b)
+}
+
+/// Whether a packed half-edge `a -> b` goes from the lower vertex up.
+fn rises(half_edge: u64) -> bool {
+    half_edge >> 32 < half_edge & 0xFFFF_FFFF
+}
+
 /// Counts, components and the manifold, watertight and orientation flags.
 /// Faces are taken as they are (validate the mesh first for user data; out
 /// of range indices are ignored here).
+///
+/// Memory is 8 bytes per half-edge plus 5 per vertex: the half-edges `a -> b`
+/// are packed into `u64`s and sorted by their undirected edge, so each edge
+/// is a run whose length is its face count, and components come from a
+/// union-find over the vertices. A mesh of 2^26 vertices and 2^26 faces
+/// needs about 1.9 GB (a hash map of the edges took about 4.5 GB).
 pub fn mesh_info(mesh: &Mesh) -> MeshInfo {
     let n = mesh.positions.len();
-    let faces: Vec<[u32; 3]> = mesh
-        .faces
-        .iter()
-        .copied()
-        .filter(|f| f.iter().all(|&i| (i as usize) < n))
-        .collect();
-    // Per undirected edge: the number of faces and the net direction count.
-    let mut edges: HashMap<(u32, u32), (u32, i32)> = HashMap::new();
+    let in_range = |f: &&[u32; 3]| f.iter().all(|&i| (i as usize) < n);
+    let mut half_edges: Vec<u64> = Vec::with_capacity(3 * mesh.faces.len());
     let mut parent: Vec<u32> = (0..n as u32).collect();
     let mut used = alloc::vec![false; n];
-    for f in &faces {
+    let mut any_face = false;
+    for f in mesh.faces.iter().filter(in_range) {
+        any_face = true;
         for k in 0..3 {
             let (a, b) = (f[k], f[(k + 1) % 3]);
             used[a as usize] = true;
             if a == b {
                 continue;
             }
-            let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
-            e.0 += 1;
-            e.1 += if a < b { 1 } else { -1 };
+            half_edges.push((u64::from(a) << 32) | u64::from(b));
             let (ra, rb) = (find_root(&mut parent, a), find_root(&mut parent, b));
             if ra != rb {
                 parent[ra as usize] = rb;
             }
         }
     }
-    let mut roots = hashbrown::HashSet::new();
-    for i in 0..n as u32 {
-        if used[i as usize] {
-            roots.insert(find_root(&mut parent, i));
+    half_edges.sort_unstable_by_key(|&h| undirected(h));
+    let (mut edges, mut boundary_edges, mut non_manifold_edges) = (0, 0, 0);
+    let mut consistently_oriented = true;
+    for run in half_edges.chunk_by(|&x, &y| undirected(x) == undirected(y)) {
+        edges += 1;
+        match run.len() {
+            1 => boundary_edges += 1,
+            // Used once in each direction: one half-edge goes up, one down.
+            2 => consistently_oriented &= rises(run[0]) != rises(run[1]),
+            _ => non_manifold_edges += 1,
         }
     }
-    let boundary_edges = edges.values().filter(|e| e.0 == 1).count();
-    let non_manifold_edges = edges.values().filter(|e| e.0 > 2).count();
+    drop(half_edges);
+    // Unions join used vertices only, so every used set's root is used.
+    let components = (0..n)
+        .filter(|&i| used[i] && parent[i] as usize == i)
+        .count();
     MeshInfo {
         vertices: n,
         faces: mesh.faces.len(),
-        edges: edges.len(),
-        components: roots.len(),
+        edges,
+        components,
         isolated_vertices: used.iter().filter(|&&u| !u).count(),
         boundary_edges,
         non_manifold_edges,
         manifold: non_manifold_edges == 0,
-        watertight: !faces.is_empty() && boundary_edges == 0 && non_manifold_edges == 0,
-        consistently_oriented: edges.values().all(|e| e.0 != 2 || e.1 == 0),
+        watertight: any_face && boundary_edges == 0 && non_manifold_edges == 0,
+        consistently_oriented,
         bounds: Bounds::of(&mesh.positions),
     }
 }
@@ -533,7 +554,99 @@ mod tests {
         assert!(!mesh_info(&pair).consistently_oriented);
     }
 
+    /// `mesh_info` as it was, with a hash map of the edges: the reference
+    /// the lean one must agree with.
+    fn mesh_info_with_a_hash_map(mesh: &Mesh) -> MeshInfo {
+        let n = mesh.positions.len();
+        let faces: Vec<[u32; 3]> = mesh
+            .faces
+            .iter()
+            .copied()
+            .filter(|f| f.iter().all(|&i| (i as usize) < n))
+            .collect();
+        let mut edges: HashMap<(u32, u32), (u32, i32)> = HashMap::new();
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        let mut used = vec![false; n];
+        for f in &faces {
+            for k in 0..3 {
+                let (a, b) = (f[k], f[(k + 1) % 3]);
+                used[a as usize] = true;
+                if a == b {
+                    continue;
+                }
+                let e = edges.entry((a.min(b), a.max(b))).or_insert((0, 0));
+                e.0 += 1;
+                e.1 += if a < b { 1 } else { -1 };
+                let (ra, rb) = (find_root(&mut parent, a), find_root(&mut parent, b));
+                if ra != rb {
+                    parent[ra as usize] = rb;
+                }
+            }
+        }
+        let mut roots = hashbrown::HashSet::new();
+        for i in 0..n as u32 {
+            if used[i as usize] {
+                roots.insert(find_root(&mut parent, i));
+            }
+        }
+        let boundary_edges = edges.values().filter(|e| e.0 == 1).count();
+        let non_manifold_edges = edges.values().filter(|e| e.0 > 2).count();
+        MeshInfo {
+            vertices: n,
+            faces: mesh.faces.len(),
+            edges: edges.len(),
+            components: roots.len(),
+            isolated_vertices: used.iter().filter(|&&u| !u).count(),
+            boundary_edges,
+            non_manifold_edges,
+            manifold: non_manifold_edges == 0,
+            watertight: !faces.is_empty() && boundary_edges == 0 && non_manifold_edges == 0,
+            consistently_oriented: edges.values().all(|e| e.0 != 2 || e.1 == 0),
+            bounds: Bounds::of(&mesh.positions),
+        }
+    }
+
+    #[test]
+    fn info_counts_components_edges_and_orientation() {
+        // Two tetrahedra, one with a face flipped, one vertex alone, an out
+        // of range face and a degenerate one.
+        let mut positions = vec![[0.0; 3]; 9];
+        positions[8] = [2.0, 0.0, 0.0];
+        let tet = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]];
+        let mut faces: Vec<[u32; 3]> = tet.to_vec();
+        faces.extend(tet.iter().map(|f| f.map(|i| i + 4)));
+        faces[7].swap(1, 2);
+        faces.push([0, 1, 9]);
+        faces.push([8, 8, 8]);
+        let mesh = Mesh { positions, faces };
+        let i = mesh_info(&mesh);
+        assert_eq!((i.vertices, i.faces, i.edges, i.components), (9, 10, 12, 3));
+        assert_eq!(
+            (i.isolated_vertices, i.boundary_edges, i.non_manifold_edges),
+            (0, 0, 0)
+        );
+        assert!(i.manifold && i.watertight && !i.consistently_oriented);
+        assert_eq!(i, mesh_info_with_a_hash_map(&mesh));
+        let empty = Mesh {
+            positions: vec![[1.0; 3]; 2],
+            faces: vec![],
+        };
+        let i = mesh_info(&empty);
+        assert_eq!((i.edges, i.components, i.isolated_vertices), (0, 0, 2));
+        assert!(!i.watertight && i.manifold && i.consistently_oriented);
+        assert_eq!(i, mesh_info_with_a_hash_map(&empty));
+    }
+
     proptest! {
+        #[test]
+        fn info_agrees_with_the_hash_map_version(
+            n in 1usize..24,
+            faces in proptest::collection::vec(proptest::array::uniform3(0u32..26), 0..60),
+        ) {
+            let mesh = Mesh { positions: (0..n).map(|i| [i as f32, 0.0, 0.0]).collect(), faces };
+            prop_assert_eq!(mesh_info(&mesh), mesh_info_with_a_hash_map(&mesh));
+        }
+
         #[test]
         fn quantize_is_idempotent_on_cell_centres(
             pts in proptest::collection::vec(proptest::array::uniform3(-1.5f32..1.5), 1..200),

@@ -1,12 +1,16 @@
 //! glTF 2.0 and GLB reader: every mesh instance of the scene, with node
-//! transforms applied.
+//! transforms applied, its vertices welded by position (`weld.rs`).
 //!
 //! Untrusted input: every index into the JSON arrays is checked, every
 //! accessor's last element must lie inside its bufferView and the view inside
 //! its buffer before anything is decoded (so decoded data is bounded by the
 //! input size), the node hierarchy is walked with an explicit stack and each
 //! node may be reached once (cycles and shared children are errors), and the
-//! output is capped at [`crate::MAX_ELEMENTS`] vertices and faces.
+//! output is capped at [`crate::MAX_ELEMENTS`] vertices and faces. The cap is
+//! checked before anything is decoded, on the sum over all mesh instances
+//! (nodes that share a mesh, primitives that share accessors), so a small
+//! file that instances a mesh thousands of times is refused at once, and
+//! memory stays proportional to what the output holds.
 
 use std::borrow::Cow;
 use std::path::Path;
@@ -37,7 +41,23 @@ const MODE_TRIANGLES: u64 = 4;
 const MODE_TRIANGLE_STRIP: u64 = 5;
 const MODE_TRIANGLE_FAN: u64 = 6;
 
+/// The scene's meshes, welded: vertices with exactly equal positions merged
+/// (see `weld.rs`), so that the vertices a writer split for its normals (the
+/// GLB writer's at creases, every exporter's at UV and normal seams) are one
+/// vertex again. The mesh is validated before the weld, so errors name the
+/// file's own vertex numbers.
 pub(crate) fn read(
+    bytes: &[u8],
+    format: Format,
+    dir: Option<&Path>,
+) -> Result<MeshData, FormatError> {
+    let mesh = read_unwelded(bytes, format, dir)?;
+    mesh.validate()?;
+    Ok(crate::weld::weld_indexed(mesh))
+}
+
+/// The scene's meshes with their vertices as the file has them.
+pub(crate) fn read_unwelded(
     bytes: &[u8],
     format: Format,
     dir: Option<&Path>,
@@ -154,6 +174,40 @@ fn split_glb(bytes: &[u8]) -> Result<(&[u8], Option<&[u8]>), FormatError> {
         FormatError::malformed(F, Some(Location::Byte(12)), "the first chunk is not JSON")
     })?;
     Ok((json, bin))
+}
+
+/// A primitive's mode and accessors.
+struct Layout {
+    mode: u64,
+    position: usize,
+    normal: Option<usize>,
+    indices: Option<usize>,
+}
+
+/// What mesh instances add to the output.
+#[derive(Debug, Clone, Copy)]
+struct Size {
+    vertices: u64,
+    faces: u64,
+    /// Every primitive counted has normals.
+    normals: bool,
+}
+
+impl Size {
+    const EMPTY: Size = Size {
+        vertices: 0,
+        faces: 0,
+        normals: true,
+    };
+
+    /// The sum, saturating: a count past `u64::MAX` is over the limit all the same.
+    fn plus(self, other: Size) -> Size {
+        Size {
+            vertices: self.vertices.saturating_add(other.vertices),
+            faces: self.faces.saturating_add(other.faces),
+            normals: self.normals && other.normals,
+        }
+    }
 }
 
 /// A decoded accessor's layout, checked against its buffer.
@@ -300,6 +354,17 @@ impl<'a> Document<'a> {
     }
 
     fn read_scene(&mut self) -> Result<MeshData, FormatError> {
+        let instances = self.instances()?;
+        self.budget(&instances)?;
+        for &(m, world) in &instances {
+            self.read_mesh(m, world)?;
+        }
+        self.finish()
+    }
+
+    /// Every mesh the scene draws, with its world matrix, in drawing order:
+    /// the JSON's structure only, nothing decoded.
+    fn instances(&self) -> Result<Vec<(usize, DMat4)>, FormatError> {
         let nodes = self.array("nodes")?;
         let scenes = self.array("scenes")?;
         let roots: Vec<usize> = if !scenes.is_empty() {
@@ -317,11 +382,11 @@ impl<'a> Document<'a> {
             }
             (0..nodes.len()).filter(|&i| !child[i]).collect()
         } else {
-            for m in 0..self.array("meshes")?.len() {
-                self.read_mesh(m, DMat4::IDENTITY)?;
-            }
-            return self.finish();
+            return Ok((0..self.array("meshes")?.len())
+                .map(|m| (m, DMat4::IDENTITY))
+                .collect());
         };
+        let mut instances = Vec::new();
         let mut visited = vec![false; nodes.len()];
         let mut stack: Vec<(usize, DMat4)> = roots
             .into_iter()
@@ -346,7 +411,7 @@ impl<'a> Document<'a> {
             }
             let world = parent * self.local_matrix(node, n)?;
             if let Some(m) = self.index(node, "mesh", || item("node", n))? {
-                self.read_mesh(m, world)?;
+                instances.push((m, world));
             }
             for c in self
                 .index_list(node, "children", item("node", n))?
@@ -356,7 +421,75 @@ impl<'a> Document<'a> {
                 stack.push((c, world));
             }
         }
-        self.finish()
+        Ok(instances)
+    }
+
+    /// Checks what the instances will expand to before decoding any of it:
+    /// the sum over the instances of their meshes' vertex and face counts
+    /// (from the accessors' `count`s alone) against [`crate::MAX_ELEMENTS`].
+    /// A small file can instance a mesh thousands of times; this way it is
+    /// refused at once, and an accepted one gets its output reserved exactly.
+    fn budget(&mut self, instances: &[(usize, DMat4)]) -> Result<(), FormatError> {
+        let mut sizes: Vec<Option<Size>> = vec![None; self.array("meshes")?.len()];
+        let mut total = Size::EMPTY;
+        for &(m, _) in instances {
+            let size = match sizes.get(m).copied().flatten() {
+                Some(size) => size,
+                None => {
+                    let size = self.mesh_size(m)?;
+                    if let Some(slot) = sizes.get_mut(m) {
+                        *slot = Some(size);
+                    }
+                    size
+                }
+            };
+            total = total.plus(size);
+        }
+        let vertices = check_count(self.f, "vertices after instancing", total.vertices)?;
+        let faces = check_count(self.f, "triangles after instancing", total.faces)?;
+        self.out.positions.reserve_exact(vertices);
+        self.out.faces.reserve_exact(faces);
+        if total.normals {
+            self.normals.reserve_exact(vertices);
+        }
+        Ok(())
+    }
+
+    /// The vertices and faces one instance of mesh `m` adds. The accessors'
+    /// bytes are checked to exist (their buffers loaded, as decoding needs
+    /// them anyway), so a count is never taken on trust: what is reserved is
+    /// at most the input times the number of instances.
+    fn mesh_size(&mut self, m: usize) -> Result<Size, FormatError> {
+        let mut size = Size::EMPTY;
+        for (p, prim) in self.primitives(m)?.iter().enumerate() {
+            let Some(layout) = self.layout(prim, m, p)? else {
+                continue;
+            };
+            let positions = self.accessor_bytes(layout.position)?.0.count as u64;
+            let indices = match layout.indices {
+                Some(i) => Some(self.accessor_bytes(i)?.0.count as u64),
+                None => None,
+            };
+            let corners = indices.unwrap_or(positions);
+            size = size.plus(match layout.mode {
+                MODE_POINTS => Size {
+                    vertices: corners,
+                    faces: 0,
+                    normals: layout.normal.is_some(),
+                },
+                mode => Size {
+                    vertices: positions,
+                    // At most: strips and fans drop triangles with a repeated index.
+                    faces: if mode == MODE_TRIANGLES {
+                        corners / 3
+                    } else {
+                        corners.saturating_sub(2)
+                    },
+                    normals: layout.normal.is_some(),
+                },
+            });
+        }
+        Ok(size)
     }
 
     fn finish(&mut self) -> Result<MeshData, FormatError> {
@@ -411,25 +544,27 @@ impl<'a> Document<'a> {
         Ok(DMat4::from_scale_rotation_translation(s, r, t))
     }
 
-    fn read_mesh(&mut self, m: usize, world: DMat4) -> Result<(), FormatError> {
+    /// The primitives array of mesh `m`.
+    fn primitives(&self, m: usize) -> Result<&'a [Value], FormatError> {
         let mesh = self.object("meshes", "mesh", m)?;
-        let primitives = match mesh.get("primitives") {
-            Some(Value::Array(p)) => p,
-            _ => return Err(self.malformed(item("mesh", m), "has no primitives array")),
-        };
-        for (p, prim) in primitives.iter().enumerate() {
-            self.read_primitive(prim, m, p, world)?;
+        match mesh.get("primitives") {
+            Some(Value::Array(p)) => Ok(p),
+            _ => Err(self.malformed(item("mesh", m), "has no primitives array")),
+        }
+    }
+
+    fn read_mesh(&mut self, m: usize, world: DMat4) -> Result<(), FormatError> {
+        for (p, prim) in self.primitives(m)?.iter().enumerate() {
+            if let Some(layout) = self.layout(prim, m, p)? {
+                self.read_primitive(&layout, m, p, world)?;
+            }
         }
         Ok(())
     }
 
-    fn read_primitive(
-        &mut self,
-        prim: &Value,
-        m: usize,
-        p: usize,
-        world: DMat4,
-    ) -> Result<(), FormatError> {
+    /// What a primitive draws and from which accessors; `None` for the
+    /// primitives that are skipped (lines, no POSITION).
+    fn layout(&self, prim: &Value, m: usize, p: usize) -> Result<Option<Layout>, FormatError> {
         let at = || Some(Location::Item(format!("mesh {m} primitive {p}")));
         if let Some(ext) = prim.get("extensions").and_then(Value::as_object) {
             if let Some(name) = UNSUPPORTED_EXTENSIONS
@@ -445,7 +580,7 @@ impl<'a> Document<'a> {
             MODE_POINTS | MODE_TRIANGLES | MODE_TRIANGLE_STRIP | MODE_TRIANGLE_FAN
         ) {
             if mode <= 3 {
-                return Ok(()); // LINES, LINE_LOOP, LINE_STRIP
+                return Ok(None); // LINES, LINE_LOOP, LINE_STRIP
             }
             return Err(self.malformed(at(), format!("unknown mode {mode}")));
         }
@@ -453,11 +588,28 @@ impl<'a> Document<'a> {
         let Some(attributes) = attributes else {
             return Err(self.malformed(at(), "has no attributes object"));
         };
-        let Some(pos) = self.index(attributes, "POSITION", at)? else {
-            return Ok(()); // The spec says to skip primitives without positions.
+        let Some(position) = self.index(attributes, "POSITION", at)? else {
+            return Ok(None); // The spec says to skip primitives without positions.
         };
-        let positions = self.read_vec3(pos)?;
-        let normals = match self.index(attributes, "NORMAL", at)? {
+        Ok(Some(Layout {
+            mode,
+            position,
+            normal: self.index(attributes, "NORMAL", at)?,
+            indices: self.index(prim, "indices", at)?,
+        }))
+    }
+
+    fn read_primitive(
+        &mut self,
+        layout: &Layout,
+        m: usize,
+        p: usize,
+        world: DMat4,
+    ) -> Result<(), FormatError> {
+        let at = || Some(Location::Item(format!("mesh {m} primitive {p}")));
+        let mode = layout.mode;
+        let positions = self.read_vec3(layout.position)?;
+        let normals = match layout.normal {
             Some(n) => {
                 let normals = self.read_vec3(n)?;
                 if normals.len() != positions.len() {
@@ -474,7 +626,7 @@ impl<'a> Document<'a> {
             }
             None => None,
         };
-        let indices = match self.index(prim, "indices", at)? {
+        let indices = match layout.indices {
             Some(i) => {
                 let indices = self.read_indices(i)?;
                 if let Some(bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {

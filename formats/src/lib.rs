@@ -22,8 +22,8 @@
 //! |---|---|---|
 //! | PLY | `ascii`, `binary_little_endian`, `binary_big_endian`; `vertex` `x y z` of any numeric type, optional `nx ny nz`; faces as `vertex_indices` or `vertex_index` lists of any integer type, polygons fan-triangulated; unknown elements and properties (lists too) skipped | faces with fewer than 3 corners, negative or float indices (error); trailing bytes after a binary body (error) |
 //! | OBJ | `v` (extra `w` or colour values ignored), `vn`, `f` with `v`, `v/vt`, `v//vn`, `v/vt/vn`, negative (relative) indices, polygons fan-triangulated, all objects and groups merged, `#` comments, `\` line continuations | `vt`, `l`, `p`, materials and other statements are ignored |
-//! | STL | ascii (several `solid`s merged; read as ascii when it starts with `solid` and has no control bytes) and binary (a `solid` header is fine); exactly equal positions are welded into an indexed mesh | facet normals are dropped; degenerate and duplicate triangles are dropped by the weld; a binary triangle count that disagrees with the length is an error |
-//! | glTF / GLB | every mesh and primitive of the scene (`scene`, else scene 0, else all root nodes, else all meshes), node transforms (matrix or TRS) through the hierarchy, meshes instanced per node; modes TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN (faces) and POINTS (points); indexed and non-indexed; all accessor component types, `normalized` and `KHR_mesh_quantization` positions, `byteStride`; buffers in the GLB BIN chunk, `data:` URIs, and (from a path) external files inside the glTF's own folder (percent-decoded, then resolved; `../`, absolute paths, links out and files that are not regular are errors) | LINES primitives, skins and morph targets are ignored (rest pose); sparse accessors, accessors without a bufferView, `KHR_draco_mesh_compression`, `EXT_meshopt_compression`, `KHR_meshopt_compression` and `EXT_mesh_gpu_instancing` are errors; external URIs from bytes alone are errors |
+//! | STL | ascii (several `solid`s merged; read as ascii when it starts with `solid`, unless its length is exactly a binary STL's and it has control bytes) and binary (a `solid` header is fine); exactly equal positions are welded into an indexed mesh | facet normals are dropped; degenerate and duplicate triangles are dropped by the weld; a binary triangle count that disagrees with the length, and a corner that is not finite (named by facet and vertex), are errors |
+//! | glTF / GLB | every mesh and primitive of the scene (`scene`, else scene 0, else all root nodes, else all meshes), node transforms (matrix or TRS) through the hierarchy, meshes instanced per node; modes TRIANGLES, TRIANGLE_STRIP, TRIANGLE_FAN (faces) and POINTS (points); indexed and non-indexed; all accessor component types, `normalized` and `KHR_mesh_quantization` positions, `byteStride`; buffers in the GLB BIN chunk, `data:` URIs, and (from a path) external files inside the glTF's own folder (percent-decoded, then resolved; `../`, absolute paths, links out and files that are not regular are errors); exactly equal positions (after the node transforms) are welded, see below | LINES primitives, skins and morph targets are ignored (rest pose); sparse accessors, accessors without a bufferView, `KHR_draco_mesh_compression`, `EXT_meshopt_compression`, `KHR_meshopt_compression` and `EXT_mesh_gpu_instancing` are errors; external URIs from bytes alone are errors |
 //!
 //! Normals: PLY keeps `nx ny nz`. OBJ keeps per-vertex normals only when every
 //! vertex gets exactly one normal value from the faces that use it (or, with no
@@ -32,22 +32,51 @@
 //! are transformed by the inverse transpose of the node matrix and
 //! renormalized. STL normals are per facet and are dropped.
 //!
+//! Welding: STL and glTF merge the vertices whose positions are exactly
+//! equal (the same `f32` bits, `-0.0` equal to `0.0`; for glTF after the
+//! node transforms, across all primitives and instances), keeping each
+//! position once, at its first occurrence, in order. A glTF file splits a
+//! vertex wherever its normals (or UVs) differ, as the GLB writer does at
+//! creases; welded, the mesh's topology is its own again: a cube written as
+//! GLB reads back with its 8 vertices, closed, not as 6 loose sides of 24.
+//! A mesh whose positions are distinct reads back unchanged. Faces the merge
+//! collapses (distinct vertices that become one) are dropped, as STL drops
+//! them; STL also drops duplicate triangles and glTF keeps the file's own
+//! faces, degenerate or repeated ones too. glTF normals survive the weld
+//! only when every merged vertex's normal agrees with the first one's
+//! (within 1e-6 per component); otherwise the mesh is read without normals,
+//! as the generator samples the surface and needs none. PLY and OBJ are
+//! indexed formats and are read as they are.
+//!
 //! # Writers
 //!
 //! OBJ writes `v`, `vn` and `f` lines with shortest round-trip float
 //! formatting, so reading gives back the same bits. PLY writes
 //! `binary_little_endian` with `float` coordinates (and normals) and
 //! `list uchar uint vertex_indices`. GLB writes one mesh with one primitive
-//! (POSITION with min/max, NORMAL when present, `u32` indices; POINTS when
-//! there are no faces). STL and glTF (JSON) writing is not supported.
+//! (POSITION with min/max, NORMAL, `u32` indices; POINTS when there are no
+//! faces) and one material, so that a viewer such as three.js shades it
+//! without further work: a neutral grey, rough (0.8), non-metallic,
+//! double-sided PBR material. Given normals are written made unit length,
+//! one per vertex. Without them a mesh gets crease-aware normals: a vertex is
+//! split into copies where its faces meet at more than
+//! [`CREASE_ANGLE_DEGREES`], so hard edges render faceted and curved regions
+//! smooth; a cube is written with 24 vertices, a smooth mesh with its own.
+//! The copies sit beside their vertex, so reading such a GLB welds them back
+//! into the mesh written, with the same vertex numbers and faces when its
+//! positions are distinct (and its normals only when no vertex was split). A
+//! point cloud without normals gets none. STL and glTF (JSON) writing is
+//! not supported.
 
 mod contained;
 mod error;
 mod glb;
 mod gltf;
+mod normals;
 mod obj;
 mod ply;
 mod stl;
+mod weld;
 
 use std::path::Path;
 
@@ -60,8 +89,18 @@ pub use error::{FormatError, Location};
 /// The most vertices, and the most faces, any reader accepts.
 /// 2^26 (67M): ten times the largest inputs the pipeline is sized for, and
 /// small enough that the worst case (a glTF instancing one mesh many times)
-/// stays under 2 GiB of output, inside a 32-bit wasm heap.
+/// stays under 2 GiB of output, inside a 32-bit wasm heap. For glTF it
+/// bounds the sum over every mesh instance (each node that draws a mesh,
+/// each primitive, shared accessors counted each time they are used), which
+/// is checked from the accessors' counts before anything is decoded.
 pub const MAX_ELEMENTS: usize = 1 << 26;
+
+/// The crease angle of the normals the GLB writer computes, in degrees: where
+/// two faces meet at a sharper angle the edge renders hard (the vertices are
+/// split), elsewhere the shading is smooth. 40 degrees keeps the edges of
+/// boxes, wedges and other low-poly shapes (60 to 90 degrees) faceted while
+/// smoothing curved surfaces tessellated in steps of up to about 30 degrees.
+pub const CREASE_ANGLE_DEGREES: f64 = 40.0;
 
 /// A decoded mesh or point cloud (a point cloud has no faces).
 #[derive(Debug, Clone, Default, PartialEq)]

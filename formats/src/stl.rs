@@ -1,15 +1,23 @@
 //! STL, ascii and binary, welded into an indexed mesh.
 //!
-//! A file is read as ascii when it starts with `solid` and has no control
-//! bytes other than tab, CR and LF (so names in UTF-8 or Latin-1 are fine);
-//! otherwise as binary, whose length must be exactly `84 + 50 * count`.
-//! Binary files whose 80-byte header starts with `solid` are therefore read
-//! correctly: their zero attribute bytes and float data contain control bytes.
+//! A file that does not start with `solid` is binary, and its length must be
+//! exactly `84 + 50 * count` for the count in its header. A file that starts
+//! with `solid` is ascii, unless its length is exactly that of a binary STL
+//! and it has control bytes other than tab, CR and LF: binary files whose
+//! 80-byte header starts with `solid` are read correctly (their zero
+//! attribute bytes and float data contain control bytes), and an ascii file
+//! with a stray control byte is still parsed as ascii, failing at the line of
+//! that byte rather than as a binary of billions of triangles. (An ascii
+//! file cannot match a binary length by chance below 27 GB: its bytes 80..84
+//! are text, a count of at least 0x20202020.) Names in UTF-8 or Latin-1 are
+//! fine.
 //!
 //! Untrusted input: the binary triangle count is checked against the length
 //! before anything is allocated; ascii triangles come from their own words.
+//! Every corner must be finite (an ascii `1e39` overflows `f32`): the error
+//! names the facet and vertex, with its line or byte, as the weld renumbers
+//! the vertices afterwards.
 
-use nexus_core::mesh::weld_by_position;
 use nexus_core::Mesh;
 
 use crate::{check_count, Format, FormatError, Location, MeshData};
@@ -35,12 +43,70 @@ fn is_text(bytes: &[u8]) -> bool {
 }
 
 pub(crate) fn read(bytes: &[u8]) -> Result<MeshData, FormatError> {
-    let soup = if bytes.trim_ascii_start().starts_with(b"solid") && is_text(bytes) {
+    let solid = bytes.trim_ascii_start().starts_with(b"solid");
+    let soup = if !solid || (binary_size_matches(bytes) && !is_text(bytes)) {
+        read_binary(bytes)?
+    } else if is_text(bytes) {
         read_ascii(bytes)?
     } else {
-        read_binary(bytes)?
+        read_ascii(bytes).map_err(|e| with_note(e, &not_binary(bytes)))?
     };
-    Ok(weld_by_position(&soup).into())
+    Ok(crate::weld::weld_soup(soup))
+}
+
+/// Why a file with control bytes was read as ascii.
+fn not_binary(bytes: &[u8]) -> String {
+    let control = bytes.iter().position(|&b| !is_text(&[b])).unwrap_or(0);
+    let len = bytes.len();
+    let size = match binary_count(bytes) {
+        Some(n) => format!("its {len} bytes are not the 84 + 50 * {n} of a binary STL"),
+        None => format!("its {len} bytes are too few for a binary STL"),
+    };
+    format!("read as ascii: it starts with \"solid\" and {size}; byte {control} is a control byte")
+}
+
+fn with_note(e: FormatError, note: &str) -> FormatError {
+    match e {
+        FormatError::Malformed {
+            format,
+            at,
+            message,
+        } => FormatError::Malformed {
+            format,
+            at,
+            message: format!("{message} ({note})"),
+        },
+        FormatError::Truncated {
+            format,
+            at,
+            message,
+        } => FormatError::Truncated {
+            format,
+            at,
+            message: format!("{message} ({note})"),
+        },
+        other => other,
+    }
+}
+
+/// `Err` naming the corner when a coordinate is NaN or infinite.
+fn check_corner(
+    corner: [f32; 3],
+    facet: usize,
+    vertex: usize,
+    at: Option<Location>,
+) -> Result<(), FormatError> {
+    if corner.iter().all(|c| c.is_finite()) {
+        return Ok(());
+    }
+    Err(FormatError::malformed(
+        F,
+        at,
+        format!(
+            "facet {facet}, vertex {vertex}: ({}, {}, {}) is not finite (NaN, infinite, or beyond the f32 range of about 3.4e38)",
+            corner[0], corner[1], corner[2]
+        ),
+    ))
 }
 
 /// An unwelded triangle soup: 3 vertices per face.
@@ -68,7 +134,7 @@ fn read_binary(bytes: &[u8]) -> Result<Mesh, FormatError> {
     let expected = 84 + TRIANGLE as u64 * u64::from(count);
     if bytes.len() as u64 != expected {
         let message = format!(
-            "the header announces {count} triangles ({expected} bytes), but the input has {} bytes",
+            "the file holds {} bytes, but the header says {count} triangles (84 + 50 * {count} = {expected} bytes)",
             bytes.len()
         );
         return Err(if (bytes.len() as u64) < expected {
@@ -78,14 +144,18 @@ fn read_binary(bytes: &[u8]) -> Result<Mesh, FormatError> {
         });
     }
     check_count(F, "triangles", u64::from(count))?;
-    let triangles = bytes[84..]
-        .chunks_exact(TRIANGLE)
-        .map(|t| {
-            // Skip the 12-byte facet normal; 2 attribute bytes follow the corners.
-            let f = |o: usize| f32::from_le_bytes([t[o], t[o + 1], t[o + 2], t[o + 3]]);
-            core::array::from_fn(|c| core::array::from_fn(|a| f(12 + 12 * c + 4 * a)))
-        })
-        .collect();
+    let mut triangles = Vec::with_capacity(count as usize);
+    for (i, t) in bytes[84..].chunks_exact(TRIANGLE).enumerate() {
+        // Skip the 12-byte facet normal; 2 attribute bytes follow the corners.
+        let f = |o: usize| f32::from_le_bytes([t[o], t[o + 1], t[o + 2], t[o + 3]]);
+        let corners: [[f32; 3]; 3] =
+            core::array::from_fn(|c| core::array::from_fn(|a| f(12 + 12 * c + 4 * a)));
+        for (c, &corner) in corners.iter().enumerate() {
+            let at = Location::Byte(84 + TRIANGLE * i + 12 + 12 * c);
+            check_corner(corner, i, c, Some(at))?;
+        }
+        triangles.push(corners);
+    }
     Ok(soup(triangles))
 }
 
@@ -188,11 +258,13 @@ fn read_ascii(bytes: &[u8]) -> Result<Mesh, FormatError> {
             words.expect("outer")?;
             words.expect("loop")?;
             let mut t = [[0f32; 3]; 3];
-            for corner in &mut t {
+            for (v, corner) in t.iter_mut().enumerate() {
                 words.expect("vertex")?;
+                let at = words.line();
                 for c in corner.iter_mut() {
                     *c = words.number()?;
                 }
+                check_corner(*corner, triangles.len(), v, at)?;
             }
             words.expect("endloop")?;
             words.expect("endfacet")?;

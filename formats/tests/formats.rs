@@ -590,7 +590,7 @@ fn stl_rejects() {
     let good = binary_stl(b"x", &tri);
     let e = read_mesh(&good[..good.len() - 1], Format::Stl).unwrap_err();
     assert!(
-        is_truncated(&e) && e.to_string().contains("announces 1 triangles"),
+        is_truncated(&e) && e.to_string().contains("says 1 triangles"),
         "{e}"
     );
     let mut long = good.clone();
@@ -602,9 +602,16 @@ fn stl_rejects() {
     assert!(is_truncated(&read_mesh(&huge, Format::Stl).unwrap_err()));
     let mut nan = good.clone();
     nan[84 + 12..84 + 16].copy_from_slice(&f32::NAN.to_le_bytes());
-    assert_eq!(
-        read_mesh(&nan, Format::Stl).unwrap_err(),
-        FormatError::InvalidMesh(MeshError::NonFinite { vertex: 0 })
+    let e = read_mesh(&nan, Format::Stl).unwrap_err();
+    assert!(
+        matches!(
+            &e,
+            FormatError::Malformed {
+                at: Some(Location::Byte(96)),
+                ..
+            }
+        ),
+        "{e}"
     );
     assert_eq!(
         read_mesh(&binary_stl(b"x", &[]), Format::Stl).unwrap_err(),
@@ -630,6 +637,89 @@ fn stl_rejects() {
     )
     .unwrap_err();
     assert!(e.to_string().contains("\"nope\""), "{e}");
+}
+
+/// Issue 28 item 10: an ascii STL with a stray control byte was read as a
+/// binary of 1,869,573,220 triangles ("soli" + "d sq" as a count). A file
+/// that starts with "solid" and whose length is not a binary STL's is ascii.
+#[test]
+fn stl_ascii_with_a_control_byte_is_parsed_as_ascii() {
+    let text = String::from_utf8_lossy(ASCII_STL);
+    // In a facet line: an ascii error at that line, not a binary count.
+    let bad = text.replace("   vertex 1 0 0\n", "   vertex 1 0\x01 0\n");
+    let e = read_mesh(bad.as_bytes(), Format::Stl).unwrap_err();
+    let shown = e.to_string();
+    assert!(
+        matches!(
+            &e,
+            FormatError::Malformed {
+                at: Some(Location::Line(5)),
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(shown.contains("\"0\\u{1}\" is not a number"), "{shown}");
+    assert!(shown.ends_with("byte 75 is a control byte)"), "{shown}");
+    assert!(!shown.contains("triangles"), "{shown}");
+    // In the solid's name, which is skipped: read correctly.
+    let named = text.replace("solid square", "solid sq\x01uare");
+    assert_eq!(
+        read_mesh(named.as_bytes(), Format::Stl).unwrap(),
+        read_mesh(ASCII_STL, Format::Stl).unwrap()
+    );
+    // A truncated binary whose header starts with "solid" says both readings.
+    let tris = [[[0., 0., 0.], [1., 0., 0.], [1., 1., 0.]]];
+    let binary = binary_stl(b"solid but binary", &tris);
+    let e = read_mesh(&binary[..binary.len() - 1], Format::Stl).unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("its 133 bytes are not the 84 + 50 * 1 of a binary STL"),
+        "{e}"
+    );
+}
+
+/// A binary count beyond the file is refused from the length alone.
+#[test]
+fn stl_binary_count_beyond_the_file_names_both_sizes() {
+    let tris = [[[0., 0., 0.], [1., 0., 0.], [1., 1., 0.]]];
+    let mut huge = binary_stl(b"binary", &tris);
+    huge[80..84].copy_from_slice(&u32::MAX.to_le_bytes());
+    let e = read_mesh(&huge, Format::Stl).unwrap_err();
+    assert!(is_truncated(&e), "{e}");
+    assert_eq!(
+        e.to_string(),
+        "STL: byte 80: truncated: the file holds 134 bytes, but the header says 4294967295 \
+         triangles (84 + 50 * 4294967295 = 214748364834 bytes)"
+    );
+}
+
+/// `1e39` overflows f32 to infinity: the error names the facet, the vertex
+/// and its line (or byte), not a vertex number of the welded mesh.
+#[test]
+fn stl_non_finite_corners_name_the_facet_and_vertex() {
+    let text = String::from_utf8_lossy(ASCII_STL)
+        .replace("vertex 1 1 0\n  endloop", "vertex 1e39 1 0\n  endloop");
+    let e = read_mesh(text.as_bytes(), Format::Stl).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "STL: line 6: facet 0, vertex 2: (inf, 1, 0) is not finite (NaN, infinite, or beyond \
+         the f32 range of about 3.4e38)"
+    );
+    let tris = [
+        [[0., 0., 0.], [1., 0., 0.], [1., 1., 0.]],
+        [[0., 0., 0.], [f32::NAN, 1., 0.], [0., 1., 0.]],
+    ];
+    let e = read_mesh(&binary_stl(b"binary", &tris), Format::Stl).unwrap_err();
+    assert!(
+        matches!(&e, FormatError::Malformed { at: Some(Location::Byte(b)), .. } if *b == 84 + 50 + 24),
+        "{e}"
+    );
+    assert!(
+        e.to_string()
+            .contains("facet 1, vertex 1: (NaN, 1, 0) is not finite"),
+        "{e}"
+    );
 }
 
 // ---------------------------------------------------------------- glTF
@@ -740,10 +830,19 @@ fn gltf_data_uri_strip_fan_points_and_lines() {
         "buffers": [{"byteLength": 48, "uri": format!("data:application/gltf-buffer;base64,{}", base64(&buf))}]
     });
     let m = read_mesh(&serde_json::to_vec(&doc).unwrap(), Format::Gltf).unwrap();
-    // strip: (0,1,2), (1,3,2); fan (offset 4): (5,6,4), (6,7,4); points add 4 vertices; lines nothing.
-    assert_eq!(m.positions.len(), 12);
-    assert_eq!(m.faces, vec![[0, 1, 2], [1, 3, 2], [5, 6, 4], [6, 7, 4]]);
+    // strip: (0,1,2), (1,3,2); fan: (1,2,0), (2,3,0). The fan's and the
+    // points' copies of the four positions weld into the strip's; lines add nothing.
+    assert_eq!(
+        m.positions,
+        vec![[0., 0., 0.], [1., 0., 0.], [0., 1., 0.], [1., 1., 0.]]
+    );
+    assert_eq!(m.faces, vec![[0, 1, 2], [1, 3, 2], [1, 2, 0], [2, 3, 0]]);
     assert_eq!(m.normals, None);
+    // The points alone: the four vertices, none welded.
+    let mut points = doc.clone();
+    points["meshes"][0]["primitives"] = json!([prim(0)]);
+    let m = read_mesh(&serde_json::to_vec(&points).unwrap(), Format::Gltf).unwrap();
+    assert_eq!((m.positions.len(), m.faces.len()), (4, 0));
 }
 
 #[test]
@@ -840,7 +939,9 @@ fn gltf_external_buffers_need_a_path() {
     std::fs::write(dir.join("tri angle.bin"), &buf).unwrap();
     std::fs::write(dir.join("scene.gltf"), &text).unwrap();
     let m = read_mesh_file(&dir.join("scene.gltf")).unwrap();
-    assert_eq!(m.positions.len(), 6);
+    // Two nodes draw the triangle in the same place: its vertices weld.
+    assert_eq!(m.positions.len(), 3);
+    assert_eq!(m.faces, vec![[0, 1, 2], [0, 1, 2]]);
     // A missing buffer file is an Io error naming it.
     std::fs::remove_file(dir.join("tri angle.bin")).unwrap();
     let e = read_mesh_file(&dir.join("scene.gltf")).unwrap_err();
@@ -893,6 +994,128 @@ fn gltf_external_buffers_need_a_path() {
         ));
     }
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A GLB whose mesh 0 has `copies` primitives, each drawing `points` points
+/// (a u8 index accessor, all zeros, over one vertex), and `nodes` nodes
+/// instancing it, node `i` translated by `(i, 0, 0)`: `nodes * copies *
+/// points` vertices from `points + 12` bytes of buffer, before the weld
+/// (after it, one per node).
+fn instanced_points(nodes: usize, copies: usize, points: usize) -> Vec<u8> {
+    let mut bin = f32s(&[1.0, 2.0, 3.0]);
+    bin.resize(12 + points, 0);
+    let primitive = json!({"attributes": {"POSITION": 0}, "indices": 1, "mode": 0});
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": (0..nodes).collect::<Vec<_>>()}],
+        "nodes": (0..nodes).map(|i| json!({"mesh": 0, "translation": [i, 0, 0]})).collect::<Vec<_>>(),
+        "meshes": [{"primitives": vec![primitive; copies]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 1, "type": "VEC3"},
+            {"bufferView": 1, "componentType": 5121, "count": points, "type": "SCALAR"}
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 12},
+            {"buffer": 0, "byteOffset": 12, "byteLength": points}
+        ],
+        "buffers": [{"byteLength": bin.len()}]
+    });
+    glb(&doc, &bin)
+}
+
+fn too_large(what: &'static str, count: u64) -> FormatError {
+    FormatError::TooLarge {
+        format: Format::Glb,
+        what,
+        count,
+        limit: MAX_ELEMENTS as u64,
+    }
+}
+
+/// Issue 28 item 2: thousands of nodes instancing one mesh expand past the
+/// limit. The sum over the instances is checked before any is decoded, so
+/// the error comes at once with the whole expanded count (decoding first
+/// would fill 2^26 vertices, about 800 MB, before failing part way).
+#[test]
+fn gltf_node_instances_are_budgeted_before_expanding() {
+    let bytes = instanced_points(4095, 1, 32_768);
+    assert!(bytes.len() < 200_000);
+    assert_eq!(
+        read_mesh(&bytes, Format::Glb).unwrap_err(),
+        too_large("vertices after instancing", 4095 * 32_768)
+    );
+    // Under the limit the same file reads: its 15 points, 5 at each node's
+    // position, weld into one vertex per node.
+    let m = read_mesh(&instanced_points(3, 1, 5), Format::Glb).unwrap();
+    assert_eq!(
+        m.positions,
+        vec![[1.0, 2.0, 3.0], [2.0, 2.0, 3.0], [3.0, 2.0, 3.0]]
+    );
+}
+
+/// The same with one mesh holding 4,095 copies of a primitive.
+#[test]
+fn gltf_primitive_copies_are_budgeted_before_expanding() {
+    let bytes = instanced_points(1, 4095, 32_768);
+    assert!(bytes.len() < 400_000);
+    assert_eq!(
+        read_mesh(&bytes, Format::Glb).unwrap_err(),
+        too_large("vertices after instancing", 4095 * 32_768)
+    );
+    // Nodes and copies multiply.
+    assert_eq!(
+        read_mesh(&instanced_points(4095, 4095, 32_768), Format::Glb).unwrap_err(),
+        too_large("vertices after instancing", 4095 * 4095 * 32_768)
+    );
+}
+
+/// The issue's shape, a triangle strip instanced by 4,095 nodes, and faces
+/// over the limit from a few vertices (a long index list over 3 of them).
+#[test]
+fn gltf_instanced_strips_and_index_lists_are_budgeted() {
+    let strip = 32_768;
+    let bin: Vec<u8> = (0..strip)
+        .flat_map(|i| f32s(&[(i / 2) as f32, (i % 2) as f32, 0.0]))
+        .collect();
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "scene": 0,
+        "scenes": [{"nodes": (0..4095).collect::<Vec<_>>()}],
+        "nodes": (0..4095).map(|i| json!({"mesh": 0, "translation": [0.0, 0.0, i]})).collect::<Vec<_>>(),
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "mode": 5}]}],
+        "accessors": [{"bufferView": 0, "componentType": 5126, "count": strip, "type": "VEC3"}],
+        "bufferViews": [{"buffer": 0, "byteLength": bin.len()}],
+        "buffers": [{"byteLength": bin.len()}]
+    });
+    assert_eq!(
+        read_mesh(&glb(&doc, &bin), Format::Glb).unwrap_err(),
+        too_large("vertices after instancing", 4095 * strip)
+    );
+    // 16,389 triangles from 3 vertices, 4,095 times.
+    let corners = 3 * 16_389;
+    let mut bin = f32s(&[0., 0., 0., 1., 0., 0., 0., 1., 0.]);
+    bin.extend((0..corners).map(|i| (i % 3) as u8));
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "nodes": vec![json!({"mesh": 0}); 4095],
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+            {"bufferView": 1, "componentType": 5121, "count": corners, "type": "SCALAR"}
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+            {"buffer": 0, "byteOffset": 36, "byteLength": corners}
+        ],
+        "buffers": [{"byteLength": bin.len()}]
+    });
+    let e = read_mesh(&glb(&doc, &bin), Format::Glb).unwrap_err();
+    assert_eq!(e, too_large("triangles after instancing", 4095 * 16_389));
+    assert_eq!(
+        e.to_string(),
+        "GLB: 67112955 triangles after instancing exceed the limit of 67108864"
+    );
 }
 
 #[test]
@@ -1019,6 +1242,59 @@ fn awkward() -> MeshData {
     }
 }
 
+/// The unit cube, two outward triangles per side: 8 vertices, 12 faces.
+fn cube() -> MeshData {
+    let positions: Vec<[f32; 3]> = (0..8)
+        .map(|i| [(i & 1) as f32, ((i >> 1) & 1) as f32, ((i >> 2) & 1) as f32])
+        .collect();
+    let faces: Vec<[u32; 3]> = [
+        [0, 2, 3, 1],
+        [4, 5, 7, 6],
+        [0, 1, 5, 4],
+        [2, 6, 7, 3],
+        [0, 4, 6, 2],
+        [1, 3, 7, 5],
+    ]
+    .iter()
+    .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
+    .collect();
+    mesh(&positions, &faces)
+}
+
+/// The JSON chunk of a GLB.
+fn glb_json(bytes: &[u8]) -> serde_json::Value {
+    let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    serde_json::from_slice(&bytes[20..20 + len]).unwrap()
+}
+
+/// The GLB writer splits the cube's vertices at its edges (24 in the file,
+/// for faceted normals); the reader welds them back, so `nexus info` sees
+/// the closed cube, not six loose sides with 24 boundary edges.
+#[test]
+fn a_glb_cube_we_wrote_reads_back_closed() {
+    let cube = cube();
+    let bytes = write_mesh(&cube, Format::Glb).unwrap();
+    let doc = glb_json(&bytes);
+    let position = doc["meshes"][0]["primitives"][0]["attributes"]["POSITION"]
+        .as_u64()
+        .unwrap() as usize;
+    assert_eq!(doc["accessors"][position]["count"], 24);
+    let back = read_mesh(&bytes, Format::Glb).unwrap();
+    assert_eq!(back.positions.len(), 8);
+    assert_eq!(back.faces.len(), 12);
+    assert_eq!(back, cube);
+    let info = nexus_core::mesh::mesh_info(&back.into_mesh());
+    assert_eq!(info.boundary_edges, 0);
+    assert_eq!((info.vertices, info.faces, info.edges), (8, 12, 18));
+    assert_eq!(info.components, 1);
+    assert!(info.watertight && info.manifold && info.consistently_oriented);
+    // The same from a file, as `nexus info cube.glb` reads it.
+    let dir = temp_dir("glb-cube");
+    write_mesh_file(&dir.join("cube.glb"), &cube).unwrap();
+    assert_eq!(read_mesh_file(&dir.join("cube.glb")).unwrap(), cube);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn round_trips_are_exact() {
     let points = MeshData {
@@ -1029,6 +1305,7 @@ fn round_trips_are_exact() {
     for format in [Format::Obj, Format::Ply, Format::Glb] {
         for m in [
             unit_quad(),
+            cube(),
             awkward(),
             points.clone(),
             MeshData {
@@ -1040,7 +1317,15 @@ fn round_trips_are_exact() {
             assert_eq!(Format::sniff(&bytes), Some(format));
             let back = read_mesh(&bytes, format).unwrap();
             assert_eq!(back.faces, m.faces, "{format}");
-            assert_eq!(back.normals, m.normals, "{format}");
+            if format == Format::Glb && m.normals.is_none() && !m.faces.is_empty() {
+                // GLB adds normals to a mesh. A flat quad needs no split, so
+                // they stay; the cube's vertices are split at its edges and
+                // weld back on reading, their normals disagreeing: none.
+                let expected = (m.positions.len() == 4).then(|| vec![[0.0, 0.0, 1.0]; 4]);
+                assert_eq!(back.normals, expected);
+            } else {
+                assert_eq!(back.normals, m.normals, "{format}");
+            }
             let bits = |m: &MeshData| {
                 m.positions
                     .iter()
@@ -1173,7 +1458,12 @@ fn files_by_extension_and_by_content() {
     for name in ["a.ply", "a.OBJ", "a.glb"] {
         let path = dir.join(name);
         write_mesh_file(&path, &unit_quad()).unwrap();
-        assert_eq!(read_mesh_file(&path).unwrap(), unit_quad(), "{name}");
+        // GLB adds the normals.
+        assert_eq!(
+            read_mesh_file(&path).unwrap().mesh(),
+            unit_quad().mesh(),
+            "{name}"
+        );
     }
     // Without a known extension the content decides.
     std::fs::copy(dir.join("a.ply"), dir.join("a.mesh")).unwrap();
@@ -1273,9 +1563,11 @@ mod properties {
 
     fn meshes() -> impl Strategy<Value = MeshData> {
         (1usize..20).prop_flat_map(|n| {
+            // Signed zeros and ones: some positions repeat.
             let coord = prop_oneof![
                 any::<f32>().prop_filter("finite", |c| c.is_finite()),
-                -2.0f32..2.0
+                -2.0f32..2.0,
+                prop_oneof![Just(0.0f32), Just(-0.0), Just(1.0)],
             ];
             (
                 proptest::collection::vec([coord.clone(), coord.clone(), coord], n),
@@ -1293,13 +1585,79 @@ mod properties {
         })
     }
 
+    fn bits(positions: &[[f32; 3]]) -> Vec<[u32; 3]> {
+        positions.iter().map(|p| p.map(f32::to_bits)).collect()
+    }
+
+    /// What the glTF reader's weld should make of `m`, found the slow way:
+    /// the first vertex at each position (`-0.0` equal to `0.0`), in order,
+    /// and the faces renumbered, less the ones the merge collapses.
+    fn welded(m: &MeshData) -> (Vec<[f32; 3]>, Vec<[u32; 3]>) {
+        let mut positions: Vec<[f32; 3]> = Vec::new();
+        let remap: Vec<u32> = m
+            .positions
+            .iter()
+            .map(|p| match positions.iter().position(|q| q == p) {
+                Some(i) => i as u32,
+                None => {
+                    positions.push(*p);
+                    positions.len() as u32 - 1
+                }
+            })
+            .collect();
+        let distinct = |f: &[u32; 3]| f[0] != f[1] && f[1] != f[2] && f[0] != f[2];
+        let faces = m
+            .faces
+            .iter()
+            .map(|f| (f, f.map(|i| remap[i as usize])))
+            .filter(|(f, w)| distinct(w) || !distinct(f))
+            .map(|(_, w)| w)
+            .collect();
+        (positions, faces)
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
         #[test]
         fn write_then_read_gives_back_the_mesh(m in meshes()) {
-            for format in [Format::Ply, Format::Glb] {
-                let back = read_mesh(&write_mesh(&m, format).unwrap(), format).unwrap();
-                prop_assert_eq!(&back, &m);
+            let back = read_mesh(&write_mesh(&m, Format::Ply).unwrap(), Format::Ply).unwrap();
+            prop_assert_eq!(&back, &m);
+            // GLB: written with unit normals, a vertex split into copies at
+            // creases when they are computed; read back welded, which gives
+            // the mesh again when its positions are distinct, and its weld
+            // otherwise.
+            let back = read_mesh(&write_mesh(&m, Format::Glb).unwrap(), Format::Glb).unwrap();
+            let (positions, faces) = welded(&m);
+            let distinct = positions.len() == m.positions.len();
+            prop_assert_eq!(bits(&back.positions), bits(&positions));
+            prop_assert_eq!(&back.faces, &faces);
+            if distinct {
+                prop_assert_eq!(bits(&back.positions), bits(&m.positions));
+                prop_assert_eq!(&back.faces, &m.faces);
+            }
+            match (&m.normals, m.faces.is_empty()) {
+                // A point cloud without normals gets none.
+                (None, true) => prop_assert_eq!(&back.normals, &None),
+                // Computed normals: kept when no vertex was split (nor merged).
+                (None, false) => {}
+                // Given normals, made unit length: the vertices are not
+                // split, so with distinct positions nothing merges.
+                (Some(given), _) => {
+                    if distinct {
+                        prop_assert!(back.normals.is_some());
+                    }
+                    for (b, n) in back.normals.iter().flatten().zip(given) {
+                        let len = n.iter().map(|c| c * c).sum::<f32>().sqrt();
+                        if distinct && len > 1e-3 {
+                            let dot: f32 = (0..3).map(|a| b[a] * n[a] / len).sum();
+                            prop_assert!(dot > 0.9999, "{:?} for {:?}", b, n);
+                        }
+                    }
+                }
+            }
+            for n in back.normals.iter().flatten() {
+                let len = n.iter().map(|&c| f64::from(c).powi(2)).sum::<f64>().sqrt();
+                prop_assert!((len - 1.0).abs() < 1e-6, "{:?}", n);
             }
             // OBJ keeps normals only when every vertex is used by a face (or there are no faces).
             let back = read_mesh(&write_mesh(&m, Format::Obj).unwrap(), Format::Obj).unwrap();

@@ -1,14 +1,14 @@
-//! STL reader: never panics; a decoded mesh survives PLY and GLB round trips exactly.
+//! STL reader: never panics; a decoded mesh survives a PLY round trip
+//! exactly and a GLB one as far as the writer guarantees (`round_trip.rs`:
+//! the same positions and faces, as the STL weld leaves them distinct).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use nexus_formats::{read_mesh, write_mesh, Format};
+use nexus_formats::{read_mesh, Format};
+
+mod round_trip;
 
 fuzz_target!(|data: &[u8]| {
     if let Ok(mesh) = read_mesh(data, Format::Stl) {
-        for format in [Format::Ply, Format::Glb] {
-            let bytes = write_mesh(&mesh, format).expect("a decoded mesh is writable");
-            let again = read_mesh(&bytes, format).expect("written bytes are readable");
-            assert_eq!(again, mesh, "{format} round trip");
-        }
+        round_trip::check(&mesh, &[Format::Ply, Format::Glb]);
     }
 });

@@ -34,7 +34,10 @@ fn format_name(format: Format) -> &'static str {
 /// Reads a mesh or point cloud. `format` is `"obj"`, `"ply"`, `"stl"`,
 /// `"gltf"` or `"glb"` (for instance the file extension); without it the
 /// format is recognised from the content. glTF buffers must be embedded
-/// (GLB BIN chunk or `data:` URIs).
+/// (GLB BIN chunk or `data:` URIs). STL and glTF vertices at exactly equal
+/// positions are welded (so a GLB from `writeMesh`, its vertices split at
+/// creases for shading, reads back as the mesh written); a glTF's normals
+/// are then kept only when the merged vertices' normals agree.
 ///
 /// Returns `{ format, positions: Float32Array, indices: Uint32Array,
 /// normals: Float32Array | null }`.
