@@ -55,6 +55,7 @@ pub mod octree;
 pub mod orient;
 pub mod rng;
 pub mod sample;
+pub mod simplify;
 pub mod surface;
 pub mod symmetry;
 #[cfg(test)]

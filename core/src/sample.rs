@@ -321,7 +321,8 @@ pub fn cover_points(
     if points.len() > u32::MAX as usize {
         return Err(SampleError::TooManyPoints(points.len()));
     }
-    let stop = f64::from(radius.max(0.0)).powi(2);
+    let r = f64::from(radius.max(0.0));
+    let stop = r * r;
     let mut min_d2: Vec<f64> = match crate::metrics::KdTree::new(vertices) {
         Ok(tree) => points.iter().map(|&p| tree.nearest(p).1).collect(),
         // no vertices (or not finite ones): everything is a gap

@@ -84,7 +84,11 @@ pub enum EngineError {
     /// Fewer input points than the pipeline needs.
     TooFewPoints { found: usize, min: usize },
     /// The input points cannot be used (all at one position, ...).
-    Points(String),
+    Points(nexus_core::sample::SampleError),
+    /// A k-d tree of points could not be built (none, or not finite).
+    Spatial(nexus_core::metrics::MetricsError),
+    /// All input points are at one position.
+    NoExtent,
     /// An octree depth outside `1..=max`.
     Depth { depth: u8, max: u8 },
     /// A face budget outside `1..=max`.
@@ -109,7 +113,11 @@ pub enum EngineError {
     /// The models generated too few vertices or no face.
     NothingGenerated { vertices: usize },
     /// Decoding or orienting the generated topology failed (a cap was hit).
-    Decode(String),
+    Decode(nexus_core::topology::TopologyError),
+    /// Orienting the decoded faces failed.
+    Orient(nexus_core::orient::OrientError),
+    /// Simplifying the decoded mesh failed.
+    Simplify(nexus_core::simplify::SimplifyError),
 }
 
 impl fmt::Display for EngineError {
@@ -194,7 +202,11 @@ impl fmt::Display for EngineError {
             EngineError::TooFewPoints { found, min } => {
                 write!(f, "{found} input points, at least {min} are needed")
             }
-            EngineError::Points(message) => write!(f, "invalid input points: {message}"),
+            EngineError::Points(e) => write!(f, "invalid input points: {e}"),
+            EngineError::Spatial(e) => write!(f, "invalid input points: {e}"),
+            EngineError::NoExtent => f.write_str(
+                "invalid input points: all points are at one position (the cloud has no extent)",
+            ),
             EngineError::Depth { depth, max } => {
                 write!(f, "depth {depth} is outside 1..={max}")
             }
@@ -230,7 +242,9 @@ impl fmt::Display for EngineError {
                 f,
                 "the models generated no faces ({vertices} vertices); try another seed or a larger face budget"
             ),
-            EngineError::Decode(message) => write!(f, "decoding the topology: {message}"),
+            EngineError::Decode(e) => write!(f, "decoding the topology: {e}"),
+            EngineError::Orient(e) => write!(f, "orienting the faces: {e}"),
+            EngineError::Simplify(e) => write!(f, "{e}"),
         }
     }
 }
@@ -240,6 +254,36 @@ impl std::error::Error for EngineError {}
 impl From<MeshError> for EngineError {
     fn from(e: MeshError) -> Self {
         EngineError::Mesh(e)
+    }
+}
+
+impl From<nexus_core::sample::SampleError> for EngineError {
+    fn from(e: nexus_core::sample::SampleError) -> Self {
+        EngineError::Points(e)
+    }
+}
+
+impl From<nexus_core::metrics::MetricsError> for EngineError {
+    fn from(e: nexus_core::metrics::MetricsError) -> Self {
+        EngineError::Spatial(e)
+    }
+}
+
+impl From<nexus_core::topology::TopologyError> for EngineError {
+    fn from(e: nexus_core::topology::TopologyError) -> Self {
+        EngineError::Decode(e)
+    }
+}
+
+impl From<nexus_core::orient::OrientError> for EngineError {
+    fn from(e: nexus_core::orient::OrientError) -> Self {
+        EngineError::Orient(e)
+    }
+}
+
+impl From<nexus_core::simplify::SimplifyError> for EngineError {
+    fn from(e: nexus_core::simplify::SimplifyError) -> Self {
+        EngineError::Simplify(e)
     }
 }
 

@@ -27,6 +27,7 @@ use nexus_core::flow::{FlowOptions, Sampler};
 use nexus_core::mesh::{check_finite, dequantize_point, Bounds, Normalization};
 use nexus_core::octree::Selection;
 use nexus_core::orient::orient_faces;
+use nexus_core::simplify::simplify;
 use nexus_core::surface::{Evidence, SurfaceOptions};
 use nexus_core::topology::{decode_surface, decode_topology, DecodeOptions};
 use nexus_core::{Mesh, Rng};
@@ -36,7 +37,9 @@ use crate::bundle::Bundle;
 use crate::error::EngineError;
 use crate::progress::{report, Progress, ProgressFn, Stage};
 use crate::topology::{check_topology_samples, pool_embeddings, TopologyModels, MAX_VERTICES};
-use crate::vertex::{budget_vertices, farthest_vertices, GrowOptions, VertexModels, VertexSource};
+use crate::vertex::{
+    budget_vertices, farthest_vertices, GrowOptions, Grown, VertexModels, VertexSource,
+};
 
 /// Fewest input points: below this a point cloud says too little of a shape.
 pub const MIN_POINTS: usize = 16;
@@ -56,6 +59,17 @@ pub const DEFAULT_FACE_BUDGET: u32 = 1000;
 pub fn face_cap(budget: u32) -> usize {
     16 * budget as usize + 4096
 }
+
+/// The fewest faces decoded from farthest point sampling: under this
+/// budget the few evenly spread vertices miss the corners of the shape, so
+/// this many are decoded and simplified to the budget (QEM,
+/// [`nexus_core::simplify`]), or, where the simplification cannot reach the
+/// budget, the budget is decoded as it is. On the 96 val meshes: CD 0.0172
+/// and HD 0.112, against 0.0170 and 0.117 without; better on 100-499 faces
+/// (HD 0.137 -> 0.122), worse on 0-99 (CD 0.036 -> 0.047), where the denser
+/// surface's holes survive the collapses
+/// (`training/experiments/0006-vertex-source.md`).
+pub const MIN_DECODED_FACES: u32 = 300;
 
 /// Salt of the second random stream (topology noise, point subset).
 const TOPOLOGY_STREAM: u64 = 0x746f_706f_6c6f_6779;
@@ -240,12 +254,18 @@ impl Pipeline {
     pub fn progress_total(&self, options: &GenerateOptions) -> Result<usize, EngineError> {
         let r = self.resolve(options)?;
         let evaluations = |f: FlowOptions| f.sampler.evaluations(f.steps);
-        // condition, decode and orient report once each
-        let vertices = match options.vertices {
-            VertexSource::Farthest => 1,
-            VertexSource::Learned { .. } => usize::from(r.level) * evaluations(r.vertex_flow),
-        };
-        Ok(3 + vertices + r.samples * evaluations(r.topology_flow))
+        // condition, decode and orient report once each, and so do the
+        // farthest point sampling and the simplification
+        Ok(match options.vertices {
+            VertexSource::Learned { .. } => {
+                1 + usize::from(r.level) * evaluations(r.vertex_flow)
+                    + 2
+                    + r.samples * evaluations(r.topology_flow)
+            }
+            // a denser pass and the simplification before the budget's pass
+            VertexSource::Farthest if r.faces < MIN_DECODED_FACES => 1 + 2 * pass_reports(&r) + 1,
+            VertexSource::Farthest => 1 + pass_reports(&r),
+        })
     }
 
     /// Generates a mesh from points with normals (any frame; normals need
@@ -258,79 +278,121 @@ impl Pipeline {
         options: &GenerateOptions,
         progress: &mut ProgressFn<'_>,
     ) -> Result<Generated, EngineError> {
-        let Resolved {
-            faces,
-            level,
-            vertex_flow,
-            topology_flow,
-            selection,
-            samples,
-            surface,
-        } = self.resolve(options)?;
-        let PreparedPoints {
-            normalization,
-            points,
-            normals,
-        } = self.vertex.prepare(points, normals, options.seed)?;
+        let r = self.resolve(options)?;
+        let prepared = self.vertex.prepare(points, normals, options.seed)?;
+        let (points, normals) = (&prepared.points, &prepared.normals);
+        let mut clock = Stopwatch::new();
 
-        let mut stage_seconds = Vec::new();
-        let mut clock = Instant::now();
-        let mut lap = |stage: Stage, stage_seconds: &mut Vec<(Stage, f64)>| {
-            let now = Instant::now();
-            stage_seconds.push((stage, now.duration_since(clock).as_secs_f64()));
-            clock = now;
-        };
-
-        let one_step = |stage| Progress {
-            stage,
-            level: None,
-            step: 0,
-            steps: 1,
-        };
         report(progress, one_step(Stage::Condition))?;
         // the condition encoder serves the vertex models only
         let condition = match options.vertices {
-            VertexSource::Learned { .. } => Some(self.vertex.condition(&points, &normals)?),
+            VertexSource::Learned { .. } => Some(self.vertex.condition(points, normals)?),
             VertexSource::Farthest => None,
         };
-        lap(Stage::Condition, &mut stage_seconds);
-
-        let mut level_seconds = Vec::with_capacity(usize::from(level));
-        let mut level_clock = Instant::now();
-        let mut timed = |p: &Progress| {
-            if p.step == 0 && p.level.is_some_and(|l| l > 1) {
-                let now = Instant::now();
-                level_seconds.push(now.duration_since(level_clock).as_secs_f64());
-                level_clock = now;
+        clock.lap(Stage::Condition);
+        // the input points, as the surface decoding's evidence
+        let evidence = match &r.surface {
+            Some(s) if s.evidence_scale > 0.0 => {
+                Some(Evidence::new(points, normals).map_err(EngineError::Surface)?)
             }
-            progress(p)
+            _ => None,
         };
-        let grown = match (options.vertices, &condition) {
+        let pass = Pass {
+            resolved: &r,
+            options,
+            evidence: evidence.as_ref(),
+        };
+        let mut level_seconds = Vec::with_capacity(usize::from(r.level));
+        let (grown, mut mesh) = match (options.vertices, &condition) {
             // (the condition exists exactly for the learned source)
             (VertexSource::Learned { cover }, Some(condition)) => {
+                let mut level_clock = Instant::now();
+                let mut timed = |p: &Progress| {
+                    if p.step == 0 && p.level.is_some_and(|l| l > 1) {
+                        let now = Instant::now();
+                        level_seconds.push(now.duration_since(level_clock).as_secs_f64());
+                        level_clock = now;
+                    }
+                    progress(p)
+                };
                 let mut grown = self.vertex.grow(
                     condition,
                     &GrowOptions {
-                        faces: faces as f32,
-                        level,
-                        flow: vertex_flow,
-                        selection,
+                        faces: r.faces as f32,
+                        level: r.level,
+                        flow: r.vertex_flow,
+                        selection: r.selection,
                         seed: options.seed,
                     },
                     &mut timed,
                 )?;
                 if let Some(factor) = cover {
-                    grown.cover(&points, factor, budget_vertices(faces as f32))?;
+                    grown.cover(points, factor, budget_vertices(r.faces as f32))?;
                 }
-                grown
+                level_seconds.push(level_clock.elapsed().as_secs_f64());
+                clock.lap(Stage::Vertices);
+                let mesh = self.faces_of(&grown, r.faces, &pass, &mut clock, progress)?;
+                (grown, mesh)
             }
             _ => {
-                report(&mut timed, one_step(Stage::Vertices))?;
-                farthest_vertices(&points, budget_vertices(faces as f32), level)?
+                // Under MIN_DECODED_FACES an even spread of the budget's few
+                // vertices misses the corners: that many faces are decoded,
+                // then simplified to the budget. Where the simplification
+                // cannot get there (an open, fragmented surface), the budget
+                // is decoded as it is.
+                let dense = r.faces.max(MIN_DECODED_FACES);
+                let farthest = |faces: u32,
+                                progress: &mut ProgressFn<'_>,
+                                clock: &mut Stopwatch| {
+                    report(progress, one_step(Stage::Vertices))?;
+                    let grown = farthest_vertices(points, budget_vertices(faces as f32), r.level)?;
+                    clock.lap(Stage::Vertices);
+                    Ok::<_, EngineError>(grown)
+                };
+                let mut grown = farthest(dense, progress, &mut clock)?;
+                let mut mesh = self.faces_of(&grown, dense, &pass, &mut clock, progress)?;
+                if dense > r.faces {
+                    report(progress, one_step(Stage::Simplify))?;
+                    let simple = simplify(&mesh, r.faces as usize)?;
+                    clock.lap(Stage::Simplify);
+                    if simple.faces.len() <= r.faces as usize {
+                        mesh = simple;
+                        // the budget's own pass is not needed: its share is done
+                        for _ in 0..pass_reports(&r) {
+                            report(progress, one_step(Stage::Simplify))?;
+                        }
+                    } else {
+                        grown = farthest(r.faces, progress, &mut clock)?;
+                        mesh = self.faces_of(&grown, r.faces, &pass, &mut clock, progress)?;
+                    }
+                }
+                level_seconds.push(clock.total_of(Stage::Vertices));
+                (grown, mesh)
             }
         };
-        level_seconds.push(level_clock.elapsed().as_secs_f64());
-        lap(Stage::Vertices, &mut stage_seconds);
+        for p in &mut mesh.positions {
+            *p = prepared.normalization.invert(*p);
+        }
+        Ok(Generated {
+            mesh,
+            vertices_per_level: grown.per_level,
+            stage_seconds: clock.stages,
+            level_seconds,
+        })
+    }
+
+    /// The topology stage, the decoding and the orientation of `grown`'s
+    /// vertices under a budget of `faces`: an oriented mesh in the
+    /// normalized frame.
+    fn faces_of(
+        &self,
+        grown: &Grown,
+        faces: u32,
+        pass: &Pass<'_>,
+        clock: &mut Stopwatch,
+        progress: &mut ProgressFn<'_>,
+    ) -> Result<Mesh, EngineError> {
+        let (r, options) = (pass.resolved, pass.options);
         if grown.cells.len() > MAX_VERTICES {
             return Err(EngineError::TooLarge {
                 what: "the generated vertex count",
@@ -346,17 +408,16 @@ impl Pipeline {
         let positions: Vec<[f32; 3]> = grown
             .cells
             .iter()
-            .map(|&q| dequantize_point(q, level))
+            .map(|&q| dequantize_point(q, grown.level))
             .collect();
-
         let latents = self.topology.sample_latents(
             &positions,
-            topology_flow,
+            r.topology_flow,
             options.seed ^ TOPOLOGY_STREAM,
-            samples,
+            r.samples,
             progress,
         )?;
-        lap(Stage::Topology, &mut stage_seconds);
+        clock.lap(Stage::Topology);
 
         report(progress, one_step(Stage::Decode))?;
         let decoded = latents
@@ -367,21 +428,14 @@ impl Pipeline {
         let limits = DecodeOptions {
             max_faces: face_cap(faces),
             // the budget selection bounds the faces as it bounds the vertices
-            budget: (selection == Selection::Budget).then_some(faces as usize),
+            budget: (r.selection == Selection::Budget).then_some(faces as usize),
             faces_per_edge: options.faces_per_edge,
             min_face_probability: options.min_face_probability,
             ..DecodeOptions::default()
         };
-        // the input points, as the surface decoding's evidence
-        let evidence = match &surface {
-            Some(s) if s.evidence_scale > 0.0 => {
-                Some(Evidence::new(&points, &normals).map_err(EngineError::Surface)?)
-            }
-            _ => None,
-        };
         let decode = |samples: &[(Vec<f32>, Vec<f32>)]| {
             let e = pool_embeddings(samples, dims.edge_width, dims.face_width)?;
-            match &surface {
+            match &r.surface {
                 None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits),
                 Some(s) => decode_surface(
                     &e.edge,
@@ -391,10 +445,10 @@ impl Pipeline {
                     &positions,
                     &limits,
                     s,
-                    evidence.as_ref(),
+                    pass.evidence,
                 ),
             }
-            .map_err(|e| EngineError::Decode(e.to_string()))
+            .map_err(EngineError::from)
         };
         let mut topology = decode(&decoded)?;
         // Pooling thins the graph where the samples disagree (the smallest
@@ -406,7 +460,7 @@ impl Pipeline {
                 topology = first;
             }
         }
-        lap(Stage::Decode, &mut stage_seconds);
+        clock.lap(Stage::Decode);
 
         report(progress, one_step(Stage::Orient))?;
         let mut faces = topology.faces;
@@ -415,18 +469,67 @@ impl Pipeline {
                 vertices: positions.len(),
             });
         }
-        orient_faces(&positions, &mut faces).map_err(|e| EngineError::Decode(e.to_string()))?;
-        let mut mesh = compact(&positions, faces);
-        for p in &mut mesh.positions {
-            *p = normalization.invert(*p);
+        orient_faces(&positions, &mut faces)?;
+        let mesh = compact(&positions, faces);
+        clock.lap(Stage::Orient);
+        Ok(mesh)
+    }
+}
+
+/// What every pass of [`Pipeline::faces_of`] shares.
+struct Pass<'a> {
+    resolved: &'a Resolved,
+    options: &'a GenerateOptions,
+    evidence: Option<&'a Evidence>,
+}
+
+/// The reports of one pass from farthest point sampling: the sampling, the
+/// topology evaluations, the decoding and the orientation.
+fn pass_reports(r: &Resolved) -> usize {
+    3 + r.samples * r.topology_flow.sampler.evaluations(r.topology_flow.steps)
+}
+
+/// One report of a stage that reports once.
+fn one_step(stage: Stage) -> Progress {
+    Progress {
+        stage,
+        level: None,
+        step: 0,
+        steps: 1,
+    }
+}
+
+/// Seconds per stage, a stage met twice summed, in the order first met.
+struct Stopwatch {
+    clock: Instant,
+    stages: Vec<(Stage, f64)>,
+}
+
+impl Stopwatch {
+    fn new() -> Stopwatch {
+        Stopwatch {
+            clock: Instant::now(),
+            stages: Vec::new(),
         }
-        lap(Stage::Orient, &mut stage_seconds);
-        Ok(Generated {
-            mesh,
-            vertices_per_level: grown.per_level,
-            stage_seconds,
-            level_seconds,
-        })
+    }
+
+    /// Charges the time since the last lap to `stage`.
+    fn lap(&mut self, stage: Stage) {
+        let now = Instant::now();
+        let seconds = now.duration_since(self.clock).as_secs_f64();
+        self.clock = now;
+        match self.stages.iter_mut().find(|s| s.0 == stage) {
+            Some(s) => s.1 += seconds,
+            None => self.stages.push((stage, seconds)),
+        }
+    }
+
+    fn total_of(&self, stage: Stage) -> f64 {
+        self.stages
+            .iter()
+            .filter(|s| s.0 == stage)
+            .map(|s| s.1)
+            .sum()
     }
 }
 
@@ -479,13 +582,10 @@ pub fn prepare_points(
     check_point_count(points.len())?;
     check_finite(points)?;
     check_finite(normals)?;
-    let normalization =
-        Normalization::of(points).map_err(|e| EngineError::Points(e.to_string()))?;
+    let normalization = Normalization::of(points)?;
     let side = Bounds::of(points).map_or(0.0, |b| b.longest_side());
     if !(side > 0.0 && (2.0 / side).is_finite()) {
-        return Err(EngineError::Points(
-            "all points are at one position (the cloud has no extent)".to_string(),
-        ));
+        return Err(EngineError::NoExtent);
     }
     let keep = keep.min(points.len());
     let mut rng = Rng::new(seed ^ TOPOLOGY_STREAM);

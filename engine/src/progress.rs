@@ -21,6 +21,8 @@ pub enum Stage {
     Decode,
     /// Consistent, outward winding.
     Orient,
+    /// Quadric edge collapse of a denser decoding to the budget.
+    Simplify,
 }
 
 impl Stage {
@@ -32,6 +34,7 @@ impl Stage {
             Stage::Topology => "topology",
             Stage::Decode => "decode",
             Stage::Orient => "orient",
+            Stage::Simplify => "simplify",
         }
     }
 }

@@ -443,9 +443,8 @@ pub fn pool_embeddings(
 ) -> Result<Embeddings, EngineError> {
     let edges: Vec<&[f32]> = decoded.iter().map(|d| d.0.as_slice()).collect();
     let faces: Vec<&[f32]> = decoded.iter().map(|d| d.1.as_slice()).collect();
-    let pool = |parts: &[&[f32]], width| {
-        ensemble_embeddings(parts, width).map_err(|e| EngineError::Decode(e.to_string()))
-    };
+    let pool =
+        |parts: &[&[f32]], width| ensemble_embeddings(parts, width).map_err(EngineError::from);
     Ok(Embeddings {
         edge: pool(&edges, edge_width)?,
         edge_width: edge_width * decoded.len(),

@@ -124,8 +124,7 @@ pub fn farthest_vertices(
     count: usize,
     level: u8,
 ) -> Result<Grown, EngineError> {
-    let chosen = farthest_point_sampling(points, count, 0)
-        .map_err(|e| EngineError::Points(e.to_string()))?;
+    let chosen = farthest_point_sampling(points, count, 0)?;
     let mut cells: Vec<[u32; 3]> = chosen
         .iter()
         .map(|&i| quantize_point(points[i as usize], level))
@@ -292,8 +291,7 @@ impl VertexModels {
             })
             .collect()
         };
-        let queries = farthest_point_sampling(&points[..read], self.tokens, 0)
-            .map_err(|e| EngineError::Points(e.to_string()))?;
+        let queries = farthest_point_sampling(&points[..read], self.tokens, 0)?;
         let all = rows(&mut (0..read));
         let chosen = rows(&mut queries.iter().map(|&i| i as usize));
         let out = self.encoder.run(vec![
@@ -307,7 +305,7 @@ impl VertexModels {
                 model: CONDITION_ENCODER.to_string(),
                 tensor: "condition".to_string(),
             })?;
-        let points = KdTree::new(points).map_err(|e| EngineError::Points(e.to_string()))?;
+        let points = KdTree::new(points)?;
         Ok(Condition { tokens, points })
     }
 
@@ -402,7 +400,7 @@ impl Grown {
             .iter()
             .map(|&q| dequantize_point(q, self.level))
             .collect();
-        let tree = KdTree::new(&positions).map_err(|e| EngineError::Points(e.to_string()))?;
+        let tree = KdTree::new(&positions)?;
         let mut spacing: Vec<f64> = positions
             .iter()
             .filter_map(|&p| tree.nearest_k(p, 2).get(1).map(|n| n.1.sqrt()))
@@ -412,8 +410,7 @@ impl Grown {
         }
         let mid = spacing.len() / 2;
         let median = *spacing.select_nth_unstable_by(mid, f64::total_cmp).1;
-        let added = cover_points(points, &positions, factor * median as f32, max_added)
-            .map_err(|e| EngineError::Points(e.to_string()))?;
+        let added = cover_points(points, &positions, factor * median as f32, max_added)?;
         let before = self.cells.len();
         self.cells.extend(
             added

@@ -14,7 +14,7 @@ use nexus_core::metrics::{evaluate_meshes, EvalOptions};
 use nexus_core::octree::Selection;
 use nexus_core::sample::sample_surface;
 use nexus_core::{Mesh, Rng};
-use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_POINTS};
+use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_DECODED_FACES, MIN_POINTS};
 use nexus_engine::vertex::{budget_vertices, GrowOptions, VertexSource};
 use nexus_engine::{Bundle, EngineError, Pipeline, Progress, Stage};
 
@@ -150,16 +150,18 @@ fn a_real_val_mesh_gives_a_valid_mesh_near_it() {
         report.cd
     );
     let stages: Vec<Stage> = generated.stage_seconds.iter().map(|s| s.0).collect();
-    assert_eq!(
-        stages,
-        [
-            Stage::Condition,
-            Stage::Vertices,
-            Stage::Topology,
-            Stage::Decode,
-            Stage::Orient
-        ]
-    );
+    let five = [
+        Stage::Condition,
+        Stage::Vertices,
+        Stage::Topology,
+        Stage::Decode,
+        Stage::Orient,
+    ];
+    // a budget under MIN_DECODED_FACES is decoded denser, then simplified
+    assert!(faces < MIN_DECODED_FACES);
+    assert_eq!(stages[..5], five);
+    assert_eq!(stages[5..], [Stage::Simplify]);
+    assert!(generated.mesh.faces.len() <= faces as usize);
 }
 
 #[test]
@@ -365,13 +367,36 @@ fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
         .mesh;
     assert_eq!(pipeline().progress_total(&quick(300)).unwrap(), reports);
     assert_eq!(c.faces, run(&p, &n, &quick(300)).unwrap().faces);
+    // under MIN_DECODED_FACES: a denser pass, the simplification, and the
+    // budget's pass or its share reported done; monotone stages either way
+    for faces in [24, 60, 150] {
+        let mut seen: Vec<Progress> = Vec::new();
+        let mesh = pipeline()
+            .generate(&p, &n, &quick(faces), &mut |p| {
+                seen.push(*p);
+                true
+            })
+            .unwrap()
+            .mesh;
+        assert_valid(&mesh);
+        assert!(
+            mesh.faces.len() <= faces as usize,
+            "{} faces",
+            mesh.faces.len()
+        );
+        assert_eq!(
+            pipeline().progress_total(&quick(faces)).unwrap(),
+            seen.len()
+        );
+        assert!(seen.iter().any(|p| p.stage == Stage::Simplify));
+    }
 }
 
 #[test]
 fn farthest_vertices_spread_evenly_and_learned_ones_can_be_covered() {
     let truth = rock();
     let (p, n) = cloud(&truth, 2048);
-    let faces = 3 * truth.faces.len() as u32;
+    let faces = 600;
     assert_eq!(GenerateOptions::default().vertices, VertexSource::Farthest);
     let farthest = run(&p, &n, &quick(faces)).unwrap();
     assert_valid(&farthest);
@@ -467,7 +492,7 @@ fn bad_points_get_clear_errors() {
     assert!(matches!(run(&p, &inf, &o), Err(EngineError::Mesh(_))));
     let same = vec![[0.25, 0.5, 0.75]; 100];
     let err = run(&same, &n, &o).unwrap_err();
-    assert!(matches!(err, EngineError::Points(_)), "{err:?}");
+    assert!(matches!(err, EngineError::NoExtent), "{err:?}");
     assert!(!err.to_string().is_empty());
 }
 

@@ -252,7 +252,8 @@ impl Pipeline {
     /// generation with that exception.
     ///
     /// Returns `{ positions, indices, verticesPerLevel, stageSeconds: {
-    /// condition, vertices, topology, decode, orient }, levelSeconds }`.
+    /// condition, vertices, topology, decode, orient, and simplify for a
+    /// budget under 300 faces }, levelSeconds }`.
     pub fn generate(
         &self,
         points_flat: &[f32],

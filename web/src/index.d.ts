@@ -124,7 +124,7 @@ export class TopologyModels {
   free(): void;
 }
 
-export type Stage = 'condition' | 'vertices' | 'topology' | 'decode' | 'orient';
+export type Stage = 'condition' | 'vertices' | 'topology' | 'decode' | 'orient' | 'simplify';
 
 export interface Progress {
   stage: Stage;
@@ -201,7 +201,8 @@ export interface Generated {
   indices: Uint32Array;
   /** Occupied octree nodes after each level. */
   verticesPerLevel: number[];
-  stageSeconds: Record<Stage, number>;
+  /** Seconds per stage that ran ('simplify' only for budgets under 300 faces). */
+  stageSeconds: Partial<Record<Stage, number>>;
   levelSeconds: number[];
 }
 

@@ -172,9 +172,20 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   assert.ok(r.indices.length > 0 && r.indices.length % 3 === 0);
   assert.ok(r.indices.every((i) => i < r.positions.length / 3));
   assert.equal(r.verticesPerLevel.length, 9);
-  assert.deepEqual(Object.keys(r.stageSeconds), ['condition', 'vertices', 'topology', 'decode', 'orient']);
+  // a budget under 300 faces is decoded denser, then simplified to it
+  assert.deepEqual(Object.keys(r.stageSeconds), ['condition', 'vertices', 'topology', 'decode', 'orient', 'simplify']);
   assert.deepEqual([...new Set(seen.map((p) => p.stage))], Object.keys(r.stageSeconds));
-  assert.ok(seen.filter((p) => p.stage === 'vertices').every((p) => p.level >= 1 && p.level <= 9));
+  assert.ok(r.indices.length / 3 <= quick.faces);
+  // the default vertices are farthest point sampling, one report; the models report each level
+  assert.ok(seen.filter((p) => p.stage === 'vertices').every((p) => p.level === null));
+  const levels = [];
+  const learned = pipeline.generate(input, { ...quick, vertices: 'learned' }, (p) => {
+    if (p.stage === 'vertices') levels.push(p.level);
+  });
+  assert.deepEqual([...new Set(levels)], [1, 2, 3, 4, 5, 6, 7, 8, 9]);
+  assert.deepEqual(Object.keys(learned.stageSeconds), ['condition', 'vertices', 'topology', 'decode', 'orient']);
+  assert.throws(() => pipeline.generate(input, { ...quick, cover: 2 }), { message: /farthest point sampling leaves none/ });
+  assert.throws(() => pipeline.generate(input, { ...quick, vertices: 'octree' }), { message: /unknown vertex source/ });
   // one overall fraction: the same total throughout, done counting up to it
   const total = seen[0].total;
   assert.ok(total > 5 && seen.every((p) => p.total === total));

@@ -144,6 +144,8 @@ fn the_budget_selection_bounds_vertices_and_faces_by_the_budget() {
         "120",
         "--selection",
         "budget",
+        "--vertices",
+        "learned",
         "--json",
     ]);
     let grown = j["vertices_per_level"].as_array().unwrap().last().cloned();
