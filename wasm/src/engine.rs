@@ -270,7 +270,9 @@ impl Pipeline {
             .map_err(JsError::from)?;
         let mut thrown: Option<JsValue> = None;
         let mut done = 0;
+        let mut last_stage = Stage::Condition;
         let mut callback = |p: &Progress| -> bool {
+            last_stage = p.stage;
             let Some(f) = &progress else { return true };
             let report = progress_object(p, done, total);
             done = (done + 1).min(total);
@@ -300,7 +302,7 @@ impl Pipeline {
         if let Some(f) = &progress {
             // the last report: all of the work done
             let last = Progress {
-                stage: Stage::Orient,
+                stage: last_stage,
                 level: None,
                 step: 1,
                 steps: 1,

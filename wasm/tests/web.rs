@@ -523,11 +523,24 @@ fn the_shipped_bundle_generates_a_mesh_near_its_input() {
         .iter()
         .map(|s| s.as_string().unwrap())
         .collect();
-    let mut stages = seen.clone();
-    stages.dedup();
+    // each stage as first met (under 300 faces a budget's own pass may
+    // follow the simplification)
+    let mut stages: Vec<String> = Vec::new();
+    for s in &seen {
+        if !stages.contains(s) {
+            stages.push(s.clone());
+        }
+    }
     assert_eq!(
         stages,
-        ["condition", "vertices", "topology", "decode", "orient"]
+        [
+            "condition",
+            "vertices",
+            "topology",
+            "decode",
+            "orient",
+            "simplify"
+        ]
     );
     let stage_seconds: js_sys::Object = get(&r, "stageSeconds").unchecked_into();
     let timed: Vec<String> = js_sys::Object::keys(&stage_seconds)
@@ -559,7 +572,11 @@ fn the_selection_option_reaches_the_vertex_stage() {
     let pipeline = generation_pipeline();
     let (points, normals, _, _) = rock_cloud();
     let last_level = |selection: &str| {
-        let opts = options(&[("faces", 102.into()), ("selection", selection.into())]);
+        let opts = options(&[
+            ("faces", 102.into()),
+            ("selection", selection.into()),
+            ("vertices", "learned".into()),
+        ]);
         let r = pipeline.generate(&points, &normals, opts, None).unwrap();
         let levels = js_sys::Array::from(&get(&r, "verticesPerLevel"));
         levels.get(levels.length() - 1).as_f64().unwrap()
