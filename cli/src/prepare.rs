@@ -488,12 +488,21 @@ fn collect_items(args: &PrepareArgs) -> Result<Vec<Item>> {
     Ok(items)
 }
 
+/// Most surface points per mesh in a shard (each is 24 bytes, per mesh).
+pub const MAX_PREPARE_POINTS: usize = 1 << 20;
+
 pub fn run(args: &PrepareArgs) -> Result<()> {
     let start = Instant::now();
     check_depth(args.depth).context("--depth")?;
     ensure!(
         args.meshes_per_shard > 0,
         "--meshes-per-shard must be at least 1"
+    );
+    // a shard without points trains nothing; more than a generation takes is no use
+    ensure!(
+        (1..=MAX_PREPARE_POINTS).contains(&args.points),
+        "--points {} is outside 1..={MAX_PREPARE_POINTS}",
+        args.points
     );
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let threads = match args.threads {

@@ -243,6 +243,9 @@ impl Manifest {
     }
 }
 
+/// The largest width or token count a manifest may declare.
+pub const MAX_DIM: usize = 1 << 16;
+
 impl Dims {
     fn check(&self) -> Result<(), EngineError> {
         let bad = |message: String| Err(EngineError::InvalidDims { message });
@@ -264,13 +267,29 @@ impl Dims {
                 return bad(format!("{name} {w} is not a positive even number"));
             }
         }
-        for (name, n) in [
-            ("points", self.points),
-            ("condition_tokens", self.condition_tokens),
-            ("condition_width", self.condition_width),
+        // sizes a model of this engine can have: the point counts as many as
+        // a generation takes, the rest far above any trained model
+        let points_limit = crate::pipeline::MAX_POINTS;
+        for (name, n, limit) in [
+            ("points", self.points, points_limit),
+            ("near_points", self.near_points, points_limit),
+            ("condition_tokens", self.condition_tokens, MAX_DIM),
+            ("condition_width", self.condition_width, MAX_DIM),
+            ("latent", Some(self.latent), MAX_DIM),
+            ("edge_width", Some(self.edge_width), MAX_DIM),
+            ("face_width", Some(self.face_width), MAX_DIM),
         ] {
-            if n == Some(0) {
-                return bad(format!("{name} is 0"));
+            match n {
+                Some(0) => return bad(format!("{name} is 0")),
+                Some(n) if n > limit => return bad(format!("{name} {n} is above {limit}")),
+                _ => {}
+            }
+        }
+        if let (Some(tokens), Some(points)) = (self.condition_tokens, self.points) {
+            if tokens > points {
+                return bad(format!(
+                    "condition_tokens {tokens} is more than the {points} points they are chosen from"
+                ));
             }
         }
         Ok(())
@@ -505,6 +524,33 @@ mod tests {
                     .unwrap_err();
             assert!(matches!(e, EngineError::InvalidDims { .. }), "{e}");
         }
+        // counts far beyond any model (issue 28: 10^12 condition tokens loaded)
+        let with = |extra: &str| {
+            manifest_json(BUNDLE_FORMAT, 9, 6)
+                .replace(r#""width": 8"#, &format!(r#""width": 8, {extra}"#))
+        };
+        for (extra, needle) in [
+            (
+                r#""points": 1024, "condition_tokens": 1000000000000"#,
+                "condition_tokens 1000000000000 is above",
+            ),
+            (
+                r#""points": 64, "condition_tokens": 128"#,
+                "more than the 64 points",
+            ),
+            (r#""points": 100000000"#, "points 100000000 is above"),
+            (r#""near_points": 0"#, "near_points is 0"),
+            (
+                r#""condition_width": 70000"#,
+                "condition_width 70000 is above",
+            ),
+        ] {
+            let e = Bundle::from_files(files(&with(extra), b"model")).unwrap_err();
+            assert!(matches!(e, EngineError::InvalidDims { .. }), "{e}");
+            assert!(e.to_string().contains(needle), "{e} lacks {needle}");
+        }
+        let fine = with(r#""points": 1024, "near_points": 8192, "condition_tokens": 128"#);
+        assert!(Bundle::from_files(files(&fine, b"model")).is_ok());
     }
 
     #[test]

@@ -408,6 +408,16 @@ fn rejects_bad_input() {
         &["prepare", d, "-o", o, "--meshes-per-shard", "0"],
         "--meshes-per-shard",
     );
+    // no shard without points (issue 28: written silently before), none past the limit
+    fails_with(
+        &["prepare", d, "-o", o, "--points", "0"],
+        "--points 0 is outside",
+    );
+    fails_with(
+        &["prepare", d, "-o", o, "--points", "2000000"],
+        "--points 2000000 is outside",
+    );
+    assert!(!out.exists(), "refused before anything is written");
     let bad = tmp.path().join("bad");
     std::fs::create_dir(&bad).unwrap();
     std::fs::write(bad.join("manifest.jsonl"), "{\"file\": 3}\n").unwrap();
