@@ -13,6 +13,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use tract_onnx::prelude::*;
+use tract_onnx::tract_hir::infer::Factoid;
+use tract_onnx::tract_hir::internal::DimLike;
 
 use crate::bundle::{Dim, TensorSpec};
 use crate::error::{tract_message, EngineError};
@@ -26,6 +28,36 @@ pub struct OnnxModel {
     plan: Arc<TypedRunnableModel>,
     inputs: Vec<TensorSpec>,
     outputs: Vec<TensorSpec>,
+    /// The rows of each table that a graph input indexes directly (an
+    /// embedding's Gather): an index past them would panic inside tract.
+    table_rows: BTreeMap<String, usize>,
+}
+
+/// For each graph input that is the indices of a Gather on a table of
+/// known shape, the table's row count.
+fn gathered_rows(model: &InferenceModel) -> BTreeMap<String, usize> {
+    let mut rows = BTreeMap::new();
+    for node in model.nodes() {
+        if node.op.name() != "Gather" || node.inputs.len() != 2 {
+            continue;
+        }
+        let source = model.node(node.inputs[1].node);
+        if !source.inputs.is_empty() || !model.inputs.contains(&node.inputs[1]) {
+            continue;
+        }
+        let Ok(fact) = model.outlet_fact(node.inputs[0]) else {
+            continue;
+        };
+        if let Some(n) = fact
+            .shape
+            .concretize()
+            .and_then(|s| s.first().and_then(|d| d.to_usize().ok()))
+        {
+            let entry = rows.entry(source.name.clone()).or_insert(n);
+            *entry = (*entry).min(n);
+        }
+    }
+    rows
 }
 
 fn names(specs: &[TensorSpec]) -> Vec<String> {
@@ -86,6 +118,7 @@ impl OnnxModel {
         };
         let inputs = check("ONNX inputs", inputs, graph_inputs)?;
         let outputs = check("ONNX outputs", outputs, graph_outputs)?;
+        let table_rows = gathered_rows(&model);
         let typed = model.into_optimized().map_err(onnx_err)?;
         for (i, spec) in inputs.iter().enumerate() {
             check_declared(
@@ -107,6 +140,7 @@ impl OnnxModel {
             plan,
             inputs,
             outputs,
+            table_rows,
         })
     }
 
@@ -139,6 +173,12 @@ impl OnnxModel {
             )?;
         }
         Ok(())
+    }
+
+    /// How many rows the table indexed by input `input` has, when the
+    /// graph says (the vertex denoiser's level embedding: depth + 1).
+    pub fn table_rows(&self, input: &str) -> Option<usize> {
+        self.table_rows.get(input).copied()
     }
 
     pub fn name(&self) -> &str {

@@ -238,9 +238,23 @@ impl VertexModels {
             .map(parse_selection)
             .transpose()?
             .unwrap_or_default();
+        let denoiser = load(VERTEX_DENOISER)?;
+        // the level embedding has a row for each level 0..=D it was trained
+        // to; a deeper manifest would index past it (issue 28: a tract panic)
+        if let Some(rows) = denoiser.table_rows("level") {
+            if usize::from(dims.depth) >= rows {
+                return Err(EngineError::InvalidDims {
+                    message: format!(
+                        "dims.depth {} is deeper than the {} levels the vertex denoiser was trained to",
+                        dims.depth,
+                        rows.saturating_sub(1)
+                    ),
+                });
+            }
+        }
         Ok(VertexModels {
             encoder: load(CONDITION_ENCODER)?,
-            denoiser: load(VERTEX_DENOISER)?,
+            denoiser,
             depth: dims.depth,
             points,
             near_points,

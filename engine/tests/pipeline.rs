@@ -578,3 +578,32 @@ fn the_near_input_keeps_more_points_than_the_encoder_reads() {
         vertex.points / 2
     );
 }
+
+#[test]
+fn a_manifest_deeper_than_the_vertex_models_is_refused() {
+    // issue 28: depth 10 or 16 made tract's Gather of the level embedding panic
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+    let mut files = std::collections::BTreeMap::new();
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        let name = path.file_name().unwrap().to_str().unwrap().to_string();
+        files.insert(name, std::fs::read(&path).unwrap());
+    }
+    let manifest = String::from_utf8(files["manifest.json"].clone()).unwrap();
+    assert!(manifest.contains("\"depth\": 9"), "the shipped depth");
+    for depth in [10, 16] {
+        let mut edited = files.clone();
+        edited.insert(
+            "manifest.json".into(),
+            manifest
+                .replace("\"depth\": 9", &format!("\"depth\": {depth}"))
+                .into_bytes(),
+        );
+        let err = Pipeline::from_bundle(&Bundle::from_files(edited).unwrap()).unwrap_err();
+        assert!(matches!(err, EngineError::InvalidDims { .. }), "{err}");
+        assert!(
+            err.to_string().contains("deeper than the 9 levels"),
+            "{err}"
+        );
+    }
+}
