@@ -306,12 +306,25 @@ impl Bundle {
                 files.insert(entry.file.clone(), read_limited(dir, &entry.file)?);
             }
         }
-        Bundle::check(manifest, files)
+        Bundle::check(manifest, files, true)
     }
 
     /// A bundle from file name -> bytes; `manifest.json` must be among them.
     /// Files the manifest does not list are dropped.
-    pub fn from_files(mut files: BTreeMap<String, Vec<u8>>) -> Result<Bundle, EngineError> {
+    pub fn from_files(files: BTreeMap<String, Vec<u8>>) -> Result<Bundle, EngineError> {
+        Bundle::from_listed(files, true)
+    }
+
+    /// As [`Bundle::from_files`], but files the manifest lists may be absent:
+    /// for a client that fetched only the models it uses (generation with
+    /// farthest point vertices needs the topology denoiser and decoder). An
+    /// absent model is no [`Bundle::has_model`], and loading it is a
+    /// [`EngineError::MissingFile`]; every present file is checked.
+    pub fn from_available_files(files: BTreeMap<String, Vec<u8>>) -> Result<Bundle, EngineError> {
+        Bundle::from_listed(files, false)
+    }
+
+    fn from_listed(mut files: BTreeMap<String, Vec<u8>>, all: bool) -> Result<Bundle, EngineError> {
         let manifest_bytes =
             files
                 .remove(MANIFEST_FILE)
@@ -321,16 +334,23 @@ impl Bundle {
         let manifest = Manifest::parse(&manifest_bytes)?;
         let listed: Vec<&String> = manifest.models.values().map(|e| &e.file).collect();
         files.retain(|name, _| listed.contains(&name));
-        Bundle::check(manifest, files)
+        Bundle::check(manifest, files, all)
     }
 
-    fn check(manifest: Manifest, files: BTreeMap<String, Vec<u8>>) -> Result<Bundle, EngineError> {
+    fn check(
+        manifest: Manifest,
+        files: BTreeMap<String, Vec<u8>>,
+        all: bool,
+    ) -> Result<Bundle, EngineError> {
         for entry in manifest.models.values() {
-            let bytes = files
-                .get(&entry.file)
-                .ok_or_else(|| EngineError::MissingFile {
-                    file: entry.file.clone(),
-                })?;
+            let Some(bytes) = files.get(&entry.file) else {
+                if all {
+                    return Err(EngineError::MissingFile {
+                        file: entry.file.clone(),
+                    });
+                }
+                continue;
+            };
             if bytes.len() as u64 > MAX_FILE_BYTES {
                 return Err(EngineError::FileTooLarge {
                     file: entry.file.clone(),
@@ -353,9 +373,12 @@ impl Bundle {
         &self.manifest
     }
 
-    /// Whether the manifest lists a model of this name.
+    /// Whether the manifest lists a model of this name and its file is here.
     pub fn has_model(&self, name: &str) -> bool {
-        self.manifest.models.contains_key(name)
+        self.manifest
+            .models
+            .get(name)
+            .is_some_and(|e| self.files.contains_key(&e.file))
     }
 
     /// The checked bytes of a model's file.
@@ -508,6 +531,25 @@ mod tests {
         assert!(matches!(
             Bundle::from_files(f),
             Err(EngineError::MissingFile { file }) if file == MANIFEST_FILE
+        ));
+    }
+
+    #[test]
+    fn available_files_may_leave_models_out_but_not_be_wrong() {
+        let manifest = manifest_json(BUNDLE_FORMAT, 9, 6);
+        let mut f = files(&manifest, b"model");
+        f.remove("m.onnx");
+        let b = Bundle::from_available_files(f).unwrap();
+        assert!(!b.has_model("m"));
+        assert!(
+            matches!(b.model_bytes("m"), Err(EngineError::MissingFile { file }) if file == "m.onnx")
+        );
+        let full = Bundle::from_available_files(files(&manifest, b"model")).unwrap();
+        assert!(full.has_model("m"));
+        // a present file is still checked
+        assert!(matches!(
+            Bundle::from_available_files(files(&manifest, b"modem")),
+            Err(EngineError::HashMismatch { .. })
         ));
     }
 

@@ -30,6 +30,9 @@ pub enum EngineError {
     InvalidDims { message: String },
     /// The manifest lists no model under this name.
     MissingModel { model: String },
+    /// The manifest lists the model, but the bundle came without its file
+    /// (`Bundle::from_available_files`).
+    ModelNotLoaded { model: String },
     /// tract could not parse, analyse or optimize the ONNX file.
     Onnx { model: String, message: String },
     /// The ONNX graph's or the manifest's input/output names are not the
@@ -144,6 +147,10 @@ impl fmt::Display for EngineError {
                 "bundle format {found:?} is not supported (this engine reads {expected:?})"
             ),
             EngineError::InvalidDims { message } => write!(f, "invalid bundle dims: {message}"),
+            EngineError::ModelNotLoaded { model } => write!(
+                f,
+                "the bundle was loaded without the model {model}, which these options need"
+            ),
             EngineError::MissingModel { model } => {
                 write!(f, "the bundle manifest lists no model {model}")
             }

@@ -39,6 +39,7 @@ use crate::progress::{report, Progress, ProgressFn, Stage};
 use crate::topology::{check_topology_samples, pool_embeddings, TopologyModels, MAX_VERTICES};
 use crate::vertex::{
     budget_vertices, farthest_vertices, GrowOptions, Grown, VertexModels, VertexSource,
+    CONDITION_ENCODER, VERTEX_DENOISER,
 };
 
 /// Fewest input points: below this a point cloud says too little of a shape.
@@ -220,12 +221,19 @@ impl Pipeline {
         {
             return Err(EngineError::FaceProbability { probability: p });
         }
-        if let VertexSource::Learned {
-            cover: Some(factor),
-        } = options.vertices
-        {
-            if !(factor.is_finite() && factor > 0.0) {
+        if let VertexSource::Learned { cover } = options.vertices {
+            if let Some(factor) = cover.filter(|c| !(c.is_finite() && *c > 0.0)) {
                 return Err(EngineError::Cover { factor });
+            }
+            for (model, name) in [
+                (&self.vertex.encoder, CONDITION_ENCODER),
+                (&self.vertex.denoiser, VERTEX_DENOISER),
+            ] {
+                if model.is_none() {
+                    return Err(EngineError::ModelNotLoaded {
+                        model: name.to_string(),
+                    });
+                }
             }
         }
         if options.surface.is_some() && options.faces_per_edge.is_some() {

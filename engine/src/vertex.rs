@@ -44,8 +44,10 @@ pub const MAX_LEVEL_TOKENS: usize = 8192;
 /// The vertex models of one bundle.
 #[derive(Debug, Clone)]
 pub struct VertexModels {
-    pub encoder: OnnxModel,
-    pub denoiser: OnnxModel,
+    /// `None` when the bundle came without the file (`Bundle::from_available_files`):
+    /// generation from farthest point vertices does not need it.
+    pub encoder: Option<OnnxModel>,
+    pub denoiser: Option<OnnxModel>,
     /// The octree depth D the denoiser was trained to.
     pub depth: u8,
     /// Points the condition encoder takes (P).
@@ -198,6 +200,13 @@ pub fn parse_selection(name: &str) -> Result<Selection, EngineError> {
     })
 }
 
+/// A vertex model, or the error of a bundle that came without it.
+fn loaded<'a>(model: &'a Option<OnnxModel>, name: &str) -> Result<&'a OnnxModel, EngineError> {
+    model.as_ref().ok_or_else(|| EngineError::ModelNotLoaded {
+        model: name.to_string(),
+    })
+}
+
 fn missing_dim(name: &str) -> EngineError {
     EngineError::InvalidDims {
         message: format!("the bundle has vertex models but no dims.{name}"),
@@ -238,10 +247,11 @@ impl VertexModels {
             .map(parse_selection)
             .transpose()?
             .unwrap_or_default();
-        let denoiser = load(VERTEX_DENOISER)?;
+        let optional = |name| bundle.has_model(name).then(|| load(name)).transpose();
+        let denoiser = optional(VERTEX_DENOISER)?;
         // the level embedding has a row for each level 0..=D it was trained
         // to; a deeper manifest would index past it (issue 28: a tract panic)
-        if let Some(rows) = denoiser.table_rows("level") {
+        if let Some(rows) = denoiser.as_ref().and_then(|d| d.table_rows("level")) {
             if usize::from(dims.depth) >= rows {
                 return Err(EngineError::InvalidDims {
                     message: format!(
@@ -253,7 +263,7 @@ impl VertexModels {
             }
         }
         Ok(VertexModels {
-            encoder: load(CONDITION_ENCODER)?,
+            encoder: optional(CONDITION_ENCODER)?,
             denoiser,
             depth: dims.depth,
             points,
@@ -308,7 +318,7 @@ impl VertexModels {
         let queries = farthest_point_sampling(&points[..read], self.tokens, 0)?;
         let all = rows(&mut (0..read));
         let chosen = rows(&mut queries.iter().map(|&i| i as usize));
-        let out = self.encoder.run(vec![
+        let out = loaded(&self.encoder, CONDITION_ENCODER)?.run(vec![
             ("points", matrix("points", read, 6, &all)?),
             ("queries", matrix("queries", queries.len(), 6, &chosen)?),
         ])?;
@@ -361,7 +371,7 @@ impl VertexModels {
                 .collect();
             let near = child_distances(&nodes, level, &condition.points);
             let field = LevelField {
-                model: &self.denoiser,
+                model: loaded(&self.denoiser, VERTEX_DENOISER)?,
                 parents: matrix("parents", nodes.len(), 3, &centres)?,
                 near: matrix("near", nodes.len(), 8, &near)?,
                 level: tensor1(&[i64::from(level)]),

@@ -579,9 +579,8 @@ fn the_near_input_keeps_more_points_than_the_encoder_reads() {
     );
 }
 
-#[test]
-fn a_manifest_deeper_than_the_vertex_models_is_refused() {
-    // issue 28: depth 10 or 16 made tract's Gather of the level embedding panic
+/// The shipped bundle's files by name.
+fn shipped_files() -> std::collections::BTreeMap<String, Vec<u8>> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
     let mut files = std::collections::BTreeMap::new();
     for entry in std::fs::read_dir(&dir).unwrap() {
@@ -589,6 +588,44 @@ fn a_manifest_deeper_than_the_vertex_models_is_refused() {
         let name = path.file_name().unwrap().to_str().unwrap().to_string();
         files.insert(name, std::fs::read(&path).unwrap());
     }
+    files
+}
+
+#[test]
+fn the_default_generation_needs_only_the_topology_models() {
+    let mut files = shipped_files();
+    for name in [
+        "condition_encoder.onnx",
+        "vertex_denoiser.onnx",
+        "topology_encoder.onnx",
+    ] {
+        assert!(files.remove(name).is_some(), "{name}");
+    }
+    assert!(
+        Bundle::from_files(files.clone()).is_err(),
+        "a full bundle needs every file"
+    );
+    let partial = Pipeline::from_bundle(&Bundle::from_available_files(files).unwrap()).unwrap();
+    let (p, n) = cloud(&rock(), 1000);
+    let mesh = partial
+        .generate(&p, &n, &quick(300), &mut |_| true)
+        .unwrap()
+        .mesh;
+    assert_valid(&mesh);
+    // the same mesh as the full bundle's
+    assert_eq!(mesh.faces, run(&p, &n, &quick(300)).unwrap().faces);
+    // the learned vertices need what was left out: refused before any work
+    let err = partial
+        .generate(&p, &n, &learned(300, None), &mut |_| panic!("no work"))
+        .unwrap_err();
+    assert!(matches!(err, EngineError::ModelNotLoaded { .. }), "{err}");
+    assert!(err.to_string().contains("condition_encoder"), "{err}");
+}
+
+#[test]
+fn a_manifest_deeper_than_the_vertex_models_is_refused() {
+    // issue 28: depth 10 or 16 made tract's Gather of the level embedding panic
+    let files = shipped_files();
     let manifest = String::from_utf8(files["manifest.json"].clone()).unwrap();
     assert!(manifest.contains("\"depth\": 9"), "the shipped depth");
     for depth in [10, 16] {

@@ -26,9 +26,11 @@ pub struct ModelBundle {
 impl ModelBundle {
     /// A bundle from file name to bytes, as a `Map` or a plain object whose
     /// values are `Uint8Array`s or `ArrayBuffer`s. `manifest.json` must be
-    /// among them; files the manifest does not list are ignored.
+    /// among them; files the manifest does not list are ignored. With
+    /// `partial`, listed files may be absent (a client that fetched only the
+    /// models it uses); those models are then no `hasModel`.
     #[wasm_bindgen(js_name = fromFiles)]
-    pub fn from_files(files: &JsValue) -> Result<ModelBundle, JsError> {
+    pub fn from_files(files: &JsValue, partial: Option<bool>) -> Result<ModelBundle, JsError> {
         let entries = if let Some(map) = files.dyn_ref::<Map>() {
             let mut out = Vec::new();
             map.for_each(&mut |value, key| out.push((key, value)));
@@ -58,7 +60,11 @@ impl ModelBundle {
             .get(nexus_engine::bundle::MANIFEST_FILE)
             .map(|b| String::from_utf8_lossy(b).into_owned())
             .unwrap_or_default();
-        let bundle = Bundle::from_files(map)?;
+        let bundle = if partial.unwrap_or(false) {
+            Bundle::from_available_files(map)?
+        } else {
+            Bundle::from_files(map)?
+        };
         Ok(ModelBundle {
             bundle,
             manifest_json,
@@ -77,7 +83,7 @@ impl ModelBundle {
         self.bundle.manifest().name.clone()
     }
 
-    /// Whether the bundle has a model of this name.
+    /// Whether the bundle has a model of this name, its file loaded.
     #[wasm_bindgen(js_name = hasModel)]
     pub fn has_model(&self, name: &str) -> bool {
         self.bundle.has_model(name)

@@ -364,7 +364,7 @@ fn load_bundle() -> ModelBundle {
     for (name, bytes) in bundle_files() {
         files.set(&name.into(), &Uint8Array::from(bytes).into());
     }
-    ModelBundle::from_files(&files.into()).unwrap()
+    ModelBundle::from_files(&files.into(), None).unwrap()
 }
 
 #[wasm_bindgen_test]
@@ -444,19 +444,19 @@ fn a_broken_bundle_is_an_error_naming_the_file() {
         }
         files.set(&name.into(), &Uint8Array::from(bytes.as_slice()).into());
     }
-    let m = message(ModelBundle::from_files(&files.clone().into()));
+    let m = message(ModelBundle::from_files(&files.clone().into(), None));
     assert!(
         m.contains("sha256 mismatch for topology_decoder.onnx"),
         "{m}"
     );
     files.delete(&"manifest.json".into());
-    let m = message(ModelBundle::from_files(&files.into()));
+    let m = message(ModelBundle::from_files(&files.into(), None));
     assert!(m.contains("manifest.json"), "{m}");
-    let m = message(ModelBundle::from_files(&JsValue::from(3)));
+    let m = message(ModelBundle::from_files(&JsValue::from(3), None));
     assert!(m.contains("Map or an object"), "{m}");
     let obj = js_sys::Object::new();
     Reflect::set(&obj, &"manifest.json".into(), &"text".into()).unwrap();
-    let m = message(ModelBundle::from_files(&obj.into()));
+    let m = message(ModelBundle::from_files(&obj.into(), None));
     assert!(
         m.contains("bundle file manifest.json must be a Uint8Array"),
         "{m}"

@@ -120,6 +120,10 @@ try {
     assert.equal(statSync(join(out, wasm[0])).size, wasmBytes, `${bundler}: the .wasm is not the package's`);
     assert.ok(requested.includes(`/${wasm[0]}`), `${bundler}: the page never fetched ${wasm[0]}`);
     assert.ok(requested.includes('/models/nexus-tiny/manifest.json'), `${bundler}: the worker never fetched the bundle`);
+    // only the models the default generation uses
+    const onnx = requested.filter((r) => r.endsWith('.onnx')).sort();
+    assert.deepEqual(onnx, ['/models/nexus-tiny/topology_decoder.onnx', '/models/nexus-tiny/topology_denoiser.onnx'],
+      `${bundler}: the worker fetched ${JSON.stringify(onnx)}`);
     for (const f of built.filter((f) => f.endsWith('.js'))) {
       assert.doesNotMatch(readFileSync(join(out, f), 'utf8'), /data:(text|application)\/javascript/, `${bundler}: ${f} inlines a script`);
     }

@@ -42,6 +42,8 @@ try {
   await page.getByTestId('faces').fill('300');
   await page.getByTestId('seed').fill('1');
   await page.getByTestId('depth').fill('9');
+  // the vertex models: the worker fetches them now (the default needs only the topology models)
+  await page.getByTestId('vertices').selectOption('learned');
   await page.getByTestId('selection').selectOption('budget');
   await page.getByTestId('topology-samples').fill('2');
   await page.getByTestId('decode').selectOption('manifold');

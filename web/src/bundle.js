@@ -1,12 +1,16 @@
 // Loading a model bundle from a URL: manifest.json, then every file it
 // lists (single-file ONNX models). The wasm checks the sha256 of each.
 
+/** The models a generation with the default options uses (farthest point vertices). */
+export const GENERATION_MODELS = ['topology_denoiser', 'topology_decoder'];
+
 /**
  * The files of the bundle at `baseUrl` (a folder URL, with or without a
  * trailing slash) as a Map from file name to bytes. `fetchBytes(url)`
- * returns a Uint8Array.
+ * returns a Uint8Array. With `models` (model names), only their files are
+ * fetched, besides the manifest.
  */
-export async function loadBundleFiles(baseUrl, fetchBytes) {
+export async function loadBundleFiles(baseUrl, fetchBytes, models) {
   let base = baseUrl instanceof URL ? baseUrl.href : String(baseUrl);
   if (!base.endsWith('/')) base += '/';
   const root = new URL(base, globalThis.location?.href ?? import.meta.url);
@@ -17,7 +21,8 @@ export async function loadBundleFiles(baseUrl, fetchBytes) {
   } catch (e) {
     throw new Error(`nexus: ${root.href}manifest.json is not JSON: ${e.message}`);
   }
-  const names = new Set(Object.values(manifest.models ?? {}).map((m) => m.file));
+  const entries = Object.entries(manifest.models ?? {}).filter(([name]) => !models || models.includes(name));
+  const names = new Set(entries.map(([, m]) => m.file));
   const files = new Map([['manifest.json', manifestBytes]]);
   await Promise.all(
     [...names].map(async (name) => {

@@ -92,21 +92,30 @@ export function evaluateMeshes(
 /** Bytes of a URL (fetch; the file system for file: URLs under node). */
 export function fetchBytes(url: string | URL): Promise<Uint8Array>;
 
-/** manifest.json and every file it lists, from a bundle folder URL. */
+/** manifest.json and every file it lists (or those of `models`), from a bundle folder URL. */
 export function loadBundleFiles(
   baseUrl: string | URL,
   fetchBytes: (url: URL) => Promise<Uint8Array>,
+  models?: string[],
 ): Promise<Map<string, Uint8Array>>;
+
+/** The models a generation with the default options uses: the topology denoiser and decoder. */
+export const GENERATION_MODELS: string[];
 
 export type BundleFiles = Map<string, Uint8Array | ArrayBuffer> | Record<string, Uint8Array | ArrayBuffer>;
 
-/** A bundle from a folder URL or from its files; the sha256 of each model is checked. */
-export function loadBundle(source: string | URL | BundleFiles): Promise<Bundle>;
+/**
+ * A bundle from a folder URL or from its files; the sha256 of each model is checked. With `models`, only
+ * those are fetched and needed (`GENERATION_MODELS`: 4.5 of nexus-tiny's 9.6 MB); the others are then no
+ * `hasModel`, and options that need them (`vertices: 'learned'`) are refused with a clear error.
+ */
+export function loadBundle(source: string | URL | BundleFiles, options?: { models?: string[] }): Promise<Bundle>;
 
 export class Bundle {
   readonly name: string;
   /** The parsed manifest.json. */
   readonly manifest: any;
+  /** Whether the manifest lists the model and its file was loaded. */
   hasModel(name: string): boolean;
   free(): void;
 }

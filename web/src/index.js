@@ -3,9 +3,9 @@
 // main thread blocks the page while it runs: pages should use the worker
 // (`nexus-web/worker`), which runs this same API off the main thread.
 import initWasm, * as raw from '../dist/nexus_wasm.js';
-import { loadBundleFiles } from './bundle.js';
+import { loadBundleFiles, GENERATION_MODELS } from './bundle.js';
 
-export { loadBundleFiles };
+export { loadBundleFiles, GENERATION_MODELS };
 
 /** The default location of the wasm, next to this package's files. */
 export const defaultWasmUrl = new URL('../dist/nexus_wasm_bg.wasm', import.meta.url);
@@ -193,14 +193,16 @@ export function evaluateMeshes(pred, truth, options = {}) {
 
 /**
  * A model bundle: from a URL of its folder (manifest.json and the files it
- * lists are fetched) or from a Map / object of file name to bytes.
+ * lists are fetched) or from a Map / object of file name to bytes. With
+ * `{ models }` (model names, e.g. `GENERATION_MODELS`), only those are
+ * fetched and needed; the others are then no `hasModel`.
  */
-export async function loadBundle(source) {
+export async function loadBundle(source, { models } = {}) {
   const files = source instanceof Map || (typeof source === 'object' && !(source instanceof URL))
     ? source
-    : await loadBundleFiles(source, fetchBytes);
+    : await loadBundleFiles(source, fetchBytes, models);
   await init();
-  return new Bundle(call('loadBundle', () => raw.ModelBundle.fromFiles(files)));
+  return new Bundle(call('loadBundle', () => raw.ModelBundle.fromFiles(files, models !== undefined)));
 }
 
 /** A checked bundle (manifest and single-file ONNX models). */

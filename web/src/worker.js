@@ -13,6 +13,8 @@ import * as nexus from './index.js';
 
 let bundle = null;
 let pipeline = null;
+// where the bundle came from, to fetch the vertex models when first asked for
+let bundleSource = null;
 
 const methods = {
   readMesh: (data, format) => nexus.readMesh(data, format),
@@ -46,9 +48,11 @@ async function handle(msg) {
     case 'init': {
       await nexus.init({ wasm: msg.wasm });
       if (msg.bundle) {
-        bundle = await nexus.loadBundle(msg.bundle);
-        // A topology-only bundle loads too; generate then says what is missing.
-        pipeline = bundle.hasModel('condition_encoder') ? new nexus.Pipeline(bundle) : null;
+        // Only the models the default generation uses are fetched; the
+        // vertex models follow when `vertices: 'learned'` first asks.
+        bundleSource = msg.bundle;
+        bundle = await nexus.loadBundle(msg.bundle, { models: nexus.GENERATION_MODELS });
+        pipeline = bundle.hasModel('topology_denoiser') ? new nexus.Pipeline(bundle) : null;
       }
       return { type: 'ready', id: msg.id, manifest: bundle?.manifest ?? null };
     }
@@ -60,7 +64,15 @@ async function handle(msg) {
     }
     case 'generate': {
       if (!bundle) throw new Error('nexus worker: no model bundle was loaded (pass `bundle` to createWorker)');
-      if (!pipeline) throw new Error(`nexus worker: the bundle ${bundle.name} has no vertex models (condition_encoder)`);
+      if (!pipeline) throw new Error(`nexus worker: the bundle ${bundle.name} has no topology_denoiser`);
+      if (msg.options?.vertices === 'learned' && !bundle.hasModel('vertex_denoiser')) {
+        const all = await nexus.loadBundle(bundleSource);
+        if (all.hasModel('vertex_denoiser') && all.hasModel('condition_encoder')) {
+          pipeline.free();
+          bundle.free();
+          [bundle, pipeline] = [all, new nexus.Pipeline(all)];
+        }
+      }
       const flag = msg.cancel ? new Int32Array(msg.cancel) : null;
       const value = pipeline.generate({ points: msg.points, normals: msg.normals }, msg.options, (progress) => {
         self.postMessage({ type: 'progress', id: msg.id, progress });

@@ -223,6 +223,16 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   assert.ok(capped.indices.length > 0 && edgeUses(capped.indices) <= 2);
   assert.throws(() => pipeline.generate(input, { ...quick, facesPerEdge: 2 }), { message: /threshold decoding/ });
   assert.throws(() => pipeline.generate(input, { ...quick, decode: 'poisson' }), { message: /decode must be/ });
+  // only the models the default uses: the same mesh; the learned vertices refused
+  const partial = await nexus.loadBundle(new URL('models/nexus-tiny/', repo), { models: nexus.GENERATION_MODELS });
+  assert.ok(partial.hasModel('topology_denoiser') && !partial.hasModel('condition_encoder'));
+  const lean = new nexus.Pipeline(partial);
+  assert.deepEqual(lean.generate(input, quick).indices, r.indices);
+  assert.throws(() => lean.generate(input, { ...quick, vertices: 'learned' }), {
+    message: /loaded without the model condition_encoder/,
+  });
+  lean.free();
+  partial.free();
   const pooled = pipeline.generate(input, { ...quick, topologySamples: 2 });
   assert.ok(pooled.indices.length > 0 && pooled.indices.every((i) => i < pooled.positions.length / 3));
   assert.throws(() => pipeline.generate(input, { ...quick, topologySamples: 0 }), { message: /topology samples/ });
