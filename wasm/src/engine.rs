@@ -182,7 +182,43 @@ pub struct Pipeline {
 /// The most flow steps an option may ask for.
 const MAX_STEPS: f64 = 10_000.0;
 
+/// Every key of `Pipeline.generate`'s options, as `GenerateOptions` in
+/// `web/src/index.d.ts` names them (a node test compares the two).
+const GENERATE_OPTIONS: [&str; 13] = [
+    "faces",
+    "seed",
+    "vertices",
+    "cover",
+    "vertexSteps",
+    "topologySteps",
+    "topologySamples",
+    "sampler",
+    "selection",
+    "depth",
+    "decode",
+    "facesPerEdge",
+    "minFaceProbability",
+];
+
+/// The option names `Pipeline.generate` takes.
+#[wasm_bindgen(js_name = generateOptionNames)]
+pub fn generate_option_names() -> Vec<String> {
+    GENERATE_OPTIONS.iter().map(|s| s.to_string()).collect()
+}
+
 fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
+    // a misspelt option is an error, not a default silently taken
+    if options.is_object() {
+        for key in Object::keys(options.unchecked_ref::<Object>()).iter() {
+            let key = key.as_string().unwrap_or_default();
+            if !GENERATE_OPTIONS.contains(&key.as_str()) {
+                return Err(JsError::new(&format!(
+                    "unknown generate option {key:?}; the options are {}",
+                    GENERATE_OPTIONS.join(", ")
+                )));
+            }
+        }
+    }
     let sampler = string(options, "sampler")?
         .map(|name| parse_sampler(&name))
         .transpose()?;

@@ -150,6 +150,9 @@ export interface Progress {
   total: number;
 }
 
+/** The names of `Pipeline.generate`'s options, those of `GenerateOptions`; any other is refused. */
+export function generateOptionNames(): string[];
+
 export interface GenerateOptions {
   /** Face budget, 1 to 20000 (default 1000). */
   faces?: number;

@@ -119,6 +119,11 @@ function bytes(a) {
   throw new TypeError('nexus: expected a Uint8Array or an ArrayBuffer');
 }
 
+/** The names of `Pipeline.generate`'s options (any other is refused). */
+export function generateOptionNames() {
+  return call('generateOptionNames', () => raw.generateOptionNames());
+}
+
 /** The crate version of the wasm. */
 export function version() {
   return call('version', () => raw.version());

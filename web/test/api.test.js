@@ -185,6 +185,12 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   assert.deepEqual([...new Set(levels)], [1, 2, 3, 4, 5, 6, 7, 8, 9]);
   assert.deepEqual(Object.keys(learned.stageSeconds), ['condition', 'vertices', 'topology', 'decode', 'orient']);
   assert.throws(() => pipeline.generate(input, { ...quick, cover: 2 }), { message: /farthest point sampling leaves none/ });
+  // a misspelt option is refused, and the wasm's options are the .d.ts's
+  assert.throws(() => pipeline.generate(input, { ...quick, face: 10 }), { message: /unknown generate option "face"/ });
+  const dts = await readFile(new URL('../src/index.d.ts', import.meta.url), 'utf8');
+  const body = dts.slice(dts.indexOf('export interface GenerateOptions {'));
+  const declared = [...body.slice(0, body.indexOf('\n}')).matchAll(/^ {2}(\w+)\?:/gm)].map((m) => m[1]);
+  assert.deepEqual([...declared].sort(), [...nexus.generateOptionNames()].sort());
   assert.throws(() => pipeline.generate(input, { ...quick, vertices: 'octree' }), { message: /unknown vertex source/ });
   // one overall fraction: the same total throughout, done counting up to it
   const total = seen[0].total;
