@@ -11,7 +11,7 @@
 use libfuzzer_sys::fuzz_target;
 use nexus_core::orient::orient_faces;
 use nexus_core::topology::{
-    compare_topology, decode_faces, decode_topology, mesh_topology, DecodeOptions,
+    compare_topology, decode_faces, decode_topology, mesh_topology, DecodeOptions, TopologyError,
 };
 
 fuzz_target!(|data: &[u8]| {
@@ -92,7 +92,19 @@ fuzz_target!(|data: &[u8]| {
     // Re-decoding faces from the edges in reverse order gives the same set
     // (under a budget or a cap: a superset of the kept faces).
     let reversed: Vec<[u32; 2]> = topo.edges.iter().rev().map(|e| [e[1], e[0]]).collect();
-    let again = decode_faces(face, wf, &reversed, &opts).unwrap();
+    let again = match decode_faces(face, wf, &reversed, &opts) {
+        Ok(faces) => faces,
+        // Under a budget, a cap or a probability rule the kept edges can hold
+        // more triangles than the faces kept, past the limit (a fuzz find).
+        Err(TopologyError::TooManyFaces { .. } | TopologyError::TooManyTriangleSteps { .. })
+            if opts.budget.is_some()
+                || opts.faces_per_edge.is_some()
+                || opts.min_face_probability.is_some() =>
+        {
+            return;
+        }
+        Err(e) => panic!("re-decoding the decoded edges failed: {e}"),
+    };
     if let Some(budget) = opts.budget {
         assert!(topo.edges.len() <= budget * 3 / 2 && topo.faces.len() <= budget);
     }
