@@ -39,7 +39,6 @@ use crate::progress::{report, Progress, ProgressFn, Stage};
 use crate::topology::{check_topology_samples, pool_embeddings, TopologyModels, MAX_VERTICES};
 use crate::vertex::{
     budget_vertices, farthest_vertices, GrowOptions, Grown, VertexModels, VertexSource,
-    CONDITION_ENCODER, VERTEX_DENOISER,
 };
 
 /// Fewest input points: below this a point cloud says too little of a shape.
@@ -225,16 +224,7 @@ impl Pipeline {
             if let Some(factor) = cover.filter(|c| !(c.is_finite() && *c > 0.0)) {
                 return Err(EngineError::Cover { factor });
             }
-            for (model, name) in [
-                (&self.vertex.encoder, CONDITION_ENCODER),
-                (&self.vertex.denoiser, VERTEX_DENOISER),
-            ] {
-                if model.is_none() {
-                    return Err(EngineError::ModelNotLoaded {
-                        model: name.to_string(),
-                    });
-                }
-            }
+            self.vertex.check_loaded()?;
         }
         if options.surface.is_some() && options.faces_per_edge.is_some() {
             return Err(EngineError::FacesPerEdgeWithSurface);
@@ -262,17 +252,14 @@ impl Pipeline {
     pub fn progress_total(&self, options: &GenerateOptions) -> Result<usize, EngineError> {
         let r = self.resolve(options)?;
         let evaluations = |f: FlowOptions| f.sampler.evaluations(f.steps);
-        // condition, decode and orient report once each, and so do the
-        // farthest point sampling and the simplification
-        Ok(match options.vertices {
+        // the condition and the simplification report once each
+        Ok(1 + match options.vertices {
             VertexSource::Learned { .. } => {
-                1 + usize::from(r.level) * evaluations(r.vertex_flow)
-                    + 2
-                    + r.samples * evaluations(r.topology_flow)
+                usize::from(r.level) * evaluations(r.vertex_flow) + faces_reports(&r)
             }
             // a denser pass and the simplification before the budget's pass
-            VertexSource::Farthest if r.faces < MIN_DECODED_FACES => 1 + 2 * pass_reports(&r) + 1,
-            VertexSource::Farthest => 1 + pass_reports(&r),
+            VertexSource::Farthest if r.faces < MIN_DECODED_FACES => 2 * pass_reports(&r) + 1,
+            VertexSource::Farthest => pass_reports(&r),
         })
     }
 
@@ -292,12 +279,6 @@ impl Pipeline {
         let mut clock = Stopwatch::new();
 
         report(progress, one_step(Stage::Condition))?;
-        // the condition encoder serves the vertex models only
-        let condition = match options.vertices {
-            VertexSource::Learned { .. } => Some(self.vertex.condition(points, normals)?),
-            VertexSource::Farthest => None,
-        };
-        clock.lap(Stage::Condition);
         // the input points, as the surface decoding's evidence
         let evidence = match &r.surface {
             Some(s) if s.evidence_scale > 0.0 => {
@@ -311,9 +292,11 @@ impl Pipeline {
             evidence: evidence.as_ref(),
         };
         let mut level_seconds = Vec::with_capacity(usize::from(r.level));
-        let (grown, mut mesh) = match (options.vertices, &condition) {
-            // (the condition exists exactly for the learned source)
-            (VertexSource::Learned { cover }, Some(condition)) => {
+        let (grown, mut mesh) = match options.vertices {
+            VertexSource::Learned { cover } => {
+                // the condition encoder serves the vertex models only
+                let condition = self.vertex.condition(points, normals)?;
+                clock.lap(Stage::Condition);
                 let mut level_clock = Instant::now();
                 let mut timed = |p: &Progress| {
                     if p.step == 0 && p.level.is_some_and(|l| l > 1) {
@@ -324,7 +307,7 @@ impl Pipeline {
                     progress(p)
                 };
                 let mut grown = self.vertex.grow(
-                    condition,
+                    &condition,
                     &GrowOptions {
                         faces: r.faces as f32,
                         level: r.level,
@@ -342,7 +325,8 @@ impl Pipeline {
                 let mesh = self.faces_of(&grown, r.faces, &pass, &mut clock, progress)?;
                 (grown, mesh)
             }
-            _ => {
+            VertexSource::Farthest => {
+                clock.lap(Stage::Condition);
                 // Under MIN_DECODED_FACES an even spread of the budget's few
                 // vertices misses the corners: that many faces are decoded,
                 // then simplified to the budget. Where the simplification
@@ -491,10 +475,16 @@ struct Pass<'a> {
     evidence: Option<&'a Evidence>,
 }
 
-/// The reports of one pass from farthest point sampling: the sampling, the
-/// topology evaluations, the decoding and the orientation.
+/// The reports of [`Pipeline::faces_of`]: the topology evaluations, the
+/// decoding and the orientation.
+fn faces_reports(r: &Resolved) -> usize {
+    2 + r.samples * r.topology_flow.sampler.evaluations(r.topology_flow.steps)
+}
+
+/// The reports of one pass from farthest point sampling: the sampling, then
+/// [`Pipeline::faces_of`].
 fn pass_reports(r: &Resolved) -> usize {
-    3 + r.samples * r.topology_flow.sampler.evaluations(r.topology_flow.steps)
+    1 + faces_reports(r)
 }
 
 /// One report of a stage that reports once.

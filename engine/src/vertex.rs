@@ -19,12 +19,13 @@
 //! (attention memory grows as N^2), so a run-away octree is an `Err`.
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, VelocityField};
-use nexus_core::mesh::check_finite;
-use nexus_core::mesh::{dequantize_point, quantize_point};
+use nexus_core::mesh::{check_finite, dequantize_point, quantize_point};
 use nexus_core::metrics::KdTree;
-use nexus_core::octree::morton_encode;
-use nexus_core::octree::{child_cells, child_distances, node_centre, Selection};
+use nexus_core::octree::{
+    child_cells, child_distances, morton_decode, morton_encode, node_centre, Selection,
+};
 use nexus_core::sample::{cover_points, farthest_point_sampling};
+use nexus_core::surface::nearest_vertices;
 use nexus_core::Rng;
 use tract_onnx::prelude::{tensor1, Tensor};
 
@@ -127,26 +128,12 @@ pub fn farthest_vertices(
     level: u8,
 ) -> Result<Grown, EngineError> {
     let chosen = farthest_point_sampling(points, count, 0)?;
-    let mut cells: Vec<[u32; 3]> = chosen
-        .iter()
-        .map(|&i| quantize_point(points[i as usize], level))
-        .collect();
-    cells.sort_unstable_by_key(|&q| morton_encode(q));
-    cells.dedup();
-    // the octree nodes of each level: runs of equal Morton prefixes
-    let per_level = (1..=level)
-        .map(|l| {
-            let shift = 3 * u32::from(level - l);
-            let mut codes: Vec<u64> = cells.iter().map(|&q| morton_encode(q) >> shift).collect();
-            codes.dedup();
-            codes.len()
-        })
-        .collect();
-    Ok(Grown {
-        cells,
+    Ok(Grown::from_cells(
+        chosen
+            .iter()
+            .map(|&i| quantize_point(points[i as usize], level)),
         level,
-        per_level,
-    })
+    ))
 }
 
 /// How [`VertexModels::grow`] samples.
@@ -214,6 +201,12 @@ fn missing_dim(name: &str) -> EngineError {
 }
 
 impl VertexModels {
+    /// `Err(ModelNotLoaded)` unless both models came with the bundle.
+    pub fn check_loaded(&self) -> Result<(), EngineError> {
+        loaded(&self.encoder, CONDITION_ENCODER)?;
+        loaded(&self.denoiser, VERTEX_DENOISER).map(|_| ())
+    }
+
     /// Loads both vertex models and checks them against the contract.
     pub fn from_bundle(bundle: &Bundle) -> Result<VertexModels, EngineError> {
         let dims = &bundle.manifest().dims;
@@ -408,6 +401,29 @@ impl VertexModels {
 }
 
 impl Grown {
+    /// The vertex set of `cells` at `level`: Morton order, duplicates merged,
+    /// and the occupied nodes of each level (the runs of equal Morton
+    /// prefixes; for a grown octree they are the counts it grew).
+    fn from_cells(cells: impl IntoIterator<Item = [u32; 3]>, level: u8) -> Grown {
+        let mut codes: Vec<u64> = cells.into_iter().map(morton_encode).collect();
+        codes.sort_unstable();
+        codes.dedup();
+        let per_level = (1..=level)
+            .map(|l| {
+                let shift = 3 * u32::from(level - l);
+                1 + codes
+                    .windows(2)
+                    .filter(|w| w[0] >> shift != w[1] >> shift)
+                    .count()
+            })
+            .collect();
+        Grown {
+            cells: codes.into_iter().map(morton_decode).collect(),
+            level,
+            per_level,
+        }
+    }
+
     /// Gives the bare parts of the surface vertices: the input points that
     /// [`cover_points`] picks to bring every point within `factor` times the
     /// median vertex spacing of a vertex, at most `max_added`, as cells of
@@ -424,25 +440,20 @@ impl Grown {
             .iter()
             .map(|&q| dequantize_point(q, self.level))
             .collect();
-        let tree = KdTree::new(&positions)?;
-        let mut spacing: Vec<f64> = positions
-            .iter()
-            .filter_map(|&p| tree.nearest_k(p, 2).get(1).map(|n| n.1.sqrt()))
-            .collect();
-        if spacing.is_empty() {
+        // the vertex spacing (0 for fewer than two vertices: nothing to measure by)
+        let (_, spacing) = nearest_vertices(&positions, 0);
+        if spacing <= 0.0 {
             return Ok(0);
         }
-        let mid = spacing.len() / 2;
-        let median = *spacing.select_nth_unstable_by(mid, f64::total_cmp).1;
-        let added = cover_points(points, &positions, factor * median as f32, max_added)?;
+        let added = cover_points(points, &positions, factor * spacing as f32, max_added)?;
         let before = self.cells.len();
-        self.cells.extend(
+        let level = self.level;
+        let cells = self.cells.iter().copied().chain(
             added
                 .iter()
-                .map(|&i| quantize_point(points[i as usize], self.level)),
+                .map(|&i| quantize_point(points[i as usize], level)),
         );
-        self.cells.sort_unstable_by_key(|&q| morton_encode(q));
-        self.cells.dedup();
+        *self = Grown::from_cells(cells.collect::<Vec<_>>(), level);
         Ok(self.cells.len() - before)
     }
 }
