@@ -13,7 +13,7 @@ use alloc::vec::Vec;
 use core::fmt;
 
 use crate::math;
-use crate::mesh::{check_finite, weld_by_position, Mesh, MeshError};
+use crate::mesh::{check_finite, weld_by_position, Mesh, MeshError, Normalization};
 use crate::rng::Rng;
 use crate::sample::{face_normal, sample_edges, sample_surface, SampleError};
 
@@ -444,10 +444,38 @@ fn sample_for_eval(
     })
 }
 
+/// `m` normalized by the bounding box of the vertices its faces use: the
+/// surface is what is measured, so a vertex no face uses does not shrink it
+/// (a mesh without faces: by all its vertices).
+fn normalized_surface(m: &Mesh) -> Result<Mesh, MeshError> {
+    m.validate()?;
+    let mut used = alloc::vec![false; m.positions.len()];
+    for &i in m.faces.iter().flatten() {
+        used[i as usize] = true;
+    }
+    let surface: Vec<[f32; 3]> = m
+        .positions
+        .iter()
+        .zip(&used)
+        .filter(|(_, &u)| u)
+        .map(|(p, _)| *p)
+        .collect();
+    let n = Normalization::of(if surface.is_empty() {
+        &m.positions
+    } else {
+        &surface
+    })?;
+    Ok(Mesh {
+        positions: m.positions.iter().map(|&p| n.apply(p)).collect(),
+        faces: m.faces.clone(),
+    })
+}
+
 /// The paper's evaluation of `pred` against `truth` (DESIGN.md section 5).
 ///
-/// Each mesh is normalized on its own (bounding-box centre to the origin,
-/// longest side spanning `[-1, 1]`); `samples` points are drawn by area on
+/// Each mesh is normalized on its own (the bounding-box centre of the
+/// vertices its faces use to the origin, its longest side spanning
+/// `[-1, 1]`); `samples` points are drawn by area on
 /// each surface for CD and HD, and `samples` points by length on each mesh's
 /// unique edges (after welding by position) for ECD; NC is that of the
 /// normalized `pred`. `pred` draws from `Rng::new(seed)` and `truth` from
@@ -467,9 +495,7 @@ pub fn evaluate_meshes(
         });
     }
     let normalize = |m: &Mesh, which| {
-        m.normalized()
-            .map(|(m, _)| m)
-            .map_err(|error| MetricsError::Mesh { which, error })
+        normalized_surface(m).map_err(|error| MetricsError::Mesh { which, error })
     };
     let pred = normalize(pred, "predicted")?;
     let truth = normalize(truth, "ground-truth")?;
@@ -859,6 +885,16 @@ mod tests {
             .unwrap(),
             r
         );
+    }
+
+    #[test]
+    fn a_vertex_no_face_uses_does_not_change_the_scores() {
+        let m = cube();
+        let r = evaluate_meshes(&m, &m, &eval(4000)).unwrap();
+        let mut stray = m.clone();
+        stray.positions.push([10.0, -30.0, 5.0]);
+        assert_eq!(evaluate_meshes(&stray, &m, &eval(4000)).unwrap(), r);
+        assert_eq!(evaluate_meshes(&m, &stray, &eval(4000)).unwrap(), r);
     }
 
     #[test]

@@ -17,7 +17,11 @@
 //! (those below `min_score` too) are offered again, and a face is kept when
 //! at least two of its edges lie on the boundary of the surface so far and
 //! it passes the same tests: that closes the small holes the first pass left.
-//! A face budget stops both passes.
+//! With an [`EarScore`], hole filling goes on with the boundary's ears, the
+//! triangles on the two boundary edges of a vertex that has only two, which
+//! need not be candidates: on the 96 val meshes the candidates left 40% of
+//! the edges on a boundary (2% of the artists' are). A face budget stops
+//! every pass.
 //!
 //! Kept faces are looked up in a uniform grid of cells twice the median
 //! candidate edge long, so each test visits only nearby faces.
@@ -500,8 +504,9 @@ impl Grid {
     }
 }
 
-struct Surface<'a> {
-    tris: &'a [Option<Tri>],
+struct Surface {
+    /// The candidates, then the ears offered (see [`Surface::fill_ears`]).
+    tris: Vec<Option<Tri>>,
     kept: Vec<usize>,
     faces_on: HashMap<u64, u8>,
     /// Per vertex: kept faces on it, and its edges with one kept face. A
@@ -512,13 +517,14 @@ struct Surface<'a> {
     scratch: Vec<usize>,
 }
 
-impl Surface<'_> {
+impl Surface {
     /// Keeps candidate `i` when it fits (module doc); `need_boundary`: only
     /// when at least that many of its edges have exactly one face.
     fn offer(&mut self, i: usize, need_boundary: usize) -> bool {
-        let Some(t) = &self.tris[i] else {
+        let Some(t) = self.tris[i] else {
             return false;
         };
+        let t = &t;
         let edges = edges_of(&t.ids);
         let on = edges.map(|e| self.faces_on.get(&e).copied().unwrap_or(0));
         if on.iter().any(|&n| n >= 2) || on.iter().filter(|&&n| n == 1).count() < need_boundary {
@@ -565,8 +571,75 @@ impl Surface<'_> {
     }
 }
 
+impl Surface {
+    /// Offers every ear of the boundary so far, best `score` first: the
+    /// triangle on the two boundary edges of a vertex that has just two
+    /// (one gap), under `offer`'s tests. Returns how many were kept.
+    fn fill_ears(
+        &mut self,
+        positions: &[[f32; 3]],
+        score: EarScore,
+        budget: usize,
+        shrink: f64,
+    ) -> usize {
+        let mut ends: HashMap<u32, Vec<u32>> = HashMap::new();
+        for (&e, &n) in &self.faces_on {
+            if n == 1 {
+                let (a, b) = ((e >> 32) as u32, e as u32);
+                ends.entry(a).or_default().push(b);
+                ends.entry(b).or_default().push(a);
+            }
+        }
+        let mut ears: Vec<([u32; 3], f64)> = Vec::new();
+        for (&v, others) in &ends {
+            // a vertex of more boundary edges has several gaps, and a pair
+            // of its boundary neighbours may span a fan, not a gap
+            if others.len() != 2 {
+                continue;
+            }
+            for (i, &a) in others.iter().enumerate() {
+                for &b in &others[i + 1..] {
+                    let mut f = [v, a, b];
+                    f.sort_unstable();
+                    if let Some(s) = score(&f) {
+                        ears.push((f, s));
+                    }
+                }
+            }
+        }
+        // (a triangle of three boundary edges is met from each corner)
+        ears.sort_by(|a, b| b.1.total_cmp(&a.1).then(a.0.cmp(&b.0)));
+        ears.dedup_by(|a, b| a.0 == b.0);
+        let p = |i: u32| positions[i as usize].map(f64::from);
+        let mut kept = 0;
+        for (f, _) in ears {
+            if self.kept.len() >= budget {
+                break;
+            }
+            let Some(t) = Tri::new(f, f.map(p), shrink) else {
+                continue;
+            };
+            self.tris.push(Some(t));
+            if self.offer(self.tris.len() - 1, 2) {
+                kept += 1;
+            } else {
+                self.tris.pop();
+            }
+        }
+        kept
+    }
+}
+
 /// Passes of hole filling at most (each offers every remaining candidate).
 const FILL_PASSES: usize = 3;
+
+/// Passes of ear filling at most (each offers the ears of the boundary so
+/// far; a hole of n edges closes in about n / 2).
+const EAR_PASSES: usize = 16;
+
+/// What makes a triangle not among the candidates an ear worth offering:
+/// its score, or `None` to never offer it.
+pub type EarScore<'a> = &'a dyn Fn(&[u32; 3]) -> Option<f64>;
 
 /// The candidates (`[i, j, k]` into `positions`) that form a surface, in
 /// the order kept (see the module doc). The first pass offers the
@@ -581,12 +654,13 @@ pub fn select_surface(
     opts: &SurfaceOptions,
 ) -> Result<Vec<[u32; 3]>, SurfaceError> {
     let first: Vec<bool> = scores.iter().map(|&s| s >= min_score).collect();
-    select_surface_from(positions, candidates, scores, &first, budget, opts)
+    select_surface_from(positions, candidates, scores, &first, budget, opts, None)
 }
 
 /// [`select_surface`] with the first pass's candidates named by `first`
 /// (one flag per candidate) rather than by a score floor: the order is the
-/// score's, what may start the surface another rule's.
+/// score's, what may start the surface another rule's. With `ears`, hole
+/// filling goes on with the ears of the boundary ([`EarScore`]).
 pub fn select_surface_from(
     positions: &[[f32; 3]],
     candidates: &[[u32; 3]],
@@ -594,6 +668,7 @@ pub fn select_surface_from(
     first: &[bool],
     budget: Option<usize>,
     opts: &SurfaceOptions,
+    ears: Option<EarScore>,
 ) -> Result<Vec<[u32; 3]>, SurfaceError> {
     for n in [scores.len(), first.len()] {
         if n != candidates.len() {
@@ -642,7 +717,7 @@ pub fn select_surface_from(
     order.sort_by(|&a, &b| scores[b].total_cmp(&scores[a]).then(a.cmp(&b)));
     let budget = budget.unwrap_or(usize::MAX);
     let mut s = Surface {
-        tris: &tris,
+        tris,
         kept: Vec::new(),
         faces_on: HashMap::new(),
         grid: Grid {
@@ -678,8 +753,18 @@ pub fn select_surface_from(
                 break;
             }
         }
+        if let Some(score) = ears {
+            for _ in 0..EAR_PASSES {
+                if s.fill_ears(positions, score, budget, opts.shrink) == 0 {
+                    break;
+                }
+            }
+        }
     }
-    Ok(s.kept.iter().map(|&i| candidates[i]).collect())
+    Ok(s.kept
+        .iter()
+        .map(|&i| s.tris[i].as_ref().expect("kept faces are valid").ids)
+        .collect())
 }
 
 #[cfg(test)]
@@ -764,6 +849,40 @@ mod tests {
                 "{o:?}"
             );
         }
+    }
+
+    #[test]
+    fn ears_close_the_holes_that_no_candidate_fills() {
+        let (pos, faces) = crate::test_shapes::icosphere();
+        // every third face is no candidate: holes of one to a few faces
+        let cands: Vec<[u32; 3]> = faces
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| i % 3 != 0)
+            .map(|(_, f)| *f)
+            .collect();
+        let scores = alloc::vec![0.0; cands.len()];
+        let first = alloc::vec![true; cands.len()];
+        let opts = SurfaceOptions::default();
+        let select = |budget, ears: Option<EarScore>| {
+            select_surface_from(&pos, &cands, &scores, &first, budget, &opts, ears).unwrap()
+        };
+        let without = select(None, None);
+        assert_eq!(without.len(), cands.len());
+        let any: EarScore = &|_| Some(0.0);
+        let with = select(None, Some(any));
+        assert_eq!(with.len(), faces.len(), "closed again");
+        let info = crate::mesh::mesh_info(&crate::mesh::Mesh {
+            positions: pos.clone(),
+            faces: with,
+        });
+        assert!(info.watertight && info.manifold, "{info:?}");
+        assert_eq!(
+            select(Some(cands.len() + 3), Some(any)).len(),
+            cands.len() + 3
+        );
+        let none: EarScore = &|_| None;
+        assert_eq!(select(None, Some(none)).len(), cands.len());
     }
 
     fn quad() -> Vec<[f32; 3]> {

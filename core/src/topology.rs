@@ -46,7 +46,7 @@ use core::fmt;
 use crate::interval::{edge_interval, face_interval};
 use crate::math::log_sigmoid64;
 use crate::surface::{
-    nearest_vertices, select_surface_from, Evidence, SurfaceError, SurfaceOptions,
+    nearest_vertices, select_surface_from, EarScore, Evidence, SurfaceError, SurfaceOptions,
 };
 
 /// Default cap on decoded edges: 8 Mi pairs (64 MiB as `[u32; 2]`), far more
@@ -680,7 +680,8 @@ pub fn decode_topology(
 /// With `evidence` (the input points), each vertex's
 /// `surface.neighbour_edges` nearest vertices join the candidate edges, and
 /// a face scores `max(log p, log min_learned_probability)` plus its
-/// [`Evidence`] log-likelihood.
+/// [`Evidence`] log-likelihood; hole filling then offers the boundary's
+/// ears whose log-likelihood is above `log min_probability`.
 #[allow(clippy::too_many_arguments)]
 pub fn decode_surface(
     edge: &[f32],
@@ -774,6 +775,15 @@ pub fn decode_surface(
     let candidates: Vec<[u32; 3]> = scored.iter().map(|c| c.0).collect();
     let scores: Vec<f64> = scored.iter().map(|c| c.1).collect();
     let first: Vec<bool> = scored.iter().map(|c| c.2).collect();
+    // an ear is no candidate: it must pass the first pass's floor on the
+    // evidence alone (the floor of candidates let a face across the inside
+    // of a pot through)
+    let ear_score = geometry.as_ref().map(|g| {
+        move |f: &[u32; 3]| {
+            let e = g(f);
+            (e > log_main).then_some(e)
+        }
+    });
     let mut faces = select_surface_from(
         positions,
         &candidates,
@@ -781,6 +791,7 @@ pub fn decode_surface(
         &first,
         opts.budget,
         surface,
+        ear_score.as_ref().map(|f| f as EarScore),
     )
     .map_err(TopologyError::Surface)?;
     faces.sort_unstable();
