@@ -1,6 +1,6 @@
 // Production builds of an app that uses nexus-web: the package is packed
 // (`npm pack`, so `files` and `exports` are the published ones) and
-// installed into a copy of the app in e2e/app/, which is built with Vite
+// installed into a copy of the app in examples/web-app/, which is built with Vite
 // (`vite build`, no config) and with webpack 5 (its Node API, a minimal
 // config: an entry and an output folder). Each build is served with the
 // model bundle next to it and loaded in Debian's Chromium: the page creates
@@ -22,7 +22,7 @@ import { serve } from '../scripts/serve.js';
 import { launchChromium, watchPage } from './chromium.js';
 
 const web = fileURLToPath(new URL('..', import.meta.url));
-const fixture = join(web, 'e2e', 'app');
+const fixture = join(web, '..', 'examples', 'web-app');
 const models = fileURLToPath(new URL('../../models/', import.meta.url));
 const FACES = 48; // the budget in app/main.js
 const PAGE_TIMEOUT_MS = 180_000;
