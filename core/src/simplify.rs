@@ -22,8 +22,12 @@ use crate::mesh::{Mesh, MeshError};
 /// flat or a crease direction), and the point stays at the anchor there.
 const EIGEN_CUT: f64 = 1e-3;
 
-/// Weight of the plane across a boundary edge, relative to a face's.
-const BOUNDARY_WEIGHT: f64 = 100.0;
+/// Weight of the plane across a boundary edge, times its squared length
+/// (a face's plane weighs its area). On the 27 val meshes under 300 faces,
+/// simplified from 300: CD 0.0156 at 1, 0.0169 at 10, 0.0174 at 100, and
+/// 0.0170 without these planes (HD 0.115, 0.117, 0.117, 0.146): a heavier
+/// border pins the holes the decoding left and bends the rest around them.
+const BOUNDARY_WEIGHT: f64 = 1.0;
 
 /// A merged face whose normal turns by more than this (cosine) is a flip.
 const MIN_NORMAL_COSINE: f64 = 0.2;
