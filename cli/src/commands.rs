@@ -8,7 +8,7 @@ use nexus_core::{
     octree::{encode_octree, Octree},
     orient::orient_faces,
     sample::sample_surface,
-    surface::SurfaceOptions,
+    surface::{Evidence, SurfaceOptions},
     topology::{decode_surface, decode_topology, DecodeOptions},
     Mesh, Rng,
 };
@@ -135,6 +135,13 @@ pub fn topology_decode(
         files::check_output(out)?;
     }
     let e = embeddings::read(input)?;
+    // the file's input points, if any, as `generate` reads its own
+    let evidence = match (&e.evidence, surface) {
+        (Some((points, normals)), Some(s)) if s.evidence_scale > 0.0 => {
+            Some(Evidence::new(points, normals).context("the points of the embeddings file")?)
+        }
+        _ => None,
+    };
     let topology = match surface {
         None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, opts),
         Some(s) => decode_surface(
@@ -145,7 +152,7 @@ pub fn topology_decode(
             &e.positions,
             opts,
             s,
-            None, // no input points: the intervals alone
+            evidence.as_ref(),
         ),
     }
     .with_context(|| format!("decoding {}", input.display()))?;

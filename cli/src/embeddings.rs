@@ -1,7 +1,9 @@
 //! The input of `nexus topology decode`: per-vertex positions and edge and
 //! face embeddings, from JSON (`{"positions": [[x,y,z],...], "edge": [[...],...],
 //! "face": [[...],...]}`) or from an `.npz` with the same three arrays
-//! (float32 or float64, C order), for large V.
+//! (float32 or float64, C order), for large V. Optionally also `points` and
+//! `normals` ([P][3] each, in the frame of the positions): the input point
+//! cloud, the surface decoding's evidence.
 
 use std::path::Path;
 
@@ -17,6 +19,17 @@ pub struct Embeddings {
     pub edge_width: usize,
     pub face: Vec<f32>,
     pub face_width: usize,
+    /// The input points and their normals, when the file has them.
+    pub evidence: Option<(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
+}
+
+/// The arrays of one file: positions, edge, face, and points with normals.
+type Arrays = (Matrix, Matrix, Matrix, Option<(Matrix, Matrix)>);
+
+fn triples(m: Matrix, name: &str, path: &Path) -> Result<Vec<[f32; 3]>> {
+    let (data, width) = rows_of(m, name)?;
+    ensure!(width == 3, "{}: `{name}` must be [N][3]", path.display());
+    Ok(data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
 pub fn read(path: &Path) -> Result<Embeddings> {
@@ -24,19 +37,14 @@ pub fn read(path: &Path) -> Result<Embeddings> {
     let is_npz = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("npz"));
-    let (positions, edge, face) = if is_npz {
+    let (positions, edge, face, evidence) = if is_npz {
         read_npz(path).with_context(context)?
     } else {
         let bytes = std::fs::read(path).with_context(context)?;
         read_json(&bytes).with_context(context)?
     };
-    let positions = rows_of(positions, "positions").with_context(context)?;
-    let v = positions.0.len() / 3;
-    ensure!(
-        positions.1 == 3,
-        "{}: positions must be [V][3]",
-        path.display()
-    );
+    let positions = triples(positions, "positions", path).with_context(context)?;
+    let v = positions.len();
     let edge = rows_of(edge, "edge").with_context(context)?;
     let face = rows_of(face, "face").with_context(context)?;
     for (name, (data, width)) in [("edge", &edge), ("face", &face)] {
@@ -47,16 +55,28 @@ pub fn read(path: &Path) -> Result<Embeddings> {
             data.len() / width.max(&1)
         );
     }
+    let evidence = match evidence {
+        None => None,
+        Some((points, normals)) => {
+            let points = triples(points, "points", path).with_context(context)?;
+            let normals = triples(normals, "normals", path).with_context(context)?;
+            ensure!(
+                points.len() == normals.len(),
+                "{}: {} points but {} normals",
+                path.display(),
+                points.len(),
+                normals.len()
+            );
+            Some((points, normals))
+        }
+    };
     Ok(Embeddings {
-        positions: positions
-            .0
-            .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2]])
-            .collect(),
+        positions,
         edge: edge.0,
         edge_width: edge.1,
         face: face.0,
         face_width: face.1,
+        evidence,
     })
 }
 
@@ -83,23 +103,32 @@ fn rows_of(m: Matrix, name: &str) -> Result<(Vec<f32>, usize)> {
     }
 }
 
-fn read_json(bytes: &[u8]) -> Result<(Matrix, Matrix, Matrix)> {
+fn read_json(bytes: &[u8]) -> Result<Arrays> {
     #[derive(serde::Deserialize)]
     struct Input {
         positions: Vec<Vec<f32>>,
         edge: Vec<Vec<f32>>,
         face: Vec<Vec<f32>>,
+        points: Option<Vec<Vec<f32>>>,
+        normals: Option<Vec<Vec<f32>>>,
     }
     let input: Input = serde_json::from_slice(bytes)?;
+    let evidence = match (input.points, input.normals) {
+        (None, None) => None,
+        (Some(p), Some(n)) => Some((Matrix::Rows(p), Matrix::Rows(n))),
+        _ => bail!("`points` and `normals` go together"),
+    };
     Ok((
         Matrix::Rows(input.positions),
         Matrix::Rows(input.edge),
         Matrix::Rows(input.face),
+        evidence,
     ))
 }
 
-fn read_npz(path: &Path) -> Result<(Matrix, Matrix, Matrix)> {
+fn read_npz(path: &Path) -> Result<Arrays> {
     let mut npz = npyz::npz::NpzArchive::open(path)?;
+    let names: Vec<String> = npz.array_names().map(String::from).collect();
     let mut array = |name: &str| -> Result<Matrix> {
         let npy = npz
             .by_name(name)?
@@ -133,5 +162,16 @@ fn read_npz(path: &Path) -> Result<(Matrix, Matrix, Matrix)> {
         };
         Ok(Matrix::Flat(data, shape[1] as usize))
     };
-    Ok((array("positions")?, array("edge")?, array("face")?))
+    let has = |name: &str| names.iter().any(|n| n == name);
+    let evidence = match (has("points"), has("normals")) {
+        (false, false) => None,
+        (true, true) => Some((array("points")?, array("normals")?)),
+        _ => bail!("`points` and `normals` go together"),
+    };
+    Ok((
+        array("positions")?,
+        array("edge")?,
+        array("face")?,
+        evidence,
+    ))
 }

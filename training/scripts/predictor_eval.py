@@ -5,7 +5,9 @@
 
 With --shipped instead of --checkpoint, the shipped stage (`nexus topology generate`, the bundle's denoiser) is
 scored the same way, for the comparison. For each val mesh of SHARDS (its quantized vertices and its surface samples with normals): the predictor's
-embeddings go to OUT/npz/, `nexus topology decode` decodes and orients them (`--decode surface`, or `--faces-per-edge 2`,
+embeddings go to OUT/npz/ with the shard's surface samples (the surface decoding's evidence, as `nexus generate` reads
+the input points; `--evidence-scale 0` for the embeddings alone), `nexus topology decode` decodes and orients them
+(`--decode surface`, or `--faces-per-edge 2`,
 or the paper's threshold) into OUT/pred/<id>.obj, and `nexus eval` compares OUT/pred with the original meshes
 (CD, HD, ECD, NC at 50,000 samples). Face and edge F1 are against the quantized true faces (the vertex sets are the
 same), with the share of non-manifold and boundary edges and #F against the true #F. Prints one JSON summary (means
@@ -63,6 +65,9 @@ def main(argv=None):
     ap.add_argument("--out", required=True)
     ap.add_argument("--decode", choices=sorted(DECODES), default="surface")
     ap.add_argument("--min-face-probability", type=float)
+    ap.add_argument("--evidence-scale", type=float, help="`--evidence-scale` of the surface decoding (0: no points)")
+    ap.add_argument("--min-learned-probability", type=float,
+                    help="`--min-learned-probability` of the surface decoding (1: the evidence alone)")
     ap.add_argument("--meshes", type=int, default=96)
     ap.add_argument("--max-vertices", type=int, default=4000)
     ap.add_argument("--nexus", default=str(REPO / "target" / "release" / "nexus"))
@@ -90,10 +95,16 @@ def main(argv=None):
             ze, zf = embeddings(model, m)
             npz = out / "npz" / f"{m['id']}.npz"
             npz.parent.mkdir(parents=True, exist_ok=True)
-            np.savez(npz, positions=m["positions"], edge=ze.numpy(), face=zf.numpy())
+            # the shard's surface samples: the surface decoding's evidence, as in `nexus generate`
+            np.savez(npz, positions=m["positions"], edge=ze.numpy(), face=zf.numpy(),
+                     points=m["points"][:, :3], normals=m["points"][:, 3:])
             cmd = [args.nexus, "topology", "decode", str(npz), "-o", str(obj), "--json"] + DECODES[args.decode]
         if args.min_face_probability is not None:
             cmd += ["--min-face-probability", str(args.min_face_probability)]
+        for flag, value in (("--evidence-scale", args.evidence_scale),
+                            ("--min-learned-probability", args.min_learned_probability)):
+            if value is not None:
+                cmd += [flag, str(value)]
         res = subprocess.run(cmd, capture_output=True, text=True)
         if res.returncode != 0:
             rows.append({"id": m["id"], "error": res.stderr.strip()})

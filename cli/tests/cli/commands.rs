@@ -191,6 +191,65 @@ fn topology_decode_caps_the_faces_per_edge() {
 }
 
 #[test]
+fn topology_decode_reads_the_input_points_as_evidence() {
+    // an octahedron whose embeddings say nothing (every interval 0), and
+    // points with normals on its eight faces
+    let positions = [
+        [1.0, 0.0, 0.0],
+        [-1.0, 0.0, 0.0],
+        [0.0, 1.0, 0.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, 1.0],
+        [0.0, 0.0, -1.0],
+    ];
+    let (mut points, mut normals) = (Vec::new(), Vec::new());
+    for signs in 0..8 {
+        let s = [0, 1, 2].map(|k| if signs >> k & 1 == 1 { -1.0 } else { 1.0 });
+        for i in 0..=6 {
+            for j in 0..=6 - i {
+                let (a, b) = (i as f64 / 6.0, j as f64 / 6.0);
+                points.push([a * s[0], b * s[1], (1.0 - a - b) * s[2]]);
+                normals.push(s.map(|x| x / 3f64.sqrt()));
+            }
+        }
+    }
+    let zeros = vec![vec![0.0; 4]; 6];
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, j: serde_json::Value| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, j.to_string()).unwrap();
+        path
+    };
+    let with = write(
+        "with.json",
+        serde_json::json!({"positions": positions, "edge": zeros, "face": zeros,
+                           "points": points, "normals": normals}),
+    );
+    let out = dir.path().join("octahedron.obj");
+    let j = ok_json(&["topology", "decode", s(&with), "--json", "-o", s(&out)]);
+    assert_eq!(j["faces"].as_array().unwrap().len(), 8, "{j}");
+    let info = ok_json(&["info", s(&out)]);
+    assert_eq!(info["watertight"], true, "{info}");
+    let alone = ok_json(&[
+        "topology",
+        "decode",
+        s(&with),
+        "--json",
+        "--evidence-scale",
+        "0",
+    ]);
+    assert_ne!(
+        alone["faces"], j["faces"],
+        "the intervals alone cannot tell"
+    );
+    let half = write(
+        "half.json",
+        serde_json::json!({"positions": positions, "edge": zeros, "face": zeros, "points": points}),
+    );
+    fails_with(&["topology", "decode", s(&half), "--json"], "go together");
+}
+
+#[test]
 fn topology_decode_reads_npz() {
     use npyz::WriterBuilder;
     let dir = tempfile::tempdir().unwrap();
