@@ -70,6 +70,16 @@ pub struct Dims {
     /// Width C of a condition token.
     #[serde(default)]
     pub condition_width: Option<usize>,
+    /// How the embeddings are read: `"spacetime"` (the paper's intervals,
+    /// the only reading this engine decodes) or an ablation's
+    /// `"euclidean"`, which is refused rather than decoded as spacetime.
+    /// Absent: spacetime.
+    #[serde(default)]
+    pub interval: Option<String>,
+    /// Faces read the edge embedding (an ablation this engine cannot run):
+    /// refused when true.
+    #[serde(default)]
+    pub shared: bool,
     /// Anything else (width, layers, heads, ...), informational.
     #[serde(flatten)]
     pub extra: BTreeMap<String, serde_json::Value>,
@@ -258,6 +268,17 @@ impl Dims {
         }
         if self.latent == 0 {
             return bad("latent is 0".to_string());
+        }
+        if let Some(kind) = self.interval.as_deref().filter(|&k| k != "spacetime") {
+            return bad(format!(
+                "interval {kind:?}: this engine decodes spacetime intervals only"
+            ));
+        }
+        if self.shared {
+            return bad(
+                "shared is true (faces read the edge embedding): this engine decodes separate edge and face embeddings only"
+                    .to_string(),
+            );
         }
         for (name, w) in [
             ("edge_width", self.edge_width),
@@ -586,12 +607,18 @@ mod tests {
                 r#""condition_width": 70000"#,
                 "condition_width 70000 is above",
             ),
+            // export writes the ablations' readings; they used to load and
+            // be decoded as spacetime without a word (issue 29)
+            (r#""interval": "euclidean""#, "spacetime intervals only"),
+            (r#""shared": true"#, "shared is true"),
         ] {
             let e = Bundle::from_files(files(&with(extra), b"model")).unwrap_err();
             assert!(matches!(e, EngineError::InvalidDims { .. }), "{e}");
             assert!(e.to_string().contains(needle), "{e} lacks {needle}");
         }
-        let fine = with(r#""points": 1024, "near_points": 8192, "condition_tokens": 128"#);
+        let fine = with(
+            r#""points": 1024, "near_points": 8192, "condition_tokens": 128, "interval": "spacetime", "shared": false"#,
+        );
         assert!(Bundle::from_files(files(&fine, b"model")).is_ok());
     }
 
