@@ -137,9 +137,10 @@ pub fn topology_decode(
     let e = embeddings::read(input)?;
     // the file's input points, if any, as `generate` reads its own
     let evidence = match (&e.evidence, surface) {
-        (Some((points, normals)), Some(s)) if s.evidence_scale > 0.0 => {
-            Some(Evidence::new(points, normals).context("the points of the embeddings file")?)
-        }
+        (Some(input), Some(s)) if s.evidence_scale > 0.0 => Some(
+            Evidence::new(&input.points, &input.normals)
+                .context("the points of the embeddings file")?,
+        ),
         _ => None,
     };
     let topology = match surface {

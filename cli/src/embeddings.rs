@@ -20,7 +20,13 @@ pub struct Embeddings {
     pub face: Vec<f32>,
     pub face_width: usize,
     /// The input points and their normals, when the file has them.
-    pub evidence: Option<(Vec<[f32; 3]>, Vec<[f32; 3]>)>,
+    pub evidence: Option<InputPoints>,
+}
+
+/// The input point cloud of an embeddings file: one normal per point.
+pub struct InputPoints {
+    pub points: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
 }
 
 /// The arrays of one file: positions, edge, face, and points with normals.
@@ -67,7 +73,7 @@ pub fn read(path: &Path) -> Result<Embeddings> {
                 points.len(),
                 normals.len()
             );
-            Some((points, normals))
+            Some(InputPoints { points, normals })
         }
     };
     Ok(Embeddings {
