@@ -1,7 +1,7 @@
 //! A mesh from a point cloud: sample points with normals on a mesh file,
 //! generate with the shipped bundle, write the result.
 //!
-//! `cargo run --release -p nexus-examples --example generate [-- IN [OUT] [FACES]]`
+//! `cargo run --release -p nexus-examples --bin generate [-- IN [OUT] [FACES]]`
 //! (default: the repository's rock fixture, `generated.obj`, 60 faces).
 
 use std::error::Error;

@@ -2,7 +2,7 @@
 //! the depth-9 grid, encoded level by level as occupancy bytes, written to
 //! bytes and decoded back to the same cells.
 //!
-//! `cargo run -p nexus-examples --example octree [-- MESH]` (default: the
+//! `cargo run -p nexus-examples --bin octree [-- MESH]` (default: the
 //! repository's rock fixture).
 
 use std::error::Error;

@@ -2,7 +2,7 @@
 //! per-vertex latents, decoded to edge and face embeddings, and read back as
 //! faces by the spacetime intervals; then scored against the mesh's own.
 //!
-//! `cargo run --release -p nexus-examples --example topology [-- MESH]`
+//! `cargo run --release -p nexus-examples --bin topology [-- MESH]`
 //! (default: the repository's rock fixture).
 
 use std::error::Error;

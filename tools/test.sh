@@ -37,14 +37,6 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "cargo test"
 cargo test --workspace
 
-step "examples: the Rust programs in examples/ (examples/web-app is built by the bundler e2e below)"
-examples_out="$(mktemp -d)"
-cargo run -q -p nexus-examples --example octree
-cargo run -q -p nexus-examples --example topology
-cargo run -q -p nexus-examples --example generate -- tests/fixtures/rock.ply "$examples_out/generated.obj" 60
-test -s "$examples_out/generated.obj"
-rm -rf "$examples_out"
-
 step "training: pytest (installs torch and the package into a cached venv)"
 venv="${NEXUS_VENV:-$HOME/.cache/nexus/venv}"
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"

@@ -51,6 +51,18 @@ def read_obj_faces(path: Path) -> np.ndarray:
     return np.asarray([[int(c.split("/")[0]) - 1 for c in r] for r in rows], np.int64).reshape(-1, 3)
 
 
+def farthest_vertices(points: np.ndarray, count: int, depth: int = 9) -> np.ndarray:
+    """`count` of `points` by farthest point sampling from point 0, on the depth-`depth` grid's cell centres: the
+    vertices `nexus generate` makes by default (faces / 2 of the input points; its subset and order differ)."""
+    chosen, dist = [0], np.linalg.norm(points - points[0], axis=1)
+    for _ in range(1, min(count, len(points))):
+        chosen.append(int(dist.argmax()))
+        dist = np.minimum(dist, np.linalg.norm(points - points[chosen[-1]], axis=1))
+    cells = 2 ** depth
+    q = np.clip(np.floor((points[chosen] + 1) / 2 * cells), 0, cells - 1)
+    return (((np.unique(q, axis=0) + 0.5) / cells) * 2 - 1).astype(np.float32)
+
+
 def f1(tp: int, pred: int, true: int) -> float:
     return 2 * tp / (pred + true) if pred + true else 1.0
 
@@ -65,6 +77,9 @@ def main(argv=None):
     ap.add_argument("--out", required=True)
     ap.add_argument("--decode", choices=sorted(DECODES), default="surface")
     ap.add_argument("--min-face-probability", type=float)
+    ap.add_argument("--vertices", choices=("true", "farthest"), default="true",
+                    help="the mesh's own vertices, or faces / 2 of its surface samples by farthest point sampling "
+                         "(the pipeline's default; F1 is then not measured)")
     ap.add_argument("--evidence-scale", type=float, help="`--evidence-scale` of the surface decoding (0: no points)")
     ap.add_argument("--min-learned-probability", type=float,
                     help="`--min-learned-probability` of the surface decoding (1: the evidence alone)")
@@ -74,9 +89,16 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.shipped == (args.checkpoint is not None):
         raise SystemExit("give --checkpoint or --shipped")
+    if args.shipped and args.vertices == "farthest":
+        raise SystemExit("--vertices farthest needs --checkpoint (the shipped stage reads the mesh's own vertices)")
     torch.set_num_threads(1)
     out = Path(args.out)
     ds = MeshDataset(args.shards, "val", args.max_vertices, limit=args.meshes, points=True)
+    if args.vertices == "farthest":
+        for m in ds.meshes:
+            m["positions"] = farthest_vertices(m["points"][:, :3], max(3, len(m["faces"]) // 2))
+            # the true faces index the true vertices: kept as a count only
+            m["true_faces"], m["faces"] = len(m["faces"]), np.zeros((0, 3), np.int64)
     if args.shipped:
         model, ck = None, {}
     else:
@@ -116,12 +138,14 @@ def main(argv=None):
         etp = int(np.isin(pe[:, 0] * V + pe[:, 1], te[:, 0] * V + te[:, 1]).sum())
         ftp = int(np.isin(_keys(faces, V), _keys(m["faces"], V)).sum())
         nm, bd = edge_stats(faces)
-        row = {"id": m["id"], "vertices": V, "faces": len(faces), "true_faces": len(m["faces"]),
+        row = {"id": m["id"], "vertices": V, "faces": len(faces), "true_faces": m.get("true_faces", len(m["faces"])),
                "face_f1": f1(ftp, len(faces), len(m["faces"])), "edge_f1": f1(etp, len(pe), len(te)),
                "non_manifold_share": nm, "boundary_share": bd}
         for k, v in (("edge_tp", etp), ("edge_pred", len(pe)), ("edge_true", len(te)), ("face_tp", ftp),
-                     ("face_pred", len(faces)), ("face_true", len(m["faces"]))):
+                     ("face_pred", len(faces)), ("face_true", row["true_faces"])):
             totals[k] += v
+        if args.vertices == "farthest":  # other vertices than the mesh's: no shared index to score faces by
+            row["face_f1"] = row["edge_f1"] = None
         rows.append(row)
     res = subprocess.run([args.nexus, "eval", str(out / "pred"), str(Path(args.data) / "meshes" / "val"), "--json"],
                          capture_output=True, text=True)
@@ -141,8 +165,10 @@ def main(argv=None):
 
     summary = {"checkpoint": "shipped" if args.shipped else str(args.checkpoint), "step": ck.get("step"), "train_seconds": ck.get("seconds"),
                "decode": args.decode, "meshes": len(rows), "failures": len(rows) - len(ok),
-               "face_f1": f1(totals["face_tp"], totals["face_pred"], totals["face_true"]),
-               "edge_f1": f1(totals["edge_tp"], totals["edge_pred"], totals["edge_true"]),
+               "vertices": args.vertices,
+               **({} if args.vertices == "farthest" else {
+                   "face_f1": f1(totals["face_tp"], totals["face_pred"], totals["face_true"]),
+                   "edge_f1": f1(totals["edge_tp"], totals["edge_pred"], totals["edge_true"])}),
                "faces_ratio": totals["face_pred"] / max(1, totals["face_true"]),
                **{k: mean(k) for k in ("cd", "hd", "ecd", "nc", "non_manifold_share", "boundary_share", "faces",
                                        "true_faces")}}
