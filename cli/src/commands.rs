@@ -184,8 +184,8 @@ pub fn topology_decode(
 pub fn sample(input: &Path, count: usize, seed: u64, output: &Path) -> Result<()> {
     files::check_output(output)?;
     let limit = nexus_engine::pipeline::MAX_POINTS;
-    if count > limit {
-        bail!("--count {count} is above the limit of {limit} points");
+    if !(1..=limit).contains(&count) {
+        bail!("--count {count} is outside 1..={limit} points");
     }
     let mesh = files::read_surface(input)?;
     let samples = sample_surface(&mesh, count, &mut Rng::new(seed))

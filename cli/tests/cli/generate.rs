@@ -187,7 +187,7 @@ fn generate_errors_are_one_clear_line() {
             "-o",
             s(&dir.path().join("none.ply")),
         ],
-        "none.ply",
+        "--count 0 is outside", // before the work, not when the empty file is written
     );
     fails_with(&["generate", s(&rock), "--depth", "12"], "depth 12");
     // argument errors too: one line, exit 1 (clap's own are several, exit 2)
@@ -200,7 +200,7 @@ fn generate_errors_are_one_clear_line() {
     // counts are checked before anything is allocated
     fails_with(
         &["sample", s(&rock), "-n", "100000000", "-o", "x.ply"],
-        "above the limit",
+        "--count 100000000 is outside 1..=",
     );
     fails_with(
         &["eval", s(&rock), s(&rock), "--samples", "100000000"],
