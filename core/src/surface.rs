@@ -569,9 +569,7 @@ impl Surface {
         self.kept.push(i);
         true
     }
-}
 
-impl Surface {
     /// Offers every ear of the boundary so far, best `score` first: the
     /// triangle on the two boundary edges of a vertex that has just two
     /// (one gap), under `offer`'s tests. Returns how many were kept.
@@ -594,17 +592,13 @@ impl Surface {
         for (&v, others) in &ends {
             // a vertex of more boundary edges has several gaps, and a pair
             // of its boundary neighbours may span a fan, not a gap
-            if others.len() != 2 {
+            let [a, b] = others[..] else {
                 continue;
-            }
-            for (i, &a) in others.iter().enumerate() {
-                for &b in &others[i + 1..] {
-                    let mut f = [v, a, b];
-                    f.sort_unstable();
-                    if let Some(s) = score(&f) {
-                        ears.push((f, s));
-                    }
-                }
+            };
+            let mut f = [v, a, b];
+            f.sort_unstable();
+            if let Some(s) = score(&f) {
+                ears.push((f, s));
             }
         }
         // (a triangle of three boundary edges is met from each corner)
