@@ -17,6 +17,7 @@ use nexus_formats::{read_contained, ContainedError};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
+use crate::contract::Io;
 use crate::error::EngineError;
 use crate::model::OnnxModel;
 
@@ -131,14 +132,6 @@ impl From<TensorSpecRepr> for TensorSpec {
             TensorSpecRepr::Full { name, shape } => TensorSpec { name, shape },
         }
     }
-}
-
-/// A tensor of a model contract: name and shape.
-pub(crate) type Io = (&'static str, Vec<Dim>);
-
-/// A symbolic contract dimension (`V`, `N`, ...).
-pub(crate) fn sym(s: &str) -> Dim {
-    Dim::Symbol(s.to_string())
 }
 
 /// The default sampling settings of the bundle.

@@ -23,6 +23,7 @@
 //! ```
 
 pub mod bundle;
+pub mod contract;
 pub mod error;
 pub mod model;
 pub mod pipeline;
@@ -31,6 +32,7 @@ pub mod topology;
 pub mod vertex;
 
 pub use bundle::{Bundle, Dims, Manifest};
+pub use contract::ModelKind;
 pub use error::EngineError;
 pub use model::OnnxModel;
 pub use pipeline::{GenerateOptions, Generated, Pipeline};

@@ -1,6 +1,6 @@
 //! The topology models of a bundle: the autoencoder (encoder optional,
-//! decoder) and the flow-matching denoiser, with the I/O of the issue-3
-//! contract.
+//! decoder) and the flow-matching denoiser, with the I/O of the bundle
+//! contract (`engine/contract.json`).
 //!
 //! Positions are the quantized cell centres in `[-1, 1]` (the models build
 //! their RoPE from them). The encoder's graph inputs are dense matrices:
@@ -19,7 +19,8 @@ use nexus_core::symmetry::{yaw_symmetry, YAW_SYMMETRIES};
 use nexus_core::topology::ensemble_embeddings;
 use nexus_core::Rng;
 
-use crate::bundle::{sym, Bundle, Dim, Dims, Io};
+use crate::bundle::{Bundle, Dims};
+use crate::contract::ModelKind;
 use crate::error::EngineError;
 use crate::model::{matrix, values, OnnxModel, Tensor};
 use crate::progress::{ProgressFn, Stage, Watched};
@@ -33,40 +34,6 @@ pub const MAX_VERTICES: usize = 16_384;
 /// Most topology samples pooled into one decoding (each costs a full
 /// denoising and a decoder run).
 pub const MAX_TOPOLOGY_SAMPLES: usize = 64;
-
-pub const ENCODER: &str = "topology_encoder";
-pub const DECODER: &str = "topology_decoder";
-pub const DENOISER: &str = "topology_denoiser";
-
-/// The contract's inputs and outputs of `model` at these dims (issue 3).
-fn contract(model: &str, dims: &Dims) -> (Vec<Io>, Vec<Io>) {
-    let (v, f, x) = (sym("V"), sym("F"), Dim::Fixed);
-    let latents = vec![v.clone(), x(dims.latent)];
-    let positions = vec![v.clone(), x(3)];
-    match model {
-        ENCODER => (
-            vec![
-                ("positions", positions),
-                ("face_centroids", vec![f.clone(), x(3)]),
-                ("vertex_from_face", vec![v.clone(), f.clone()]),
-                ("face_from_vertex", vec![f, v]),
-            ],
-            vec![("mean", latents.clone()), ("logvar", latents)],
-        ),
-        DECODER => (
-            vec![("latents", latents), ("positions", positions)],
-            vec![("embeddings", vec![v, x(dims.edge_width + dims.face_width)])],
-        ),
-        _ => (
-            vec![
-                ("latents", latents.clone()),
-                ("t", vec![x(1)]),
-                ("positions", positions),
-            ],
-            vec![("velocity", latents)],
-        ),
-    }
-}
 
 /// The topology models of one bundle.
 #[derive(Debug, Clone)]
@@ -102,11 +69,6 @@ pub fn parse_sampler(name: &str) -> Result<Sampler, EngineError> {
             name: name.to_string(),
         }),
     }
-}
-
-fn load_checked(bundle: &Bundle, name: &str, dims: &Dims) -> Result<OnnxModel, EngineError> {
-    let (inputs, outputs) = contract(name, dims);
-    bundle.checked_model(name, inputs, outputs)
 }
 
 fn check_positions(positions: &[[f32; 3]]) -> Result<(), EngineError> {
@@ -191,13 +153,13 @@ impl TopologyModels {
     /// one) and checks their names and shapes against the contract.
     pub fn from_bundle(bundle: &Bundle) -> Result<TopologyModels, EngineError> {
         let dims = bundle.manifest().dims.clone();
-        let encoder = if bundle.has_model(ENCODER) {
-            Some(load_checked(bundle, ENCODER, &dims)?)
+        let encoder = if bundle.has_model(ModelKind::TopologyEncoder.name()) {
+            Some(ModelKind::TopologyEncoder.load(bundle)?)
         } else {
             None
         };
-        let decoder = load_checked(bundle, DECODER, &dims)?;
-        let denoiser = load_checked(bundle, DENOISER, &dims)?;
+        let decoder = ModelKind::TopologyDecoder.load(bundle)?;
+        let denoiser = ModelKind::TopologyDenoiser.load(bundle)?;
         let (flow, samples) = match &bundle.manifest().sampler {
             Some(s) => (
                 FlowOptions {
@@ -235,7 +197,7 @@ impl TopologyModels {
             .encoder
             .as_ref()
             .ok_or_else(|| EngineError::MissingModel {
-                model: ENCODER.to_string(),
+                model: ModelKind::TopologyEncoder.name().to_string(),
             })?;
         check_positions(positions)?;
         if faces.is_empty() {

@@ -1,4 +1,4 @@
-//! The vertex stage of a bundle (issue-4 contract): the condition encoder
+//! The vertex stage of a bundle: the condition encoder
 //! and the vertex denoiser, which grows the octree of the vertices from the
 //! root to depth D, one flow per level.
 //!
@@ -29,15 +29,16 @@ use nexus_core::surface::nearest_vertices;
 use nexus_core::Rng;
 use tract_onnx::prelude::{tensor1, Tensor};
 
-use crate::bundle::{sym, Bundle, Dim, Io};
+use crate::bundle::Bundle;
+use crate::contract::ModelKind;
 use crate::error::EngineError;
 use crate::model::{matrix, values, OnnxModel};
 use crate::pipeline::{prepare_points, PreparedPoints, MAX_FACE_BUDGET};
 use crate::progress::{ProgressFn, Stage, Watched};
 use crate::topology::parse_sampler;
 
-pub const CONDITION_ENCODER: &str = "condition_encoder";
-pub const VERTEX_DENOISER: &str = "vertex_denoiser";
+const CONDITION_ENCODER: &str = ModelKind::ConditionEncoder.name();
+const VERTEX_DENOISER: &str = ModelKind::VertexDenoiser.name();
 
 /// Most occupied parents of one level (the denoiser's tokens).
 pub const MAX_LEVEL_TOKENS: usize = 8192;
@@ -148,32 +149,6 @@ pub struct GrowOptions {
     pub seed: u64,
 }
 
-fn contract(model: &str, width: usize) -> (Vec<Io>, Vec<Io>) {
-    let (m, x) = (sym("M"), Dim::Fixed);
-    let condition = vec![m.clone(), x(width)];
-    match model {
-        CONDITION_ENCODER => (
-            vec![("points", vec![sym("P"), x(6)]), ("queries", vec![m, x(6)])],
-            vec![("condition", condition)],
-        ),
-        _ => {
-            let bits = vec![sym("N"), x(8)];
-            (
-                vec![
-                    ("bits", bits.clone()),
-                    ("t", vec![x(1)]),
-                    ("level", vec![x(1)]),
-                    ("parents", vec![sym("N"), x(3)]),
-                    ("near", bits.clone()),
-                    ("condition", condition),
-                    ("faces", vec![x(1)]),
-                ],
-                vec![("velocity", bits)],
-            )
-        }
-    }
-}
-
 /// The vertex count of a face budget (F = 2V on a closed mesh), at least 1:
 /// the most nodes a level keeps under [`Selection::Budget`].
 pub fn budget_vertices(faces: f32) -> usize {
@@ -210,18 +185,11 @@ impl VertexModels {
     /// Loads both vertex models and checks them against the contract.
     pub fn from_bundle(bundle: &Bundle) -> Result<VertexModels, EngineError> {
         let dims = &bundle.manifest().dims;
-        let width = dims
-            .condition_width
-            .ok_or_else(|| missing_dim("condition_width"))?;
         let points = dims.points.ok_or_else(|| missing_dim("points"))?;
         let near_points = dims.near_points.unwrap_or(points).max(points);
         let tokens = dims
             .condition_tokens
             .ok_or_else(|| missing_dim("condition_tokens"))?;
-        let load = |name| {
-            let (inputs, outputs) = contract(name, width);
-            bundle.checked_model(name, inputs, outputs)
-        };
         let stage = bundle
             .manifest()
             .sampler
@@ -240,8 +208,13 @@ impl VertexModels {
             .map(parse_selection)
             .transpose()?
             .unwrap_or_default();
-        let optional = |name| bundle.has_model(name).then(|| load(name)).transpose();
-        let denoiser = optional(VERTEX_DENOISER)?;
+        let optional = |kind: ModelKind| {
+            bundle
+                .has_model(kind.name())
+                .then(|| kind.load(bundle))
+                .transpose()
+        };
+        let denoiser = optional(ModelKind::VertexDenoiser)?;
         // the level embedding has a row for each level 0..=D it was trained
         // to; a deeper manifest would index past it (issue 28: a tract panic)
         if let Some(rows) = denoiser.as_ref().and_then(|d| d.table_rows("level")) {
@@ -256,7 +229,7 @@ impl VertexModels {
             }
         }
         Ok(VertexModels {
-            encoder: optional(CONDITION_ENCODER)?,
+            encoder: optional(ModelKind::ConditionEncoder)?,
             denoiser,
             depth: dims.depth,
             points,

@@ -1,6 +1,6 @@
 """Builds the small random-weight test models of `nexus-engine`.
 
-The models have exactly the ONNX inputs and outputs of the issue-3 contract
+The models have exactly the ONNX inputs and outputs of the bundle contract (engine/contract.json)
 (topology_encoder, topology_decoder, topology_denoiser) and the same kinds of
 layers as the trained ones: LayerNorm, scaled_dot_product_attention with a
 3D RoPE built from integer-like coordinates, GELU MLPs, and a SAGE-style mean
@@ -225,31 +225,29 @@ def sha256(path):
         return hashlib.sha256(f.read()).hexdigest()
 
 
+TOPOLOGY_MODELS = ("topology_encoder", "topology_decoder", "topology_denoiser")
+
+
+def contract_io(name, dims):
+    """(input names, shapes, output names, shapes) of a model in engine/contract.json at these dims."""
+    with open(os.path.join(os.path.dirname(__file__), "..", "contract.json")) as f:
+        model = json.load(f)["models"][name]
+
+    def shape(s):
+        return [a if isinstance(a, int) or a[:1].isupper() else sum(dims[p] for p in a.split("+")) for a in s]
+
+    return ([t[0] for t in model["inputs"]], [shape(t[1]) for t in model["inputs"]],
+            [t[0] for t in model["outputs"]], [shape(t[1]) for t in model["outputs"]])
+
+
 def main():
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     os.makedirs(OUT, exist_ok=True)
     encoder, decoder, denoiser = Encoder().eval(), Decoder().eval(), Denoiser().eval()
-    specs = {
-        "topology_encoder": (
-            ["positions", "face_centroids", "vertex_from_face", "face_from_vertex"],
-            [["V", 3], ["F", 3], ["V", "F"], ["F", "V"]],
-            ["mean", "logvar"],
-            [["V", LATENT], ["V", LATENT]],
-        ),
-        "topology_decoder": (
-            ["latents", "positions"],
-            [["V", LATENT], ["V", 3]],
-            ["embeddings"],
-            [["V", EDGE_WIDTH + FACE_WIDTH]],
-        ),
-        "topology_denoiser": (
-            ["latents", "t", "positions"],
-            [["V", LATENT], [1], ["V", 3]],
-            ["velocity"],
-            [["V", LATENT]],
-        ),
-    }
+    # names and shapes from the bundle contract, at this bundle's dims
+    dims = {"latent": LATENT, "edge_width": EDGE_WIDTH, "face_width": FACE_WIDTH}
+    specs = {name: contract_io(name, dims) for name in TOPOLOGY_MODELS}
     modules = {
         "topology_encoder": encoder,
         "topology_decoder": decoder,

@@ -19,7 +19,12 @@ use nexus_core::symmetry::{yaw_symmetry, YAW_SYMMETRIES};
 use nexus_core::Rng;
 use nexus_engine::bundle::{sha256_hex, MANIFEST_FILE};
 use nexus_engine::model::Tensor;
-use nexus_engine::topology::{incidence_inputs, DECODER, DENOISER, ENCODER};
+use nexus_engine::topology::incidence_inputs;
+use nexus_engine::ModelKind;
+
+const ENCODER: &str = ModelKind::TopologyEncoder.name();
+const DECODER: &str = ModelKind::TopologyDecoder.name();
+const DENOISER: &str = ModelKind::TopologyDenoiser.name();
 use nexus_engine::{Bundle, EngineError, OnnxModel, TopologyModels};
 
 const TOLERANCE: f32 = 1e-4;

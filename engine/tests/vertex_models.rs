@@ -17,11 +17,11 @@ use common::{read_npz, Array};
 
 use nexus_core::octree::Selection;
 use nexus_engine::bundle::{sha256_hex, MANIFEST_FILE};
-use nexus_engine::{Bundle, OnnxModel};
+use nexus_engine::{Bundle, ModelKind, OnnxModel};
 
 const TOLERANCE: f32 = 1e-4;
-const CONDITION_ENCODER: &str = "condition_encoder";
-const VERTEX_DENOISER: &str = "vertex_denoiser";
+const CONDITION_ENCODER: &str = ModelKind::ConditionEncoder.name();
+const VERTEX_DENOISER: &str = ModelKind::VertexDenoiser.name();
 /// What a browser loads (the manifest and its model files) must stay small.
 const MAX_BUNDLE_BYTES: u64 = 10_000_000;
 /// The reference input/output files (tests only, never loaded by a page).

@@ -25,6 +25,7 @@ import onnx
 import torch
 from torch import nn
 
+from . import contract
 from . import config as C
 from .data import MeshCollate, MeshDataset, face_centroids, incidence_matrices, to_device
 from .sample import euler_sample
@@ -65,15 +66,8 @@ class DenoiserExport(nn.Module):
         return self.denoiser(latents[None], t, positions[None])[0]  # (V,L)
 
 
-SPECS = {
-    "topology_encoder": (["positions", "face_centroids", "vertex_from_face", "face_from_vertex"], ["mean", "logvar"],
-                         {"positions": {0: "V"}, "face_centroids": {0: "F"}, "vertex_from_face": {0: "V", 1: "F"},
-                          "face_from_vertex": {0: "F", 1: "V"}, "mean": {0: "V"}, "logvar": {0: "V"}}),
-    "topology_decoder": (["latents", "positions"], ["embeddings"],
-                         {"latents": {0: "V"}, "positions": {0: "V"}, "embeddings": {0: "V"}}),
-    "topology_denoiser": (["latents", "t", "positions"], ["velocity"],
-                          {"latents": {0: "V"}, "positions": {0: "V"}, "velocity": {0: "V"}}),
-}
+# (input names, output names, dynamic axes) of each model, from the bundle contract (engine/contract.json)
+SPECS = {name: contract.spec(name) for name in ("topology_encoder", "topology_decoder", "topology_denoiser")}
 
 
 def sha256(path: Path) -> str:

@@ -30,6 +30,7 @@ import onnx
 import torch
 from torch import nn
 
+from . import contract
 from .data import MeshDataset
 from .export import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, OPSET, sha256
 from .geometry import child_distances, level_tokens, node_centres
@@ -59,13 +60,8 @@ class VertexDenoiserExport(nn.Module):
         return self.denoiser(bits[None], t, level, parents[None], near[None], condition[None], faces)[0]  # (N,8)
 
 
-SPECS = {
-    ENCODER: (["points", "queries"], ["condition"],
-              {"points": {0: "P"}, "queries": {0: "M"}, "condition": {0: "M"}}),
-    DENOISER: (["bits", "t", "level", "parents", "near", "condition", "faces"], ["velocity"],
-               {"bits": {0: "N"}, "parents": {0: "N"}, "near": {0: "N"}, "condition": {0: "M"},
-                "velocity": {0: "N"}}),
-}
+# (input names, output names, dynamic axes) of each model, from the bundle contract (engine/contract.json)
+SPECS = {name: contract.spec(name) for name in (ENCODER, DENOISER)}
 
 
 def _run(module, name, inputs):

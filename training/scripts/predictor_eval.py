@@ -29,6 +29,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from nexus_training.data import MeshDataset  # noqa: E402
 from nexus_training.losses import _keys, unique_edges  # noqa: E402
+from nexus_training.predictor.remesh import dual_faces, farthest_vertices  # noqa: E402
 from nexus_training.predictor.train import attach_features, embeddings, load_predictor  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]
@@ -51,18 +52,6 @@ def read_obj_faces(path: Path) -> np.ndarray:
     return np.asarray([[int(c.split("/")[0]) - 1 for c in r] for r in rows], np.int64).reshape(-1, 3)
 
 
-def farthest_vertices(points: np.ndarray, count: int, depth: int = 9) -> np.ndarray:
-    """`count` of `points` by farthest point sampling from point 0, on the depth-`depth` grid's cell centres: the
-    vertices `nexus generate` makes by default (faces / 2 of the input points; its subset and order differ)."""
-    chosen, dist = [0], np.linalg.norm(points - points[0], axis=1)
-    for _ in range(1, min(count, len(points))):
-        chosen.append(int(dist.argmax()))
-        dist = np.minimum(dist, np.linalg.norm(points - points[chosen[-1]], axis=1))
-    cells = 2 ** depth
-    q = np.clip(np.floor((points[chosen] + 1) / 2 * cells), 0, cells - 1)
-    return (((np.unique(q, axis=0) + 0.5) / cells) * 2 - 1).astype(np.float32)
-
-
 def f1(tp: int, pred: int, true: int) -> float:
     return 2 * tp / (pred + true) if pred + true else 1.0
 
@@ -72,6 +61,9 @@ def main(argv=None):
     ap.add_argument("--checkpoint", help="the predictor's checkpoint")
     ap.add_argument("--shipped", action="store_true",
                     help="score the shipped topology stage instead (`nexus topology generate` of each mesh)")
+    ap.add_argument("--remeshed-target", action="store_true",
+                    help="with --vertices farthest: score the predictor's training target for those vertices "
+                         "(remesh.dual_faces of the true mesh) instead of a model")
     ap.add_argument("--shards", required=True)
     ap.add_argument("--data", required=True, help="the dataset folder (its meshes/ holds the originals)")
     ap.add_argument("--out", required=True)
@@ -87,8 +79,10 @@ def main(argv=None):
     ap.add_argument("--max-vertices", type=int, default=4000)
     ap.add_argument("--nexus", default=str(REPO / "target" / "release" / "nexus"))
     args = ap.parse_args(argv)
-    if args.shipped == (args.checkpoint is not None):
-        raise SystemExit("give --checkpoint or --shipped")
+    if args.shipped + args.remeshed_target + (args.checkpoint is not None) != 1:
+        raise SystemExit("give one of --checkpoint, --shipped and --remeshed-target")
+    if args.remeshed_target and args.vertices != "farthest":
+        raise SystemExit("--remeshed-target needs --vertices farthest")
     if args.shipped and args.vertices == "farthest":
         raise SystemExit("--vertices farthest needs --checkpoint (the shipped stage reads the mesh's own vertices)")
     torch.set_num_threads(1)
@@ -96,10 +90,14 @@ def main(argv=None):
     ds = MeshDataset(args.shards, "val", args.max_vertices, limit=args.meshes, points=True)
     if args.vertices == "farthest":
         for m in ds.meshes:
+            truth = m["positions"], m["faces"]
             m["positions"] = farthest_vertices(m["points"][:, :3], max(3, len(m["faces"]) // 2))
+            if args.remeshed_target:
+                near = np.linalg.norm(m["positions"][:, None] - m["points"][None, :, :3], axis=-1).argmin(1)
+                m["target"] = dual_faces(m["positions"], m["points"][near, 3:], *truth, np.random.default_rng(0))
             # the true faces index the true vertices: kept as a count only
             m["true_faces"], m["faces"] = len(m["faces"]), np.zeros((0, 3), np.int64)
-    if args.shipped:
+    if args.shipped or args.remeshed_target:
         model, ck = None, {}
     else:
         model, ck = load_predictor(args.checkpoint)
@@ -109,7 +107,12 @@ def main(argv=None):
     for m in ds.meshes:
         obj = out / "pred" / f"{m['id'].split('/', 1)[1]}.obj"
         obj.parent.mkdir(parents=True, exist_ok=True)
-        if args.shipped:
+        if args.remeshed_target:
+            lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in m["positions"]]
+            lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in m["target"]]
+            obj.write_text("\n".join(lines) + "\n")
+            cmd = None
+        elif args.shipped:
             # its OBJ holds the mesh's quantized vertices in the shard's (Morton) order
             source = sorted((Path(args.data) / "meshes").glob(m["id"] + ".*"))
             cmd = [args.nexus, "topology", "generate", str(source[0]), "-o", str(obj)] + DECODES[args.decode]
@@ -121,17 +124,19 @@ def main(argv=None):
             np.savez(npz, positions=m["positions"], edge=ze.numpy(), face=zf.numpy(),
                      points=m["points"][:, :3], normals=m["points"][:, 3:])
             cmd = [args.nexus, "topology", "decode", str(npz), "-o", str(obj), "--json"] + DECODES[args.decode]
-        if args.min_face_probability is not None:
-            cmd += ["--min-face-probability", str(args.min_face_probability)]
-        for flag, value in (("--evidence-scale", args.evidence_scale),
+        for flag, value in (("--min-face-probability", args.min_face_probability),
+                            ("--evidence-scale", args.evidence_scale),
                             ("--min-learned-probability", args.min_learned_probability)):
-            if value is not None:
+            if value is not None and cmd is not None:
                 cmd += [flag, str(value)]
-        res = subprocess.run(cmd, capture_output=True, text=True)
-        if res.returncode != 0:
+        res = subprocess.run(cmd, capture_output=True, text=True) if cmd else None
+        if res is not None and res.returncode != 0:
             rows.append({"id": m["id"], "error": res.stderr.strip()})
             continue
-        faces = read_obj_faces(obj) if args.shipped else np.asarray(json.loads(res.stdout)["faces"], np.int64)
+        if res is None:
+            faces = m["target"]
+        else:
+            faces = read_obj_faces(obj) if args.shipped else np.asarray(json.loads(res.stdout)["faces"], np.int64)
         faces = faces.reshape(-1, 3)
         V = len(m["positions"])
         pe, te = unique_edges(faces), unique_edges(m["faces"])
@@ -163,7 +168,7 @@ def main(argv=None):
         vals = [r[key] for r in ok if key in r]
         return float(np.mean(vals)) if vals else None
 
-    summary = {"checkpoint": "shipped" if args.shipped else str(args.checkpoint), "step": ck.get("step"), "train_seconds": ck.get("seconds"),
+    summary = {"checkpoint": "shipped" if args.shipped else "remeshed target" if args.remeshed_target else str(args.checkpoint), "step": ck.get("step"), "train_seconds": ck.get("seconds"),
                "decode": args.decode, "meshes": len(rows), "failures": len(rows) - len(ok),
                "vertices": args.vertices,
                **({} if args.vertices == "farthest" else {

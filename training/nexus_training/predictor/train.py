@@ -28,6 +28,7 @@ from ..losses import (_keys, balanced_bce, edge_interval, face_interval, flips, 
                       unique_edges, wedges)
 from ..train import Run, hardware, lr_at, optimizer_step, summarize
 from . import features as feat
+from .remesh import remeshed
 from .model import PredictorConfig, TopologyPredictor, batch_inputs
 
 
@@ -46,6 +47,7 @@ class PredictorTrainConfig:
     knn_triplets: int = 4  # triplets (i, two neighbours of i) per vertex
     wedge_triplets: int = 2  # wedges of the true edge graph per vertex
     random_triplets: int = 1  # random triplets per vertex
+    remeshed_share: float = 0.5  # share of steps' meshes with the pipeline's vertices (remesh.py), not the artist's
     val_every: int = 1000
     val_meshes: int = 96
     val_max_vertices: int = 1000
@@ -53,6 +55,21 @@ class PredictorTrainConfig:
     log_every: int = 25
     seed: int = 0
     threads: int = 2
+
+
+def remeshed_meshes(meshes: list[dict], cache: Path, seed: int, write: bool) -> list[dict]:
+    """Each mesh's `remeshed` twin (in the same order), computed once per run folder (minutes for the train split)
+    and cached there."""
+    done = torch.load(cache, weights_only=False) if cache.exists() else {}
+    out = []
+    for i, m in enumerate(meshes):
+        if m["id"] not in done:
+            r = remeshed(m, np.random.default_rng([seed, i]))
+            done[m["id"]] = {"positions": r["positions"], "faces": r["faces"]}
+        out.append({"id": m["id"] + "#remeshed", "points": m["points"]} | done[m["id"]])
+    if write:
+        torch.save(done, cache)
+    return out
 
 
 def attach_features(meshes: list[dict], cfg: PredictorConfig) -> None:
@@ -199,9 +216,11 @@ def train(args) -> dict:
     train_ds = MeshDataset(args.data, "train", t.max_vertices, limit=args.limit, points=True)
     val_ds = MeshDataset(args.data, "val", t.val_max_vertices, limit=t.val_meshes, points=True)
     t0 = time.time()
-    attach_features(train_ds.meshes + val_ds.meshes, mc)
+    twins = remeshed_meshes(train_ds.meshes, Path(args.out) / "remeshed.pt", t.seed, run.main) \
+        if t.remeshed_share > 0 else []
+    attach_features(train_ds.meshes + twins + val_ds.meshes, mc)
     run.log({"event": "start", "config": {k: dataclasses.asdict(v) for k, v in cfg.items()},
-             "train_meshes": len(train_ds), "train_skipped": train_ds.skipped, "val_meshes": len(val_ds),
+             "train_meshes": len(train_ds), "remeshed_meshes": sum(len(m["faces"]) > 0 for m in twins), "train_skipped": train_ds.skipped, "val_meshes": len(val_ds),
              "features_s": round(time.time() - t0, 1), "hardware": hardware(), "resume": resume is not None})
     model = TopologyPredictor(mc).to(run.device)
     opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
@@ -232,7 +251,10 @@ def train(args) -> dict:
         while step < t.steps:
             for group in opt.param_groups:
                 group["lr"] = lr_at(step, t)
-            batch = collate([train_ds.meshes[i] for i in rng.choice(shard, size=t.batch_size)])
+            picks = rng.choice(shard, size=t.batch_size)
+            twin = rng.random(t.batch_size) < t.remeshed_share
+            batch = collate([twins[i] if tw and twins and len(twins[i]["faces"]) else train_ds.meshes[i]
+                             for i, tw in zip(picks, twin)])
             batch = {k: v.to(run.device) for k, v in batch.items()}
             loss, parts = predictor_loss(net, batch, t.face_weight, t.logit_clip)
             gn = optimizer_step(opt, model, loss, t.grad_clip)
