@@ -183,7 +183,7 @@ pub fn topology_decode(
 
 pub fn sample(input: &Path, count: usize, seed: u64, output: &Path) -> Result<()> {
     files::check_output(output)?;
-    let limit = nexus_engine::pipeline::MAX_POINTS;
+    let limit = nexus_engine::points::MAX_POINTS;
     if !(1..=limit).contains(&count) {
         bail!("--count {count} is outside 1..={limit} points");
     }

@@ -61,7 +61,7 @@ fn read_input(input: Option<&Path>, count: usize, seed: u64) -> Result<Input> {
             to_source: None,
         });
     }
-    nexus_engine::pipeline::check_point_count(count).context("--points")?;
+    nexus_engine::points::check_point_count(count).context("--points")?;
     let mesh = data.into_mesh();
     mesh.validate().with_context(|| format!("reading {name}"))?;
     let (mesh, to_source) = mesh
@@ -326,13 +326,7 @@ pub fn vertices(args: &VerticesArgs) -> Result<()> {
         usize::from(models.depth) * flow.sampler.evaluations(flow.steps),
         args.json,
     );
-    let mut level_s = Vec::new();
-    let mut level_start = Instant::now();
     let mut on_progress = |p: &Progress| {
-        if p.step == 0 && p.level.is_some_and(|l| l > 1) {
-            level_s.push(level_start.elapsed().as_secs_f64());
-            level_start = Instant::now();
-        }
         bar.inc(1);
         bar.set_message(describe(p));
         true
@@ -350,7 +344,6 @@ pub fn vertices(args: &VerticesArgs) -> Result<()> {
             &mut on_progress,
         )
         .with_context(|| format!("generating vertices for {}", input.name))?;
-    level_s.push(level_start.elapsed().as_secs_f64());
     bar.finish_and_clear();
     let total_s = start.elapsed().as_secs_f64();
     let normalized: Vec<[f32; 3]> = grown
@@ -363,7 +356,7 @@ pub fn vertices(args: &VerticesArgs) -> Result<()> {
     report.insert("vertices".into(), json!(normalized.len()));
     report.insert("vertices_per_level".into(), json!(grown.per_level));
     report.insert("selection".into(), json!(selection.name()));
-    report.insert("level_s".into(), json!(level_s));
+    report.insert("level_s".into(), json!(grown.level_seconds));
     report.insert("total_s".into(), json!(total_s));
     if let Some(truth) = &input.truth {
         let quantized = quantize_mesh(truth, grown.level)

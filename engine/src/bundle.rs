@@ -283,7 +283,7 @@ impl Dims {
         }
         // sizes a model of this engine can have: the point counts as many as
         // a generation takes, the rest far above any trained model
-        let points_limit = crate::pipeline::MAX_POINTS;
+        let points_limit = crate::points::MAX_POINTS;
         for (name, n, limit) in [
             ("points", self.points, points_limit),
             ("near_points", self.near_points, points_limit),

@@ -27,6 +27,7 @@ pub mod contract;
 pub mod error;
 pub mod model;
 pub mod pipeline;
+pub mod points;
 pub mod progress;
 pub mod topology;
 pub mod vertex;

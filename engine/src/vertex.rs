@@ -28,12 +28,14 @@ use nexus_core::sample::{cover_points, farthest_point_sampling};
 use nexus_core::surface::nearest_vertices;
 use nexus_core::Rng;
 use tract_onnx::prelude::{tensor1, Tensor};
+use web_time::Instant;
 
 use crate::bundle::Bundle;
 use crate::contract::ModelKind;
 use crate::error::EngineError;
 use crate::model::{matrix, values, OnnxModel};
-use crate::pipeline::{prepare_points, PreparedPoints, MAX_FACE_BUDGET};
+use crate::pipeline::MAX_FACE_BUDGET;
+use crate::points::{prepare_points, PreparedPoints};
 use crate::progress::{ProgressFn, Stage, Watched};
 use crate::topology::parse_sampler;
 
@@ -74,7 +76,7 @@ pub struct Condition {
 }
 
 /// The vertices grown by [`VertexModels::grow`].
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Grown {
     /// Cells at the final level, in Morton order.
     pub cells: Vec<[u32; 3]>,
@@ -82,6 +84,9 @@ pub struct Grown {
     pub level: u8,
     /// Occupied nodes after each level `1..=level`.
     pub per_level: Vec<usize>,
+    /// Seconds each level took to grow (empty for vertices that were not
+    /// grown level by level).
+    pub level_seconds: Vec<f64>,
 }
 
 /// Where the vertices of a generation come from.
@@ -322,8 +327,10 @@ impl VertexModels {
         let mut rng = Rng::new(options.seed);
         let mut nodes: Vec<[u32; 3]> = vec![[0, 0, 0]];
         let mut per_level = Vec::with_capacity(usize::from(options.level));
+        let mut level_seconds = Vec::with_capacity(usize::from(options.level));
         let faces = tensor1(&[options.faces]);
         for level in 1..=options.level {
+            let start = Instant::now();
             if nodes.len() > MAX_LEVEL_TOKENS {
                 return Err(EngineError::TooLarge {
                     what: "the occupied nodes of one octree level",
@@ -364,11 +371,13 @@ impl VertexModels {
                 .occupancy(&x, budget_vertices(options.faces));
             nodes = child_cells(&nodes, &occupancy);
             per_level.push(nodes.len());
+            level_seconds.push(start.elapsed().as_secs_f64());
         }
         Ok(Grown {
             cells: nodes,
             level: options.level,
             per_level,
+            level_seconds,
         })
     }
 }
@@ -394,6 +403,7 @@ impl Grown {
             cells: codes.into_iter().map(morton_decode).collect(),
             level,
             per_level,
+            level_seconds: Vec::new(),
         }
     }
 

@@ -14,7 +14,8 @@ use nexus_core::metrics::{evaluate_meshes, EvalOptions};
 use nexus_core::octree::Selection;
 use nexus_core::sample::sample_surface;
 use nexus_core::{Mesh, Rng};
-use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_DECODED_FACES, MIN_POINTS};
+use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_DECODED_FACES};
+use nexus_engine::points::MIN_POINTS;
 use nexus_engine::vertex::{budget_vertices, GrowOptions, VertexSource};
 use nexus_engine::{Bundle, EngineError, Pipeline, Progress, Stage};
 
