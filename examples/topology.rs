@@ -9,7 +9,8 @@ use std::error::Error;
 use std::path::{Path, PathBuf};
 
 use nexus_core::mesh::quantize_mesh;
-use nexus_core::topology::{compare_topology, decode_topology, mesh_topology, DecodeOptions};
+use nexus_core::metrics::{compare_topology, mesh_topology};
+use nexus_core::topology::{decode_topology, DecodeOptions};
 use nexus_engine::{Bundle, TopologyModels};
 use nexus_formats::read_mesh_file;
 

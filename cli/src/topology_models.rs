@@ -11,14 +11,13 @@ use anyhow::{Context, Result};
 use nexus_core::{
     flow::FlowOptions,
     mesh::quantize_mesh,
-    metrics::{evaluate_meshes, EvalOptions},
+    metrics::{
+        compare_topology, evaluate_meshes, mesh_topology, EvalOptions, Topology, TopologyScores,
+    },
     orient::orient_faces,
     sample::sample_surface,
     surface::{Evidence, SurfaceOptions},
-    topology::{
-        compare_topology, decode_surface, decode_topology, mesh_topology, DecodeOptions, Topology,
-        TopologyScores,
-    },
+    topology::{decode_surface, decode_topology, DecodeOptions},
     Mesh, Rng,
 };
 use nexus_engine::{

@@ -6,8 +6,9 @@
 use core::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use nexus_core::metrics::{chamfer_distance, KdTree};
+use nexus_core::metrics::chamfer_distance;
 use nexus_core::sample::sample_surface;
+use nexus_core::spatial::KdTree;
 use nexus_core::{Mesh, Rng};
 
 const POINTS: usize = 50_000;

@@ -8,8 +8,9 @@ use core::hint::black_box;
 use core::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use nexus_core::metrics::mesh_topology;
 use nexus_core::rng::Rng;
-use nexus_core::topology::{decode_edges, decode_faces, mesh_topology, DecodeOptions};
+use nexus_core::topology::{decode_edges, decode_faces, DecodeOptions};
 
 /// Edge embedding width `ce`, as in the benchmark target.
 const WIDTH: usize = 32;

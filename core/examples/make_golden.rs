@@ -10,7 +10,8 @@ use std::path::PathBuf;
 
 use nexus_core::{
     mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
-    octree::{encode_octree, morton_encode},
+    morton::morton_encode,
+    octree::encode_octree,
     symmetry::{yaw_symmetry, YAW_SYMMETRIES},
     topology::{decode_topology, DecodeOptions},
     Rng,

@@ -9,7 +9,7 @@
 //! The velocity comes from a [`VelocityField`] (the neural network in
 //! `nexus-engine`); its errors pass through unchanged in
 //! [`FlowSampleError::Field`]. Analog-bit encoding of occupancy lives in
-//! [`crate::octree`].
+//! [`crate::octree`], its readback in [`crate::occupancy`].
 //!
 //! Untrusted input: the noise and every velocity are checked for NaN and
 //! infinity, so a diverging network gives an `Err`, not a garbage sample.

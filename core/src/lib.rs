@@ -20,11 +20,13 @@
 //!   (level 0) is always occupied. Child index `k = 4*bx + 2*by + bz` from the
 //!   child's low bits; bit `k` of the parent's occupancy byte marks child `k`.
 //!   Nodes of a level are in Morton order (x the most significant bit of each
-//!   triple), which is the canonical vertex order everywhere ([`octree`]).
+//!   triple), which is the canonical vertex order everywhere ([`octree`],
+//!   [`morton`]).
 //! - **Flow matching** (rectified flow, velocity prediction):
 //!   `x_t = (1 - t) x0 + t e`, target `v = e - x0`; sampling integrates from
 //!   `t = 1` (noise) to `t = 0`. Occupancy bits are analog bits `2b - 1`, read
-//!   back with threshold 0; every parent keeps at least one child ([`flow`]).
+//!   back with threshold 0; every parent keeps at least one child ([`flow`],
+//!   [`occupancy`]).
 //! - **Spacetime intervals**: an embedding is `z = [s, t]` with halves of
 //!   equal width. Edge: `|s_u - s_v|^2 - |t_u - t_v|^2 > 0`. Face: the
 //!   spatial minus the temporal squared area (Gram determinant) of
@@ -51,11 +53,14 @@ pub mod interval;
 mod math;
 pub mod mesh;
 pub mod metrics;
+pub mod morton;
+pub mod occupancy;
 pub mod octree;
 pub mod orient;
 pub mod rng;
 pub mod sample;
 pub mod simplify;
+pub mod spatial;
 pub mod surface;
 pub mod symmetry;
 #[cfg(test)]

@@ -21,6 +21,17 @@ pub(crate) fn ln64(x: f64) -> f64 {
     libm::log(x)
 }
 
+/// `ln(1 + x)`, accurate for small `x`.
+#[inline]
+pub(crate) fn ln1p64(x: f64) -> f64 {
+    libm::log1p(x)
+}
+
+#[inline]
+pub(crate) fn exp64(x: f64) -> f64 {
+    libm::exp(x)
+}
+
 #[inline]
 pub(crate) fn cos64(x: f64) -> f64 {
     libm::cos(x)
@@ -29,7 +40,7 @@ pub(crate) fn cos64(x: f64) -> f64 {
 /// `ln(1 / (1 + e^-x))` without overflow on either side.
 #[inline]
 pub(crate) fn log_sigmoid64(x: f64) -> f64 {
-    x.min(0.0) - libm::log1p(libm::exp(-x.abs()))
+    x.min(0.0) - ln1p64(exp64(-x.abs()))
 }
 
 #[cfg(test)]

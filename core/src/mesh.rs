@@ -8,7 +8,7 @@ use core::fmt;
 
 use hashbrown::HashMap;
 
-use crate::octree::morton_encode;
+use crate::morton::morton_encode;
 
 /// The deepest supported quantization (a 65536^3 grid; Morton codes fit 48 bits).
 pub const MAX_DEPTH: u8 = 16;

@@ -1,6 +1,8 @@
 //! Evaluation metrics (DESIGN.md section 5): Chamfer and Hausdorff distance
 //! between point sets, edge Chamfer distance, normal consistency, and the
-//! paper's whole protocol in [`evaluate_meshes`].
+//! paper's whole protocol in [`evaluate_meshes`]; and the topology scores, a
+//! decoded [`Topology`] against a mesh's ([`mesh_topology`],
+//! [`compare_topology`]).
 //!
 //! Distances are Euclidean, not squared, and accumulate in f64. Nearest
 //! neighbours come from a [`KdTree`], so Chamfer distance of `N` and `M`
@@ -13,9 +15,10 @@ use alloc::vec::Vec;
 use core::fmt;
 
 use crate::math;
-use crate::mesh::{check_finite, weld_by_position, Mesh, MeshError, Normalization};
+use crate::mesh::{weld_by_position, Mesh, MeshError, Normalization};
 use crate::rng::Rng;
 use crate::sample::{face_normal, sample_edges, sample_surface, SampleError};
+use crate::spatial::KdTree;
 
 /// Errors of the metrics.
 #[derive(Debug, Clone, PartialEq)]
@@ -74,216 +77,6 @@ impl fmt::Display for MetricsError {
 }
 
 impl core::error::Error for MetricsError {}
-
-/// Largest number of points in a leaf of the [`KdTree`].
-const MAX_LEAF: usize = 12;
-
-/// A point of the tree with its index in the input.
-#[derive(Clone, Copy, Debug)]
-struct Entry {
-    p: [f32; 3],
-    index: u32,
-}
-
-/// A k-d tree over 3D points for exact nearest-neighbour queries.
-///
-/// The tree is implicit and complete: node `i` has children `2i + 1` and
-/// `2i + 2`, a node over `lo..hi` splits at `mid = lo + (hi - lo) / 2` on the
-/// axis of largest extent (median by `select_nth_unstable`), and all leaves
-/// sit at the same depth with at most 12 points. The points are
-/// stored reordered in one flat array, so only the split planes are kept per
-/// node. Build is `O(N log N)`.
-#[derive(Clone, Debug)]
-pub struct KdTree {
-    entries: Vec<Entry>,
-    /// Split coordinate of each internal node.
-    splits: Vec<f32>,
-    /// Split axis of each internal node.
-    axes: Vec<u8>,
-    /// Number of internal levels; nodes at this depth are leaves.
-    depth: u32,
-}
-
-fn dist2(a: [f32; 3], b: [f32; 3]) -> f64 {
-    let d: [f64; 3] = core::array::from_fn(|k| a[k] as f64 - b[k] as f64);
-    d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-}
-
-impl KdTree {
-    /// A tree over `points`; `Err` when empty or not finite.
-    pub fn new(points: &[[f32; 3]]) -> Result<KdTree, MetricsError> {
-        Self::named(points, "input")
-    }
-
-    fn named(points: &[[f32; 3]], which: &'static str) -> Result<KdTree, MetricsError> {
-        if points.is_empty() {
-            return Err(MetricsError::EmptyPoints { which });
-        }
-        if points.len() > u32::MAX as usize {
-            return Err(MetricsError::TooManyPoints(points.len()));
-        }
-        if let Err(MeshError::NonFinite { vertex }) = check_finite(points) {
-            return Err(MetricsError::NonFinite {
-                which,
-                index: vertex,
-            });
-        }
-        let mut depth = 0;
-        while points.len().div_ceil(1 << depth) > MAX_LEAF {
-            depth += 1;
-        }
-        let internal = (1usize << depth) - 1;
-        let mut tree = KdTree {
-            entries: points
-                .iter()
-                .enumerate()
-                .map(|(i, &p)| Entry { p, index: i as u32 })
-                .collect(),
-            splits: alloc::vec![0.0; internal],
-            axes: alloc::vec![0; internal],
-            depth,
-        };
-        tree.build(0, 0, points.len(), 0);
-        Ok(tree)
-    }
-
-    fn build(&mut self, node: usize, lo: usize, hi: usize, level: u32) {
-        if level == self.depth {
-            return;
-        }
-        let range = &mut self.entries[lo..hi];
-        let mut min = [f32::INFINITY; 3];
-        let mut max = [f32::NEG_INFINITY; 3];
-        for e in range.iter() {
-            for k in 0..3 {
-                min[k] = min[k].min(e.p[k]);
-                max[k] = max[k].max(e.p[k]);
-            }
-        }
-        let extent = |k: usize| max[k] as f64 - min[k] as f64;
-        let axis = (1..3).fold(0, |best, k| if extent(k) > extent(best) { k } else { best });
-        let mid = (hi - lo) / 2;
-        range.select_nth_unstable_by(mid, |a, b| a.p[axis].total_cmp(&b.p[axis]));
-        self.splits[node] = range[mid].p[axis];
-        self.axes[node] = axis as u8;
-        let mid = lo + mid;
-        self.build(2 * node + 1, lo, mid, level + 1);
-        self.build(2 * node + 2, mid, hi, level + 1);
-    }
-
-    /// The number of points.
-    pub fn len(&self) -> usize {
-        self.entries.len()
-    }
-
-    /// Always false: a tree has at least one point.
-    pub fn is_empty(&self) -> bool {
-        self.entries.is_empty()
-    }
-
-    /// The input index of the point nearest to `q` and its squared distance.
-    /// Ties between equally near points go to any one of them. `q` should
-    /// be finite; for a NaN query the answer is some point, distance NaN or
-    /// infinite.
-    pub fn nearest(&self, q: [f32; 3]) -> (usize, f64) {
-        let first = self.entries[0];
-        let mut best = Best((first.index, dist2(q, first.p)));
-        self.search(0, 0, self.entries.len(), 0, q, &mut best);
-        (best.0 .0 as usize, best.0 .1)
-    }
-
-    /// The input indices of the `k` points nearest to `q` with their squared
-    /// distances, nearest first (fewer when the tree has fewer points).
-    pub fn nearest_k(&self, q: [f32; 3], k: usize) -> Vec<(usize, f64)> {
-        let mut best = BestK {
-            k,
-            found: Vec::with_capacity(k + 1),
-        };
-        if k > 0 {
-            self.search(0, 0, self.entries.len(), 0, q, &mut best);
-        }
-        best.found
-            .into_iter()
-            .map(|(i, d)| (i as usize, d))
-            .collect()
-    }
-
-    fn search(
-        &self,
-        node: usize,
-        lo: usize,
-        hi: usize,
-        level: u32,
-        q: [f32; 3],
-        best: &mut impl Found,
-    ) {
-        if level == self.depth {
-            for e in &self.entries[lo..hi] {
-                best.offer(e.index, dist2(q, e.p));
-            }
-            return;
-        }
-        let mid = lo + (hi - lo) / 2;
-        let axis = self.axes[node] as usize;
-        // Points left of `mid` have coordinate <= split, right ones >= split,
-        // so the far side is at least |diff| away on this axis alone.
-        let diff = q[axis] as f64 - self.splits[node] as f64;
-        let (left, right) = ((2 * node + 1, lo, mid), (2 * node + 2, mid, hi));
-        let (near, far) = if diff < 0.0 {
-            (left, right)
-        } else {
-            (right, left)
-        };
-        self.search(near.0, near.1, near.2, level + 1, q, best);
-        if diff * diff < best.bound() {
-            self.search(far.0, far.1, far.2, level + 1, q, best);
-        }
-    }
-}
-
-/// What a [`KdTree`] search keeps of the points it visits.
-trait Found {
-    /// Squared distance beyond which no point is kept.
-    fn bound(&self) -> f64;
-    fn offer(&mut self, index: u32, d2: f64);
-}
-
-/// The nearest point so far.
-struct Best((u32, f64));
-
-impl Found for Best {
-    fn bound(&self) -> f64 {
-        self.0 .1
-    }
-    fn offer(&mut self, index: u32, d2: f64) {
-        if d2 < self.0 .1 {
-            self.0 = (index, d2);
-        }
-    }
-}
-
-/// The `k` nearest points so far, nearest first.
-struct BestK {
-    k: usize,
-    found: Vec<(u32, f64)>,
-}
-
-impl Found for BestK {
-    fn bound(&self) -> f64 {
-        if self.found.len() < self.k {
-            f64::INFINITY
-        } else {
-            self.found[self.k - 1].1
-        }
-    }
-    fn offer(&mut self, index: u32, d2: f64) {
-        if d2 < self.bound() {
-            let at = self.found.partition_point(|x| x.1 <= d2);
-            self.found.insert(at, (index, d2));
-            self.found.truncate(self.k);
-        }
-    }
-}
 
 /// Chamfer and Hausdorff distance between two point sets, with the directed
 /// terms they are made of.
@@ -436,7 +229,7 @@ fn sample_for_eval(
     let wrap = |error| MetricsError::Sample { which, error };
     let surface = sample_surface(mesh, samples, rng).map_err(wrap)?.points;
     let welded = weld_by_position(mesh);
-    let edges = crate::topology::mesh_topology(&welded.faces).edges;
+    let edges = mesh_topology(&welded.faces).edges;
     let on_edges = sample_edges(&welded.positions, &edges, samples, rng).map_err(wrap)?;
     Ok(EvalSamples {
         surface,
@@ -520,23 +313,134 @@ pub fn evaluate_meshes(
     })
 }
 
+/// A mesh's connectivity: canonical edges `[i, j]` with `i < j` and faces
+/// `[i, j, k]`, each list sorted lexicographically. Decoded faces are sorted
+/// with `i < j < k` (no winding yet: see [`crate::orient`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Topology {
+    pub edges: Vec<[u32; 2]>,
+    pub faces: Vec<[u32; 3]>,
+}
+
+/// Precision, recall and F1 of one predicted set against the truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Scores {
+    pub precision: f64,
+    pub recall: f64,
+    pub f1: f64,
+}
+
+/// Edge and face [`Scores`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TopologyScores {
+    pub edge: Scores,
+    pub face: Scores,
+}
+
+/// The three edges of a face `[i, j, k]`: `[i, j]`, `[j, k]`, `[i, k]`
+/// (canonical, `i < j`, when the face is sorted).
+pub(crate) fn face_edges(f: &[u32; 3]) -> [[u32; 2]; 3] {
+    [[f[0], f[1]], [f[1], f[2]], [f[0], f[2]]]
+}
+
+/// A face's canonical key (sorted indices), `None` if degenerate.
+fn canonical_face(f: [u32; 3]) -> Option<[u32; 3]> {
+    let mut k = f;
+    k.sort_unstable();
+    (k[0] != k[1] && k[1] != k[2]).then_some(k)
+}
+
+fn canonical_faces(faces: &[[u32; 3]]) -> Vec<[u32; 3]> {
+    let mut out: Vec<[u32; 3]> = faces.iter().filter_map(|&f| canonical_face(f)).collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+fn canonical_edges(edges: &[[u32; 2]]) -> Vec<[u32; 2]> {
+    let mut out: Vec<[u32; 2]> = edges
+        .iter()
+        .filter(|e| e[0] != e[1])
+        .map(|e| [e[0].min(e[1]), e[0].max(e[1])])
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}
+
+/// The canonical topology of a face list: its unique faces (sorted indices,
+/// any winding, degenerate faces dropped) and the unique edges of those
+/// faces.
+pub fn mesh_topology(faces: &[[u32; 3]]) -> Topology {
+    let faces = canonical_faces(faces);
+    let mut edges: Vec<[u32; 2]> = faces.iter().flat_map(face_edges).collect();
+    edges.sort_unstable();
+    edges.dedup();
+    Topology { edges, faces }
+}
+
+/// Size of the intersection of two sorted, deduplicated lists.
+fn intersection_len<T: Ord>(a: &[T], b: &[T]) -> usize {
+    let (mut i, mut j, mut n) = (0, 0, 0);
+    while i < a.len() && j < b.len() {
+        match a[i].cmp(&b[j]) {
+            core::cmp::Ordering::Less => i += 1,
+            core::cmp::Ordering::Greater => j += 1,
+            core::cmp::Ordering::Equal => {
+                n += 1;
+                i += 1;
+                j += 1;
+            }
+        }
+    }
+    n
+}
+
+fn scores(hits: usize, pred: usize, truth: usize) -> Scores {
+    if pred == 0 && truth == 0 {
+        return Scores {
+            precision: 1.0,
+            recall: 1.0,
+            f1: 1.0,
+        };
+    }
+    let ratio = |n: usize, d: usize| if d == 0 { 0.0 } else { n as f64 / d as f64 };
+    let (precision, recall) = (ratio(hits, pred), ratio(hits, truth));
+    let f1 = if precision + recall == 0.0 {
+        0.0
+    } else {
+        2.0 * precision * recall / (precision + recall)
+    };
+    Scores {
+        precision,
+        recall,
+        f1,
+    }
+}
+
+/// Edge and face precision, recall and F1 of `pred` against `truth`, as sets
+/// of canonical edges and faces (index order and winding ignored, duplicates
+/// and degenerate entries dropped), over the same vertex indices.
+///
+/// Empty sets: two empty sets match perfectly (all scores 1). Otherwise a
+/// ratio with an empty denominator is 0, so an empty prediction of a
+/// non-empty truth, or any prediction of an empty truth, scores 0.
+pub fn compare_topology(pred: &Topology, truth: &Topology) -> TopologyScores {
+    let (pe, te) = (canonical_edges(&pred.edges), canonical_edges(&truth.edges));
+    let (pf, tf) = (canonical_faces(&pred.faces), canonical_faces(&truth.faces));
+    TopologyScores {
+        edge: scores(intersection_len(&pe, &te), pe.len(), te.len()),
+        face: scores(intersection_len(&pf, &tf), pf.len(), tf.len()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rng::Rng;
+    use crate::spatial::tests::{brute_nearest, point};
     use alloc::vec;
     use proptest::prelude::*;
-
-    fn brute_nearest(points: &[[f32; 3]], q: [f32; 3]) -> f64 {
-        points
-            .iter()
-            .map(|&p| {
-                let d: [f64; 3] = core::array::from_fn(|k| q[k] as f64 - p[k] as f64);
-                d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
-            })
-            .min_by(f64::total_cmp)
-            .unwrap()
-    }
 
     fn brute_chamfer(a: &[[f32; 3]], b: &[[f32; 3]]) -> (f64, f64) {
         let dir = |x: &[[f32; 3]], y: &[[f32; 3]]| {
@@ -551,61 +455,7 @@ mod tests {
         ((m1 + m2) / 2.0, x1.max(x2))
     }
 
-    fn point() -> impl Strategy<Value = [f32; 3]> {
-        prop_oneof![
-            // A coarse grid: many duplicates and exact ties.
-            proptest::array::uniform3(-3i8..3).prop_map(|p| p.map(f32::from)),
-            proptest::array::uniform3(-10.0f32..10.0),
-        ]
-    }
-
     proptest! {
-        #[test]
-        fn kd_tree_matches_brute_force(
-            points in proptest::collection::vec(point(), 1..300),
-            queries in proptest::collection::vec(point(), 1..30),
-        ) {
-            let tree = KdTree::new(&points).unwrap();
-            prop_assert_eq!(tree.len(), points.len());
-            for &q in queries.iter().chain(points.iter().take(20)) {
-                let (i, d) = tree.nearest(q);
-                prop_assert_eq!(d, brute_nearest(&points, q));
-                prop_assert_eq!(d, brute_nearest(&points[i..=i], q));
-            }
-        }
-
-        #[test]
-        fn nearest_k_matches_brute_force(
-            points in proptest::collection::vec(point(), 1..300),
-            queries in proptest::collection::vec(point(), 1..10),
-            k in 0usize..20,
-        ) {
-            let tree = KdTree::new(&points).unwrap();
-            for &q in &queries {
-                let got = tree.nearest_k(q, k);
-                let mut all: Vec<f64> = points.iter().map(|&p| dist2(q, p)).collect();
-                all.sort_by(|a, b| a.total_cmp(b));
-                all.truncate(k);
-                prop_assert_eq!(got.iter().map(|x| x.1).collect::<Vec<_>>(), all);
-                for &(i, d) in &got {
-                    prop_assert_eq!(dist2(q, points[i]), d);
-                }
-            }
-        }
-
-        #[test]
-        fn kd_tree_on_all_equal_points(
-            p in point(),
-            n in 1usize..200,
-            q in point(),
-        ) {
-            let points = vec![p; n];
-            let tree = KdTree::new(&points).unwrap();
-            let (i, d) = tree.nearest(q);
-            prop_assert!(i < n);
-            prop_assert_eq!(d, brute_nearest(&points, q));
-        }
-
         #[test]
         fn chamfer_matches_brute_force(
             a in proptest::collection::vec(point(), 1..100),
@@ -923,5 +773,41 @@ mod tests {
                 error: MeshError::NonFinite { vertex: 0 }
             })
         );
+    }
+
+    #[test]
+    fn mesh_topology_canonicalizes() {
+        let faces = [[2, 1, 0], [0, 1, 2], [1, 3, 2], [4, 4, 5], [3, 1, 2]];
+        let t = mesh_topology(&faces);
+        assert_eq!(t.faces, [[0, 1, 2], [1, 2, 3]]);
+        assert_eq!(t.edges, [[0, 1], [0, 2], [1, 2], [1, 3], [2, 3]]);
+    }
+
+    #[test]
+    fn scores_by_hand() {
+        let truth = Topology {
+            edges: alloc::vec![[0, 1], [1, 2], [0, 2], [2, 3]],
+            faces: alloc::vec![[0, 1, 2], [1, 2, 3]],
+        };
+        // 2 of 3 predicted edges right (one reversed), 1 of 1 face (wound
+        // differently).
+        let pred = Topology {
+            edges: alloc::vec![[1, 0], [2, 1], [3, 0], [3, 0]],
+            faces: alloc::vec![[2, 1, 0]],
+        };
+        let s = compare_topology(&pred, &truth);
+        assert_eq!((s.edge.precision, s.edge.recall), (2.0 / 3.0, 0.5));
+        assert!((s.edge.f1 - 4.0 / 7.0).abs() < 1e-12);
+        assert_eq!((s.face.precision, s.face.recall), (1.0, 0.5));
+        assert!((s.face.f1 - 2.0 / 3.0).abs() < 1e-12);
+        let empty = Topology::default();
+        let one = |x: f64| Scores {
+            precision: x,
+            recall: x,
+            f1: x,
+        };
+        assert_eq!(compare_topology(&empty, &empty).edge, one(1.0));
+        assert_eq!(compare_topology(&empty, &truth).face, one(0.0));
+        assert_eq!(compare_topology(&truth, &empty).edge, one(0.0));
     }
 }

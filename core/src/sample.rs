@@ -323,7 +323,7 @@ pub fn cover_points(
     }
     let r = f64::from(radius.max(0.0));
     let stop = r * r;
-    let mut min_d2: Vec<f64> = match crate::metrics::KdTree::new(vertices) {
+    let mut min_d2: Vec<f64> = match crate::spatial::KdTree::new(vertices) {
         Ok(tree) => points.iter().map(|&p| tree.nearest(p).1).collect(),
         // no vertices (or not finite ones): everything is a gap
         Err(_) => alloc::vec![f64::INFINITY; points.len()],

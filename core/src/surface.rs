@@ -29,8 +29,8 @@
 use alloc::vec::Vec;
 use hashbrown::HashMap;
 
-use crate::math::{cos64, sqrt64};
-use crate::metrics::KdTree;
+use crate::math::{cos64, floor64, sqrt64};
+use crate::spatial::KdTree;
 
 /// Options of [`select_surface`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -458,8 +458,8 @@ impl Grid {
         for k in 0..3 {
             let a = t.p[0][k].min(t.p[1][k]).min(t.p[2][k]);
             let b = t.p[0][k].max(t.p[1][k]).max(t.p[2][k]);
-            lo[k] = libm::floor(a / self.cell) as i64;
-            hi[k] = libm::floor(b / self.cell) as i64;
+            lo[k] = floor64(a / self.cell) as i64;
+            hi[k] = floor64(b / self.cell) as i64;
         }
         (lo, hi)
     }

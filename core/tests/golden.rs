@@ -8,7 +8,8 @@ use std::path::PathBuf;
 use nexus_core::{
     interval::{edge_interval, face_interval},
     mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
-    octree::{encode_octree, morton_encode, Octree},
+    morton::morton_encode,
+    octree::{encode_octree, Octree},
     topology::{decode_topology, DecodeOptions},
 };
 use serde_json::Value;

@@ -25,7 +25,7 @@
 
 use nexus_core::flow::{FlowOptions, Sampler};
 use nexus_core::mesh::dequantize_point;
-use nexus_core::octree::Selection;
+use nexus_core::occupancy::Selection;
 use nexus_core::orient::orient_faces;
 use nexus_core::simplify::simplify;
 use nexus_core::surface::{Evidence, SurfaceOptions};

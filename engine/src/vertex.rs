@@ -6,9 +6,9 @@
 //! order; each carries 8 analog child bits that are integrated from noise
 //! (t = 1) to data (t = 0) and read back by a [`Selection`] (bits above 0,
 //! or the expected count of the likeliest children) with the keep-one-child
-//! rule of `nexus_core::octree`. Besides the condition
+//! rule of `nexus_core::occupancy`. Besides the condition
 //! tokens, the denoiser reads `near`: each child's distance to the nearest
-//! point in child cells (`nexus_core::octree::child_distances`), a direct
+//! point in child cells (`nexus_core::occupancy::child_distances`), a direct
 //! local view of the point cloud. A bundle may measure `near` to more points
 //! than the encoder reads (`dims.near_points`): the encoder's spacing is far
 //! wider than the cells of the deep levels. Noise comes from one
@@ -20,11 +20,11 @@
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, VelocityField};
 use nexus_core::mesh::{check_finite, dequantize_point, quantize_point};
-use nexus_core::metrics::KdTree;
-use nexus_core::octree::{
-    child_cells, child_distances, morton_decode, morton_encode, node_centre, Selection,
-};
+use nexus_core::morton::{morton_decode, morton_encode};
+use nexus_core::occupancy::{child_distances, Selection};
+use nexus_core::octree::{child_cells, node_centre};
 use nexus_core::sample::{cover_points, farthest_point_sampling};
+use nexus_core::spatial::KdTree;
 use nexus_core::surface::nearest_vertices;
 use nexus_core::Rng;
 use tract_onnx::prelude::{tensor1, Tensor};

@@ -11,7 +11,7 @@ use std::sync::OnceLock;
 
 use nexus_core::mesh::mesh_info;
 use nexus_core::metrics::{evaluate_meshes, EvalOptions};
-use nexus_core::octree::Selection;
+use nexus_core::occupancy::Selection;
 use nexus_core::sample::sample_surface;
 use nexus_core::{Mesh, Rng};
 use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_DECODED_FACES};
@@ -302,7 +302,7 @@ fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
         let with = |k| GenerateOptions {
             seed,
             topology_samples: Some(k),
-            selection: Some(nexus_core::octree::Selection::Budget),
+            selection: Some(nexus_core::occupancy::Selection::Budget),
             ..quick(faces)
         };
         let (one, four) = (

@@ -15,7 +15,7 @@ use std::sync::OnceLock;
 
 use common::{read_npz, Array};
 
-use nexus_core::octree::Selection;
+use nexus_core::occupancy::Selection;
 use nexus_engine::bundle::{sha256_hex, MANIFEST_FILE};
 use nexus_engine::{Bundle, ModelKind, OnnxModel};
 
@@ -168,7 +168,7 @@ fn denoiser_references_hold_parent_centres_in_morton_order() {
         let codes: Vec<u64> = parent_nodes(&io)
             .1
             .iter()
-            .map(|&q| nexus_core::octree::morton_encode(q))
+            .map(|&q| nexus_core::morton::morton_encode(q))
             .collect();
         assert!(
             codes.windows(2).all(|w| w[0] < w[1]),
@@ -189,8 +189,8 @@ fn near_input_matches_python() {
             .chunks(3)
             .map(|p| [p[0], p[1], p[2]])
             .collect();
-        let tree = nexus_core::metrics::KdTree::new(&points).unwrap();
-        let got = nexus_core::octree::child_distances(&nodes, level, &tree);
+        let tree = nexus_core::spatial::KdTree::new(&points).unwrap();
+        let got = nexus_core::occupancy::child_distances(&nodes, level, &tree);
         let want = io["near"].f32s();
         assert_eq!(got.len(), want.len());
         for (i, (g, w)) in got.iter().zip(want).enumerate() {

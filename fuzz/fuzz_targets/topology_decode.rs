@@ -9,10 +9,9 @@
 //! embeddings first, face embeddings after, truncated wherever the data ends.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
+use nexus_core::metrics::{compare_topology, mesh_topology};
 use nexus_core::orient::orient_faces;
-use nexus_core::topology::{
-    compare_topology, decode_faces, decode_topology, mesh_topology, DecodeOptions, TopologyError,
-};
+use nexus_core::topology::{decode_faces, decode_topology, DecodeOptions, TopologyError};
 
 fuzz_target!(|data: &[u8]| {
     if data.len() < 4 {

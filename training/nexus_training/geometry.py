@@ -138,7 +138,7 @@ def child_distances(parents: np.ndarray, level: int, points: np.ndarray, chunk: 
     """For each node of level-1 (`parents` [N,3]) and each child bit k, the distance from the child's centre
     at `level` to the nearest of `points` [P,3], in units of the child's cell side 2 / 2^level; [N,8] float32.
 
-    The vertex denoiser's local input `near`, like core `octree::child_distances`: distances in float64 from
+    The vertex denoiser's local input `near`, like core `occupancy::child_distances`: distances in float64 from
     the float32 centres and points, rounded to float32 once.
     """
     kids = child_cells(parents, np.full(len(parents), 0xFF, np.uint8))  # bit order within each parent

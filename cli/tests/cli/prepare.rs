@@ -4,7 +4,7 @@ use crate::common::{fails_with, fixture, nexus, s};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
-use nexus_core::octree::morton_encode;
+use nexus_core::morton::morton_encode;
 use safetensors::tensor::Dtype;
 use safetensors::SafeTensors;
 use serde_json::Value;
