@@ -337,7 +337,7 @@ impl TopologyModels {
     /// are as exact as the mesh and the autoencoder errs on each
     /// differently, so the mean edge interval of 8 misses far fewer faces
     /// (ours, not the paper's:
-    /// `training/README.md`, "Symmetric ensembles").
+    /// `training/experiments/0023-symmetric-ensembles.md`).
     pub fn roundtrip_embeddings(
         &self,
         positions: &[[f32; 3]],

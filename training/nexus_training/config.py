@@ -153,8 +153,8 @@ def _tiny() -> RunConfig:
     return RunConfig()
 
 
-# The GPU sizes train with what lifted the CPU round trip at equal steps (training/README.md: augmentation,
-# wedge negatives); `tiny` keeps the paper's negatives so that the shipped bundle reproduces.
+# The GPU sizes train with what lifted the CPU round trip at equal steps (training/experiments/0017-augmentation.md,
+# 0020-wedge-negatives.md); `tiny` keeps the paper's negatives so that the shipped bundle reproduces.
 _GPU_RECIPE = dict(augment="yaw8", wedge_negatives=4)
 
 

@@ -1,8 +1,8 @@
 """PyTorch checkpoints of a bundle's topology models, rebuilt from its ONNX files, to fine-tune a shipped bundle.
 
     python -m nexus_training.import_bundle ../models/nexus-tiny --out runs/shipped
-    python -m nexus_training.train --stage denoiser --out runs/shipped/denoiser --resume \\
-        --autoencoder runs/shipped/autoencoder/ckpt.pt --data SHARDS --steps 17500
+    python -m nexus_training.train --stage denoiser --data SHARDS --out runs/shipped/denoiser \\
+        --resume --autoencoder runs/shipped/autoencoder/ckpt.pt --steps 45000
 
 A bundle ships ONNX files, not training checkpoints. The manifest records each run's full config,
 so the modules are rebuilt from it; the legacy exporter names most initializers after their

@@ -175,8 +175,8 @@ def wedges(faces: np.ndarray, num_vertices: int, per_vertex: int, rng: np.random
 
 def flips(faces: np.ndarray) -> np.ndarray:
     """The two triangles of each edge's flipped diagonal: for faces (u, w, x) and (u, w, y) on the edge u-w, the
-    triplets (u, x, y) and (w, x, y). The decoder's commonest false faces are these (training/README.md, "Face
-    probability"): the quad split the other way."""
+    triplets (u, x, y) and (w, x, y). The decoder's commonest false faces are these
+    (training/experiments/0022-face-probability.md): the quad split the other way."""
     f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if len(f) < 2:
         return np.zeros((0, 3), np.int64)

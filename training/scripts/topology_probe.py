@@ -1,4 +1,4 @@
-"""Diagnostics of the topology models (the figures of training/README.md).
+"""Diagnostics of the topology models (most figures of training/experiments/0012 to 0026).
 
     python scripts/topology_probe.py noise --autoencoder AE.pt --data SHARDS [--meshes 48]
         round-trip edge/face F1 when the encoder mean gets Gaussian noise of sigma x the latents' std

@@ -215,7 +215,8 @@ pub struct DecodeOptions {
     /// when a kept face uses it. All four positive means a probability above
     /// `1/16`, so `Some(1.0 / 16.0)` keeps every face the default keeps and
     /// recovers faces that one missed edge would lose (ours, not the paper's:
-    /// `training/README.md`, "Face probability"). `None`: the paper's rule.
+    /// `training/experiments/0022-face-probability.md`). `None`: the paper's
+    /// rule.
     pub min_face_probability: Option<f64>,
 }
 
