@@ -154,6 +154,7 @@ pub fn topology_decode(
             opts,
             s,
             evidence.as_ref(),
+            &mut || true,
         ),
     }
     .with_context(|| format!("decoding {}", input.display()))?;

@@ -220,8 +220,10 @@ pub fn generate(args: &GenerateArgs) -> Result<()> {
     let input = read_input(args.input.as_deref(), count, args.stage.seed)?;
     let bar = progress_bar(total, args.json);
     let mut on_progress = |p: &Progress| {
-        bar.inc(1);
-        bar.set_message(describe(p));
+        if !p.heartbeat {
+            bar.inc(1);
+            bar.set_message(describe(p));
+        }
         true
     };
     let generated = pipeline

@@ -169,6 +169,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
                 &args.decode,
                 surface,
                 evidence.as_ref(),
+                &mut || true,
             )
             .context("decoding the topology")?
         }

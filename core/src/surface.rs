@@ -267,6 +267,8 @@ pub enum SurfaceError {
     EvidenceNormals { points: usize, normals: usize },
     /// An option out of its range ([`SurfaceOptions::check`]).
     InvalidOption { name: &'static str, value: f64 },
+    /// The caller's `keep_going` answered `false`.
+    Cancelled,
 }
 
 impl core::fmt::Display for SurfaceError {
@@ -290,6 +292,7 @@ impl core::fmt::Display for SurfaceError {
             SurfaceError::InvalidOption { name, value } => {
                 write!(f, "the surface option {name} cannot be {value}")
             }
+            SurfaceError::Cancelled => write!(f, "the surface selection was cancelled"),
         }
     }
 }
@@ -633,6 +636,11 @@ const EAR_PASSES: usize = 16;
 
 /// What makes a triangle not among the candidates an ear worth offering:
 /// its score, or `None` to never offer it.
+/// How many candidates the selection works through between two
+/// `keep_going` checks: a few milliseconds in a browser, so that a cancel
+/// takes effect within about 100 ms.
+pub const CHECK_EVERY: usize = 256;
+
 pub type EarScore<'a> = &'a dyn Fn(&[u32; 3]) -> Option<f64>;
 
 /// The candidates (`[i, j, k]` into `positions`) that form a surface, in
@@ -648,13 +656,25 @@ pub fn select_surface(
     opts: &SurfaceOptions,
 ) -> Result<Vec<[u32; 3]>, SurfaceError> {
     let first: Vec<bool> = scores.iter().map(|&s| s >= min_score).collect();
-    select_surface_from(positions, candidates, scores, &first, budget, opts, None)
+    select_surface_from(
+        positions,
+        candidates,
+        scores,
+        &first,
+        budget,
+        opts,
+        None,
+        &mut || true,
+    )
 }
 
 /// [`select_surface`] with the first pass's candidates named by `first`
 /// (one flag per candidate) rather than by a score floor: the order is the
 /// score's, what may start the surface another rule's. With `ears`, hole
 /// filling goes on with the ears of the boundary ([`EarScore`]).
+/// `keep_going` is asked every [`CHECK_EVERY`] candidates and at each pass:
+/// `false` stops the work with [`SurfaceError::Cancelled`].
+#[allow(clippy::too_many_arguments)]
 pub fn select_surface_from(
     positions: &[[f32; 3]],
     candidates: &[[u32; 3]],
@@ -663,7 +683,15 @@ pub fn select_surface_from(
     budget: Option<usize>,
     opts: &SurfaceOptions,
     ears: Option<EarScore>,
+    keep_going: &mut dyn FnMut() -> bool,
 ) -> Result<Vec<[u32; 3]>, SurfaceError> {
+    let mut check = |n: usize| {
+        if n % CHECK_EVERY == 0 && !keep_going() {
+            Err(SurfaceError::Cancelled)
+        } else {
+            Ok(())
+        }
+    };
     for n in [scores.len(), first.len()] {
         if n != candidates.len() {
             return Err(SurfaceError::ScoreCountMismatch {
@@ -724,7 +752,8 @@ pub fn select_surface_from(
         fan: alloc::vec![(0, 0); positions.len()],
     };
     let mut taken = alloc::vec![false; candidates.len()];
-    for &i in &order {
+    for (n, &i) in order.iter().enumerate() {
+        check(n)?;
         if s.kept.len() >= budget {
             break;
         }
@@ -735,7 +764,8 @@ pub fn select_surface_from(
     if opts.fill_holes {
         for _ in 0..FILL_PASSES {
             let before = s.kept.len();
-            for &i in &order {
+            for (n, &i) in order.iter().enumerate() {
+                check(n)?;
                 if s.kept.len() >= budget {
                     break;
                 }
@@ -749,6 +779,7 @@ pub fn select_surface_from(
         }
         if let Some(score) = ears {
             for _ in 0..EAR_PASSES {
+                check(0)?;
                 if s.fill_ears(positions, score, budget, opts.shrink) == 0 {
                     break;
                 }
@@ -859,7 +890,17 @@ mod tests {
         let first = alloc::vec![true; cands.len()];
         let opts = SurfaceOptions::default();
         let select = |budget, ears: Option<EarScore>| {
-            select_surface_from(&pos, &cands, &scores, &first, budget, &opts, ears).unwrap()
+            select_surface_from(
+                &pos,
+                &cands,
+                &scores,
+                &first,
+                budget,
+                &opts,
+                ears,
+                &mut || true,
+            )
+            .unwrap()
         };
         let without = select(None, None);
         assert_eq!(without.len(), cands.len());

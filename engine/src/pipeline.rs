@@ -28,14 +28,14 @@ use nexus_core::mesh::dequantize_point;
 use nexus_core::occupancy::Selection;
 use nexus_core::orient::orient_faces;
 use nexus_core::simplify::simplify;
-use nexus_core::surface::{Evidence, SurfaceOptions};
-use nexus_core::topology::{decode_surface, decode_topology, DecodeOptions};
+use nexus_core::surface::{Evidence, SurfaceError, SurfaceOptions};
+use nexus_core::topology::{decode_surface, decode_topology, DecodeOptions, TopologyError};
 use nexus_core::Mesh;
 use web_time::Instant;
 
 use crate::bundle::Bundle;
 use crate::error::EngineError;
-use crate::progress::{report, Progress, ProgressFn, Stage};
+use crate::progress::{heartbeat, report, Progress, ProgressFn, Stage};
 use crate::topology::{check_topology_samples, pool_embeddings, TopologyModels, MAX_VERTICES};
 use crate::vertex::{
     budget_vertices, farthest_vertices, GrowOptions, Grown, VertexModels, VertexSource,
@@ -410,33 +410,41 @@ impl Pipeline {
             min_face_probability: options.min_face_probability,
             ..DecodeOptions::default()
         };
-        let decode = |samples: &[(Vec<f32>, Vec<f32>)]| {
-            let e = pool_embeddings(samples, dims.edge_width, dims.face_width)?;
-            match &r.surface {
-                None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits),
-                Some(s) => decode_surface(
-                    &e.edge,
-                    e.edge_width,
-                    &e.face,
-                    e.face_width,
-                    &positions,
-                    &limits,
-                    s,
-                    pass.evidence,
-                ),
+        let topology = {
+            let mut keep_going = heartbeat(progress, Stage::Decode);
+            let mut decode = |samples: &[(Vec<f32>, Vec<f32>)]| {
+                let e = pool_embeddings(samples, dims.edge_width, dims.face_width)?;
+                match &r.surface {
+                    None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits),
+                    Some(s) => decode_surface(
+                        &e.edge,
+                        e.edge_width,
+                        &e.face,
+                        e.face_width,
+                        &positions,
+                        &limits,
+                        s,
+                        pass.evidence,
+                        &mut keep_going,
+                    ),
+                }
+                .map_err(|e| match e {
+                    TopologyError::Surface(SurfaceError::Cancelled) => EngineError::Cancelled,
+                    e => EngineError::from(e),
+                })
+            };
+            let mut topology = decode(&decoded)?;
+            // Pooling thins the graph where the samples disagree (the smallest
+            // meshes most): under a budget, the first sample alone is kept when
+            // it comes closer to the budget.
+            if limits.budget.is_some_and(|b| topology.faces.len() < b) && decoded.len() > 1 {
+                let first = decode(&decoded[..1])?;
+                if first.faces.len() > topology.faces.len() {
+                    topology = first;
+                }
             }
-            .map_err(EngineError::from)
+            topology
         };
-        let mut topology = decode(&decoded)?;
-        // Pooling thins the graph where the samples disagree (the smallest
-        // meshes most): under a budget, the first sample alone is kept when
-        // it comes closer to the budget.
-        if limits.budget.is_some_and(|b| topology.faces.len() < b) && decoded.len() > 1 {
-            let first = decode(&decoded[..1])?;
-            if first.faces.len() > topology.faces.len() {
-                topology = first;
-            }
-        }
         clock.lap(Stage::Decode);
 
         report(progress, one_step(Stage::Orient))?;
@@ -479,6 +487,7 @@ fn one_step(stage: Stage) -> Progress {
         level: None,
         step: 0,
         steps: 1,
+        heartbeat: false,
     }
 }
 

@@ -5,6 +5,7 @@
 //! [`EngineError::Cancelled`], never a partial result.
 
 use nexus_core::flow::VelocityField;
+use web_time::Instant;
 
 use crate::error::EngineError;
 
@@ -47,10 +48,42 @@ pub struct Progress {
     pub level: Option<u8>,
     pub step: usize,
     pub steps: usize,
+    /// A check within a step, not a step: long work without model
+    /// evaluations (the surface decoding) asks about every
+    /// [`HEARTBEAT_SECONDS`] whether to go on, so that a cancel takes effect
+    /// soon. It counts toward no total.
+    pub heartbeat: bool,
 }
+
+/// Seconds between two heartbeats (see [`Progress::heartbeat`]).
+pub const HEARTBEAT_SECONDS: f64 = 0.02;
 
 /// The callback type: return `false` to cancel.
 pub type ProgressFn<'a> = dyn FnMut(&Progress) -> bool + 'a;
+
+/// A `keep_going` for core's long loops: a [`Progress::heartbeat`] of
+/// `stage` to `callback` at most every [`HEARTBEAT_SECONDS`] (the checks
+/// in between answer `true` at once), remembering a `false`.
+pub(crate) fn heartbeat<'a, 'b>(
+    callback: &'a mut ProgressFn<'b>,
+    stage: Stage,
+) -> impl FnMut() -> bool + use<'a, 'b> {
+    let mut last = Instant::now();
+    let mut stopped = false;
+    move || {
+        if !stopped && last.elapsed().as_secs_f64() >= HEARTBEAT_SECONDS {
+            last = Instant::now();
+            stopped = !callback(&Progress {
+                stage,
+                level: None,
+                step: 0,
+                steps: 1,
+                heartbeat: true,
+            });
+        }
+        !stopped
+    }
+}
 
 /// Reports `progress`, and turns a `false` answer into
 /// [`EngineError::Cancelled`].
@@ -83,6 +116,7 @@ impl<F: VelocityField<Error = EngineError>> VelocityField for Watched<'_, '_, F>
                 level: self.level,
                 step: self.step,
                 steps: self.steps,
+                heartbeat: false,
             },
         )?;
         self.step += 1;

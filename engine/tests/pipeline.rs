@@ -325,7 +325,9 @@ fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
     let options = learned(300, None);
     let a = pipeline()
         .generate(&p, &n, &options, &mut |p| {
-            seen.push(*p);
+            if !p.heartbeat {
+                seen.push(*p);
+            }
             true
         })
         .unwrap()
@@ -360,8 +362,8 @@ fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
     assert_eq!(pipeline().progress_total(&options).unwrap(), seen.len());
     let mut reports = 0;
     let c = pipeline()
-        .generate(&p, &n, &quick(300), &mut |_| {
-            reports += 1;
+        .generate(&p, &n, &quick(300), &mut |p| {
+            reports += usize::from(!p.heartbeat);
             true
         })
         .unwrap()
@@ -374,7 +376,9 @@ fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
         let mut seen: Vec<Progress> = Vec::new();
         let mesh = pipeline()
             .generate(&p, &n, &quick(faces), &mut |p| {
-                seen.push(*p);
+                if !p.heartbeat {
+                    seen.push(*p);
+                }
                 true
             })
             .unwrap()
@@ -391,6 +395,25 @@ fn the_same_seed_gives_the_same_mesh_and_progress_is_in_order() {
         );
         assert!(seen.iter().any(|p| p.stage == Stage::Simplify));
     }
+}
+
+#[test]
+fn a_cancel_at_a_heartbeat_of_the_surface_decoding_stops_it() {
+    // 500 vertices: the decoding runs far longer than a heartbeat's 20 ms
+    // in a test build, so it asks in between
+    let (p, n) = cloud(&rock(), 2048);
+    let mut heartbeats = 0;
+    let err = pipeline()
+        .generate(&p, &n, &quick(1000), &mut |p| {
+            if p.heartbeat {
+                assert_eq!(p.stage, Stage::Decode);
+                heartbeats += 1;
+            }
+            !p.heartbeat
+        })
+        .unwrap_err();
+    assert!(matches!(err, EngineError::Cancelled), "{err}");
+    assert_eq!(heartbeats, 1, "the first heartbeat's answer stops the work");
 }
 
 #[test]

@@ -264,6 +264,7 @@ fn progress_object(p: &Progress, done: usize, total: usize) -> JsValue {
         ("steps", JsValue::from_f64(p.steps as f64)),
         ("done", JsValue::from_f64(done as f64)),
         ("total", JsValue::from_f64(total as f64)),
+        ("heartbeat", p.heartbeat.into()),
     ])
 }
 
@@ -288,8 +289,10 @@ impl Pipeline {
     /// "threshold"; 2: edge-manifold), minFaceProbability (in (0, 1)) }`,
     /// each optional. `progress({ stage, level, step, steps, done, total })`
     /// is called before every model evaluation (`done / total`: the share of
-    /// the whole generation finished, monotone) and once more at the end
-    /// with `done == total`; returning `false` cancels (the error
+    /// the whole generation finished, monotone), once more at the end
+    /// with `done == total`, and in between as a heartbeat (`heartbeat:
+    /// true`, `done` unchanged) about every 20 ms of the surface decoding,
+    /// so that a cancel takes effect soon; returning `false` cancels (the error
     /// is then named `AbortError`), and an exception it throws ends the
     /// generation with that exception.
     ///
@@ -317,7 +320,9 @@ impl Pipeline {
             last_stage = p.stage;
             let Some(f) = &progress else { return true };
             let report = progress_object(p, done, total);
-            done = (done + 1).min(total);
+            if !p.heartbeat {
+                done = (done + 1).min(total);
+            }
             match f.call1(&JsValue::NULL, &report) {
                 Ok(answer) => answer != JsValue::FALSE,
                 Err(e) => {
@@ -348,6 +353,7 @@ impl Pipeline {
                 level: None,
                 step: 1,
                 steps: 1,
+                heartbeat: false,
             };
             f.call1(&JsValue::NULL, &progress_object(&last, total, total))?;
         }

@@ -1,7 +1,8 @@
 // The browser benchmark page: the same input and seed as the native run
 // (`nexus generate MESH --points N --faces F --seed S`): the mesh is
 // normalized, N points are sampled on it with the seed, then the pipeline
-// runs `runs` times after one warm-up. The result goes to
+// runs `runs` times after one warm-up, then is cancelled at a few times to
+// measure how soon a cancel takes effect. The result goes to
 // window.benchResult (run.js reads it) and to the page.
 import * as nexus from '../src/index.js';
 
@@ -36,7 +37,27 @@ async function main() {
     const total = (performance.now() - t) / 1000;
     if (r > 0) samples.push({ ...result.stageSeconds, total });
   }
+  // Cancel latency: the progress callback asks to stop once `at` ms have
+  // passed; the latency is how long generate then takes to give up (the
+  // worker's Atomics flag is read in that same callback).
+  const cancelLatency = [];
+  for (const at of [50, 150, 300, 600, 1000]) {
+    const start = performance.now();
+    let stage = null;
+    try {
+      pipeline.generate(input, options, (p) => {
+        if (performance.now() - start < at) return true;
+        stage ??= p.stage;
+        return false;
+      });
+    } catch (e) {
+      if (e.name !== 'AbortError') throw e;
+    }
+    const elapsed = performance.now() - start;
+    if (stage !== null) cancelLatency.push({ at, stage, seconds: (elapsed - at) / 1000 });
+  }
   return {
+    cancelLatency,
     userAgent: navigator.userAgent,
     crossOriginIsolated,
     points,

@@ -2,7 +2,8 @@
 // headless Chromium (Debian's, via playwright-core) runs bench/index.html,
 // and the native `nexus generate` runs the same mesh, point count, face
 // budget and seed. Prints the median seconds per stage of both, their
-// ratio, and the package sizes (wasm raw and gzipped, the bundle gzipped).
+// ratio, how soon a cancel takes effect, and the package sizes (wasm raw
+// and gzipped, the bundle gzipped).
 //
 // Usage: node web/bench/run.js [--mesh PATH] [--points N] [--faces F]
 //        [--seed S] [--depth D] [--runs R] [--bundle DIR]
@@ -114,5 +115,7 @@ console.log(`input ${args.mesh}, ${args.points} points, face budget ${args.faces
 console.log(`faces: wasm ${browser.generatedFaces}, native ${native.generatedFaces}`);
 console.log('| stage | wasm (s) | native (s) | wasm / native |\n|---|---|---|---|');
 for (const r of rows) console.log(`| ${r.stage} | ${r.wasm.toFixed(3)} | ${r.native.toFixed(3)} | ${r.ratio.toFixed(2)} |`);
+console.log('\n| cancel asked at (ms) | in stage | took effect after (ms) |\n|---|---|---|');
+for (const c of browser.cancelLatency) console.log(`| ${c.at} | ${c.stage} | ${(c.seconds * 1000).toFixed(0)} |`);
 const mb = (b) => `${(b / 1e6).toFixed(2)} MB`;
 console.log(`\nwasm ${mb(size.wasm)} (${mb(size.wasmGzip)} gzipped); bundle ${mb(size.bundleRaw)} (${mb(size.bundleGzip)} gzipped)`);

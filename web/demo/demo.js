@@ -153,7 +153,14 @@ ui.showWireframe.addEventListener('change', () => {
 
 // --- state and messages -----------------------------------------------------
 
-const nexus = createWorker({ bundle: bundleUrl });
+// The models' load shows its bytes; they come from the Cache API on the next visit.
+const nexus = createWorker({
+  bundle: bundleUrl,
+  onLoadProgress: ({ loaded, total }) => {
+    const mb = (n) => (n / 1e6).toFixed(1);
+    ui.status.textContent = total ? `Loading the models: ${mb(loaded)} / ${mb(total)} MB` : `Loading the models: ${mb(loaded)} MB`;
+  },
+});
 let input = null; // { points, normals, name }
 let result = null;
 let modelsReady = false;

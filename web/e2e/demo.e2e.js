@@ -101,6 +101,21 @@ try {
   console.log(`malformed file: "${message}"`);
   assert.equal(await text('face-count'), String(faces), 'the last result stays');
   assert.deepEqual(failures, []);
+
+  // A second visit reads the models from the Cache API: no model file crosses the network.
+  const fetched = [];
+  page.on('request', (r) => {
+    if (r.url().endsWith('.onnx')) fetched.push(r.url());
+  });
+  await page.reload();
+  await page.waitForFunction(() => document.querySelector('[data-testid=status]').textContent.startsWith('Models:'), null, {
+    timeout: 120_000,
+  });
+  const cached = await page.evaluate(async () => (await (await caches.open('nexus-bundles')).keys()).length);
+  assert.ok(cached >= 2, `${cached} bundle files in the cache`);
+  assert.deepEqual(fetched, [], 'the reload fetched model files');
+  console.log(`second visit: the ${cached} model files came from the cache`);
+  assert.deepEqual(failures, []);
   console.log('e2e: ok');
 } finally {
   await browser.close();

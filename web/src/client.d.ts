@@ -1,9 +1,23 @@
 // Types of nexus-web/worker.
-import type { BundleFiles, Generated, GenerateOptions, Mesh, MeshFormat, MeshInfo, PointCloud, Progress } from './index.js';
+import type {
+  BundleFiles,
+  Generated,
+  GenerateOptions,
+  LoadProgress,
+  Mesh,
+  MeshFormat,
+  MeshInfo,
+  PointCloud,
+  Progress,
+} from './index.js';
 
 export interface WorkerOptions {
   /** A bundle folder URL, or its files. */
   bundle?: string | URL | BundleFiles;
+  /** Bytes of the bundle fetched, on each (re)start of the worker: `loaded / total` only grows, to 1. */
+  onLoadProgress?: (progress: LoadProgress) => void;
+  /** The Cache API cache that keeps the bundle's files for the next visit (default 'nexus-bundles'), or false. */
+  cache?: string | false;
   /** Where the worker loads the wasm from (default: the package's .wasm, which Vite and webpack 5 emit as an asset). */
   wasm?: string | URL | BufferSource | WebAssembly.Module;
   /**

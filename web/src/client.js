@@ -21,6 +21,11 @@ const canShare = () => typeof SharedArrayBuffer !== 'undefined' && globalThis.cr
 /**
  * Starts a worker. Options:
  * - `bundle`: URL of a bundle folder, or a Map of file name to bytes;
+ * - `onLoadProgress({ loaded, total })`: bytes of the bundle fetched so far
+ *   (`loaded / total` only grows, to 1; `total` is null when the server
+ *   sends no length), on each (re)start of the worker;
+ * - `cache`: the Cache API cache that keeps the bundle's files for the next
+ *   visit (default 'nexus-bundles'), or false;
  * - `wasm`: where the worker loads the wasm from (URL, bytes or
  *   WebAssembly.Module); default: next to the package's files;
  * - `workerUrl`: the worker script, for unusual setups only (a bundler
@@ -61,7 +66,8 @@ export class NexusWorker {
       u instanceof URL || typeof u === 'string' ? new URL(String(u), globalThis.location?.href).href : u;
     const bundle = absolute(this.options.bundle);
     const wasm = absolute(this.options.wasm);
-    return this.request({ type: 'init', wasm, bundle }).then((r) => {
+    const init = { type: 'init', wasm, bundle, cache: this.options.cache };
+    return this.request(init, this.options.onLoadProgress).then((r) => {
       this.manifest = r.manifest;
       return this;
     });

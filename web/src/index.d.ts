@@ -92,12 +92,39 @@ export function evaluateMeshes(
 /** Bytes of a URL (fetch; the file system for file: URLs under node). */
 export function fetchBytes(url: string | URL): Promise<Uint8Array>;
 
-/** manifest.json and every file it lists (or those of `models`), from a bundle folder URL. */
+/** Bytes fetched while a bundle loads: `loaded / total` only grows, to 1; `total` is null when a server sends no length. */
+export interface LoadProgress {
+  loaded: number;
+  total: number | null;
+}
+
+/** Options of a bundle's load. */
+export interface LoadOptions {
+  /** Only these models' files are fetched (and usable). */
+  models?: string[];
+  onProgress?: (progress: LoadProgress) => void;
+  /** The Cache API cache that keeps the files for the next visit (default `DEFAULT_CACHE`), or false. */
+  cache?: string | false;
+}
+
+/** A URL opened for `loadBundleFiles`: its size (null when unknown) and its bytes, streamed. */
+export interface OpenedUrl {
+  size: number | null;
+  read(onChunk: (byteCount: number) => void): Promise<Uint8Array>;
+}
+
+/** Opens a URL with fetch (a cached copy under `cache.key` when the Cache API has one), or a file: URL under node. */
+export function openUrl(url: string | URL, cache?: { name: string; key: string } | null): Promise<OpenedUrl>;
+
+/** manifest.json and every file it lists (or those of `options.models`), from a bundle folder URL. */
 export function loadBundleFiles(
   baseUrl: string | URL,
-  fetchBytes: (url: URL) => Promise<Uint8Array>,
-  models?: string[],
+  open: (url: URL, cache: { name: string; key: string } | null) => Promise<OpenedUrl>,
+  options?: LoadOptions,
 ): Promise<Map<string, Uint8Array>>;
+
+/** The Cache API cache name that bundle files are kept in by default. */
+export const DEFAULT_CACHE: string;
 
 /** The models a generation with the default options uses: the topology denoiser and decoder. */
 export const GENERATION_MODELS: string[];
@@ -107,9 +134,10 @@ export type BundleFiles = Map<string, Uint8Array | ArrayBuffer> | Record<string,
 /**
  * A bundle from a folder URL or from its files; the sha256 of each model is checked. With `models`, only
  * those are fetched and needed (`GENERATION_MODELS`: 4.5 of nexus-tiny's 9.6 MB); the others are then no
- * `hasModel`, and options that need them (`vertices: 'learned'`) are refused with a clear error.
+ * `hasModel`, and options that need them (`vertices: 'learned'`) are refused with a clear error. From a URL, each file is
+ * kept in the Cache API (keyed by its sha256) for the next visit, and `onProgress` sees the bytes fetched.
  */
-export function loadBundle(source: string | URL | BundleFiles, options?: { models?: string[] }): Promise<Bundle>;
+export function loadBundle(source: string | URL | BundleFiles, options?: LoadOptions): Promise<Bundle>;
 
 export class Bundle {
   readonly name: string;
@@ -148,6 +176,11 @@ export interface Progress {
    */
   done: number;
   total: number;
+  /**
+   * A check within the surface decoding (about every 20 ms), not a step: `done` is unchanged. Returning false
+   * cancels here as at any report.
+   */
+  heartbeat: boolean;
 }
 
 /** The names of `Pipeline.generate`'s options, those of `GenerateOptions`; any other is refused. */

@@ -3,9 +3,9 @@
 // main thread blocks the page while it runs: pages should use the worker
 // (`nexus-web/worker`), which runs this same API off the main thread.
 import initWasm, * as raw from '../dist/nexus_wasm.js';
-import { loadBundleFiles, GENERATION_MODELS } from './bundle.js';
+import { loadBundleFiles, GENERATION_MODELS, DEFAULT_CACHE } from './bundle.js';
 
-export { loadBundleFiles, GENERATION_MODELS };
+export { loadBundleFiles, GENERATION_MODELS, DEFAULT_CACHE };
 
 /** The default location of the wasm, next to this package's files. */
 export const defaultWasmUrl = new URL('../dist/nexus_wasm_bg.wasm', import.meta.url);
@@ -28,6 +28,65 @@ export async function fetchBytes(url) {
     throw new Error(`nexus: fetching ${u.href} failed: HTTP ${response.status} ${response.statusText}`);
   }
   return new Uint8Array(await response.arrayBuffer());
+}
+
+/**
+ * Opens a URL for `loadBundleFiles`: `{ size, read(onChunk) }`, the body
+ * streamed in chunks. With `cache` (`{ name, key }`) and the Cache API, a
+ * cached copy is read instead of the network, and a fetched file is stored
+ * once read whole (best effort: a full or disabled store only costs the
+ * download next time). file: URLs under node are read from the disk.
+ */
+export async function openUrl(url, cache = null) {
+  const u = url instanceof URL ? url : new URL(String(url), globalThis.location?.href ?? import.meta.url);
+  if (u.protocol === 'file:' && isNode) {
+    const bytes = await fetchBytes(u);
+    return { size: bytes.length, read: async (onChunk) => (onChunk(bytes.length), bytes) };
+  }
+  const store = cache && globalThis.caches ? await caches.open(cache.name).catch(() => null) : null;
+  const hit = store ? await store.match(cache.key).catch(() => undefined) : undefined;
+  const response = hit ?? (await fetch(u));
+  if (!response.ok) {
+    throw new Error(`nexus: fetching ${u.href} failed: HTTP ${response.status} ${response.statusText}`);
+  }
+  const length = Number(response.headers.get('content-length'));
+  return {
+    size: response.headers.has('content-length') && Number.isFinite(length) ? length : null,
+    read: async (onChunk) => {
+      const bytes = await readBody(response, onChunk);
+      if (store && !hit) {
+        const copy = new Response(bytes, { headers: { 'content-length': String(bytes.length) } });
+        await store.put(cache.key, copy).catch(() => {});
+      }
+      return bytes;
+    },
+  };
+}
+
+/** A response's body as one Uint8Array, `onChunk(byteCount)` called per chunk read. */
+async function readBody(response, onChunk) {
+  if (!response.body?.getReader) {
+    const bytes = new Uint8Array(await response.arrayBuffer());
+    onChunk(bytes.length);
+    return bytes;
+  }
+  const reader = response.body.getReader();
+  const chunks = [];
+  let length = 0;
+  for (;;) {
+    const { done, value } = await reader.read();
+    if (done) break;
+    chunks.push(value);
+    length += value.length;
+    onChunk(value.length);
+  }
+  const bytes = new Uint8Array(length);
+  let at = 0;
+  for (const c of chunks) {
+    bytes.set(c, at);
+    at += c.length;
+  }
+  return bytes;
 }
 
 async function wasmSource(wasm) {
@@ -198,14 +257,17 @@ export function evaluateMeshes(pred, truth, options = {}) {
 
 /**
  * A model bundle: from a URL of its folder (manifest.json and the files it
- * lists are fetched) or from a Map / object of file name to bytes. With
- * `{ models }` (model names, e.g. `GENERATION_MODELS`), only those are
- * fetched and needed; the others are then no `hasModel`.
+ * lists are fetched) or from a Map / object of file name to bytes. Options:
+ * `models` (model names, e.g. `GENERATION_MODELS`): only those are fetched
+ * and needed; the others are then no `hasModel`. `onProgress({ loaded,
+ * total })`: bytes fetched (see `loadBundleFiles`). `cache`: the Cache API
+ * cache that keeps the files for the next visit (default `DEFAULT_CACHE`),
+ * or false.
  */
-export async function loadBundle(source, { models } = {}) {
+export async function loadBundle(source, { models, onProgress, cache } = {}) {
   const files = source instanceof Map || (typeof source === 'object' && !(source instanceof URL))
     ? source
-    : await loadBundleFiles(source, fetchBytes, models);
+    : await loadBundleFiles(source, openUrl, { models, onProgress, cache });
   await init();
   return new Bundle(call('loadBundle', () => raw.ModelBundle.fromFiles(files, models !== undefined)));
 }

@@ -1,7 +1,8 @@
 // The Web Worker entry of nexus-web (a module worker). It runs the
 // main-thread API here, so that generation never blocks the page. Talk to
 // it through `nexus-web/worker` (client.js); the protocol is:
-//   -> { type: 'init', id, wasm?, bundle? }        <- { type: 'ready', id, manifest }
+//   -> { type: 'init', id, wasm?, bundle?, cache? } <- { type: 'progress', id, progress: { loaded, total } } ...
+//                                                  <- { type: 'ready', id, manifest }
 //   -> { type: 'call', id, method, args }          <- { type: 'result', id, value }
 //   -> { type: 'generate', id, points, normals, options, cancel? }
 //                                                  <- { type: 'progress', id, progress } ...
@@ -15,6 +16,7 @@ let bundle = null;
 let pipeline = null;
 // where the bundle came from, to fetch the vertex models when first asked for
 let bundleSource = null;
+let bundleCache;
 
 const methods = {
   readMesh: (data, format) => nexus.readMesh(data, format),
@@ -51,7 +53,9 @@ async function handle(msg) {
         // Only the models the default generation uses are fetched; the
         // vertex models follow when `vertices: 'learned'` first asks.
         bundleSource = msg.bundle;
-        bundle = await nexus.loadBundle(msg.bundle, { models: nexus.GENERATION_MODELS });
+        bundleCache = msg.cache;
+        const onProgress = (progress) => self.postMessage({ type: 'progress', id: msg.id, progress });
+        bundle = await nexus.loadBundle(msg.bundle, { models: nexus.GENERATION_MODELS, onProgress, cache: msg.cache });
         pipeline = bundle.hasModel('topology_denoiser') ? new nexus.Pipeline(bundle) : null;
       }
       return { type: 'ready', id: msg.id, manifest: bundle?.manifest ?? null };
@@ -66,7 +70,7 @@ async function handle(msg) {
       if (!bundle) throw new Error('nexus worker: no model bundle was loaded (pass `bundle` to createWorker)');
       if (!pipeline) throw new Error(`nexus worker: the bundle ${bundle.name} has no topology_denoiser`);
       if (msg.options?.vertices === 'learned' && !bundle.hasModel('vertex_denoiser')) {
-        const all = await nexus.loadBundle(bundleSource);
+        const all = await nexus.loadBundle(bundleSource, { cache: bundleCache });
         if (all.hasModel('vertex_denoiser') && all.hasModel('condition_encoder')) {
           pipeline.free();
           bundle.free();

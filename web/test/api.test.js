@@ -138,7 +138,7 @@ test('the shipped topology bundle loads from a URL and runs', async () => {
 });
 
 test('a corrupted bundle file is an error naming it', async () => {
-  const files = await nexus.loadBundleFiles(topologyBundle, nexus.fetchBytes);
+  const files = await nexus.loadBundleFiles(topologyBundle, nexus.openUrl);
   const bad = new Map(files);
   const decoder = Uint8Array.from(files.get('topology_decoder.onnx'));
   decoder[500] ^= 0xff;
@@ -192,11 +192,19 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   const declared = [...body.slice(0, body.indexOf('\n}')).matchAll(/^ {2}(\w+)\?:/gm)].map((m) => m[1]);
   assert.deepEqual([...declared].sort(), [...nexus.generateOptionNames()].sort());
   assert.throws(() => pipeline.generate(input, { ...quick, vertices: 'octree' }), { message: /unknown vertex source/ });
-  // one overall fraction: the same total throughout, done counting up to it
+  // one overall fraction: the same total throughout, done counting up to it over the steps; heartbeats are
+  // checks within the surface decoding (when it runs long enough to need one)
   const total = seen[0].total;
   assert.ok(total > 5 && seen.every((p) => p.total === total));
-  assert.deepEqual(seen.map((p) => p.done), [...Array(seen.length).keys()]);
+  const steps = seen.filter((p) => !p.heartbeat);
+  assert.deepEqual(steps.map((p) => p.done), [...Array(steps.length).keys()]);
   assert.equal(seen.at(-1).done, total);
+  // a heartbeat counts nothing: it shows the count of the report after it
+  seen.forEach((p, i) => {
+    if (!p.heartbeat) return;
+    assert.equal(p.stage, 'decode');
+    assert.equal(p.done, (seen.slice(i + 1).find((q) => !q.heartbeat) ?? { done: total }).done);
+  });
   // In the frame of the input: inside the cube that normalization maps to
   // [-1, 1]^3 (the bounding box's centre, half its longest side).
   const axes = [0, 1, 2].map((k) => {

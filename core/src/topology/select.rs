@@ -11,7 +11,10 @@ use super::{shared_vertex_count, DecodeOptions, TopologyError};
 use crate::interval::edge_interval;
 use crate::math::ln64;
 use crate::metrics::{face_edges, Topology};
-use crate::surface::{nearest_vertices, select_surface_from, EarScore, Evidence, SurfaceOptions};
+use crate::surface::{
+    nearest_vertices, select_surface_from, EarScore, Evidence, SurfaceError, SurfaceOptions,
+    CHECK_EVERY,
+};
 
 /// Edges and faces that form a surface: the candidate faces (triangles of
 /// the pairs with `σ(d) > fill_probability` whose probability `σ(face) Π
@@ -27,6 +30,10 @@ use crate::surface::{nearest_vertices, select_surface_from, EarScore, Evidence, 
 /// a face scores `max(log p, log min_learned_probability)` plus its
 /// [`Evidence`] log-likelihood; hole filling then offers the boundary's
 /// ears whose log-likelihood is above `log min_probability`.
+///
+/// `keep_going` is asked between the steps and every
+/// [`CHECK_EVERY`] candidates within them: `false` stops the decoding with
+/// [`SurfaceError::Cancelled`](crate::surface::SurfaceError::Cancelled).
 #[allow(clippy::too_many_arguments)]
 pub fn decode_surface(
     edge: &[f32],
@@ -37,7 +44,9 @@ pub fn decode_surface(
     opts: &DecodeOptions,
     surface: &SurfaceOptions,
     evidence: Option<&Evidence>,
+    keep_going: &mut dyn FnMut() -> bool,
 ) -> Result<Topology, TopologyError> {
+    let cancelled = || TopologyError::Surface(SurfaceError::Cancelled);
     let ve = shared_vertex_count(edge, edge_width, face, face_width)?;
     if positions.len() != ve {
         return Err(TopologyError::VertexCountMismatch {
@@ -84,26 +93,32 @@ pub fn decode_surface(
             .max(positions.len().saturating_mul(per_vertex * per_vertex / 2)),
         ..*opts
     };
+    if !keep_going() {
+        return Err(cancelled());
+    }
     let candidates = triangles_where(face, face_width, &candidate_edges, &bounded, |f| {
         face_log_p(f).max(log_floor) > min_log_p
     })?;
     // (face, score, whether the first pass may take it: its learned part
     // above `main`); the score adds the evidence, which only orders
     let log_main = ln64(main);
-    let mut scored: Vec<([u32; 3], f64, bool)> = candidates
-        .iter()
-        .filter_map(|f| {
-            let learned = face_log_p(f).max(log_floor);
-            let first = learned >= log_main;
-            match &geometry {
-                None => Some((*f, learned, first)),
-                Some(g) => {
-                    let e = g(f);
-                    (e > min_log_p).then_some((*f, learned + e, first))
+    let mut scored: Vec<([u32; 3], f64, bool)> = Vec::new();
+    for (n, f) in candidates.iter().enumerate() {
+        if n % CHECK_EVERY == 0 && !keep_going() {
+            return Err(cancelled());
+        }
+        let learned = face_log_p(f).max(log_floor);
+        let first = learned >= log_main;
+        match &geometry {
+            None => scored.push((*f, learned, first)),
+            Some(g) => {
+                let e = g(f);
+                if e > min_log_p {
+                    scored.push((*f, learned + e, first));
                 }
             }
-        })
-        .collect();
+        }
+    }
     let cap = surface
         .candidates_per_vertex
         .saturating_mul(positions.len());
@@ -137,6 +152,7 @@ pub fn decode_surface(
         opts.budget,
         surface,
         ear_score.as_ref().map(|f| f as EarScore),
+        keep_going,
     )
     .map_err(TopologyError::Surface)?;
     faces.sort_unstable();
@@ -188,7 +204,6 @@ mod tests {
     use super::*;
     use crate::metrics::{compare_topology, mesh_topology};
     use crate::rng::Rng;
-    use crate::surface::SurfaceError;
 
     /// Uninformative embeddings (every interval 0: each face has probability
     /// 1/16) for `v` vertices.
@@ -216,6 +231,7 @@ mod tests {
                 &DecodeOptions::default(),
                 &SurfaceOptions::default(),
                 evidence,
+                &mut || true,
             )
             .unwrap()
         };
@@ -238,6 +254,7 @@ mod tests {
                 ..SurfaceOptions::default()
             },
             Some(&evidence),
+            &mut || true,
         )
         .unwrap_err();
         assert!(matches!(
@@ -247,6 +264,49 @@ mod tests {
                 ..
             })
         ));
+    }
+
+    #[test]
+    fn keep_going_is_asked_through_the_work_and_false_stops_it() {
+        let (positions, truth) = crate::test_shapes::icosphere();
+        let mesh = crate::Mesh {
+            positions: positions.clone(),
+            faces: truth,
+        };
+        let s = crate::sample::sample_surface(&mesh, 4000, &mut Rng::new(3)).unwrap();
+        let evidence = Evidence::new(&s.points, &s.normals).unwrap();
+        let z = flat_embeddings(positions.len());
+        let run = |keep_going: &mut dyn FnMut() -> bool| {
+            decode_surface(
+                &z,
+                8,
+                &z,
+                8,
+                &positions,
+                &DecodeOptions::default(),
+                &SurfaceOptions::default(),
+                Some(&evidence),
+                keep_going,
+            )
+        };
+        let mut asked = 0;
+        let whole = run(&mut || {
+            asked += 1;
+            true
+        })
+        .unwrap();
+        assert!(asked >= 4, "asked {asked} times");
+        // a cancel at any check: an error, never a partial surface
+        for stop_at in [1, 2, asked] {
+            let mut n = 0;
+            let err = run(&mut || {
+                n += 1;
+                n < stop_at
+            })
+            .unwrap_err();
+            assert_eq!(err, TopologyError::Surface(SurfaceError::Cancelled));
+        }
+        assert!(!whole.faces.is_empty());
     }
 
     #[test]
