@@ -20,7 +20,6 @@ class AutoencoderConfig:
     shared: bool = False  # ablation: faces use the edge embedding instead of their own
     fourier: int = 8  # sinusoidal frequencies per axis for the encoder's position features
     mlp_ratio: float = 4.0  # MLP hidden size / width in every block
-    decoder_fourier: int = 0  # > 0: the decoder also reads sinusoidal position features (absolute, beside RoPE)
 
 
 @dataclass
@@ -32,7 +31,6 @@ class DenoiserConfig:
     layers: int = 4  # adaLN transformer blocks
     condition: int = 0  # width of the optional condition tokens (0 = no cross-attention)
     mlp_ratio: float = 4.0  # MLP hidden size / width
-    fourier: int = 0  # > 0: sinusoidal position features are added to the input (absolute, beside RoPE)
 
 
 @dataclass
@@ -192,18 +190,29 @@ def to_dict(cfg: RunConfig) -> dict:
     return dataclasses.asdict(cfg)
 
 
-# Train options deleted after they measured level (training/experiments/), with the value that meant "off": a
-# checkpoint saved with them off still loads; one that used them says so.
+# Options deleted after they measured level or worse (training/experiments/), by config section, with the value that
+# meant "off": a checkpoint or bundle manifest saved with them off still loads; one that used them says so.
 DELETED_TRAIN_KEYS = {"flip_negatives": False, "graph_negative_weight": 0.0, "crowded_face_weight": 0.0}
+DELETED_MODEL_KEYS = {
+    "autoencoder": {"decoder_fourier": 0},  # absolute positions in the decoder (0013-decoder-positions.md)
+    "denoiser": {"fourier": 0},  # absolute positions in the denoiser's input (0013-decoder-positions.md)
+}
+DELETED_KEYS = {"train": DELETED_TRAIN_KEYS, **DELETED_MODEL_KEYS}
+
+
+def without_deleted(section: str, d: dict) -> dict:
+    """A copy of the recorded `section` of a config without its deleted keys; ValueError naming the key when the
+    record used one (a value other than its "off")."""
+    d = dict(d)
+    for key, off in DELETED_KEYS.get(section, {}).items():
+        if key in d and d.pop(key) != off:
+            raise ValueError(f"this run used {section}.{key}, which was deleted (see training/experiments/)")
+    return d
 
 
 def from_dict(d: dict) -> RunConfig:
-    train = dict(d["train"])
-    for key, off in DELETED_TRAIN_KEYS.items():
-        if key in train and train.pop(key) != off:
-            raise ValueError(f"this run used train.{key}, which was deleted (see training/experiments/)")
     return RunConfig(
-        AutoencoderConfig(**d["autoencoder"]),
-        DenoiserConfig(**d["denoiser"]),
-        TrainConfig(**train),
+        AutoencoderConfig(**without_deleted("autoencoder", d["autoencoder"])),
+        DenoiserConfig(**without_deleted("denoiser", d["denoiser"])),
+        TrainConfig(**without_deleted("train", d["train"])),
     )

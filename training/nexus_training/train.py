@@ -173,9 +173,9 @@ def validate_autoencoder(model: TopologyAutoencoder, val: MeshDataset, device, l
 
 def load_checkpoint(path, model_class, config_class, section: str, device="cpu"):
     """(model in eval mode on `device`, checkpoint dict): `model_class` built from the `section` of the
-    checkpoint's recorded config, with its weights."""
+    checkpoint's recorded config (less the deleted options it has off), with its weights."""
     ck = torch.load(path, map_location="cpu", weights_only=False)
-    model = model_class(config_class(**ck["config"][section]))
+    model = model_class(config_class(**C.without_deleted(section, ck["config"][section])))
     model.load_state_dict(ck["model"])
     return model.to(device).eval(), ck
 

@@ -19,8 +19,8 @@ def bundle(shards, tmp_path_factory):
     d = tmp_path_factory.mktemp("bundle")
     cfg = C.get_config("tiny")
     cfg.autoencoder = C.AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8,
-                                          face_width=8, latent=4, decoder_fourier=3)
-    cfg.denoiser = C.DenoiserConfig(width=24, heads=2, layers=1, latent=4, fourier=3)
+                                          face_width=8, latent=4)
+    cfg.denoiser = C.DenoiserConfig(width=24, heads=2, layers=1, latent=4)
     ae = TopologyAutoencoder(cfg.autoencoder)
     dn = TopologyDenoiser(cfg.denoiser)
     with torch.no_grad():
@@ -95,6 +95,21 @@ def test_import_rebuilds_the_exported_weights(bundle, tmp_path):
     for name, p in dn.state_dict().items():
         assert torch.equal(p, dn2.state_dict()[name]), name
     assert ck["latent_scale"] == 2.0 and ck["step"] == 3 and "optimizer" not in ck
+
+
+def test_import_reads_the_shipped_bundle_whose_manifest_records_deleted_options_off(tmp_path):
+    from pathlib import Path
+
+    from nexus_training.import_bundle import import_bundle
+    from nexus_training.train import load_autoencoder, load_denoiser
+    shipped = Path(__file__).resolve().parents[2] / "models" / "nexus-tiny"
+    recorded = json.loads((shipped / "manifest.json").read_text())["training"]["topology"]["denoiser"]["config"]
+    assert recorded["autoencoder"]["decoder_fourier"] == 0 and recorded["denoiser"]["fourier"] == 0
+    res = import_bundle(shipped, tmp_path / "ck")
+    assert set(res["checkpoints"]) == {"autoencoder", "denoiser"}
+    ae, _ = load_autoencoder(res["checkpoints"]["autoencoder"], "cpu")
+    dn, _ = load_denoiser(res["checkpoints"]["denoiser"])
+    assert ae.cfg.width == dn.cfg.width == 96 and not hasattr(dn.cfg, "fourier")
 
 
 def test_import_refuses_a_truncated_file(bundle, tmp_path):

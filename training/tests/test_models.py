@@ -30,21 +30,21 @@ def test_autoencoder_shapes_and_padding_invariance(shards):
     assert torch.allclose(m1[0], m2[0, :n], atol=1e-5) and torch.allclose(z1[0], z2[0, :n], atol=1e-5)
 
 
-def test_absolute_position_features_break_the_translation_invariance_of_rope():
-    # RoPE alone sees relative positions only, so the decoder cannot tell a shifted mesh from the original;
-    # `decoder_fourier` gives it absolute positions (the same holds for the denoiser's `fourier`)
+def test_rope_only_models_are_translation_invariant():
+    # RoPE alone sees relative positions only, so neither the decoder nor the denoiser can tell a shifted mesh from
+    # the original (absolute position features, which broke this, were deleted: experiments/0013); a scaled mesh
+    # changes the relative positions, so there the same check must fail
     torch.manual_seed(0)
     lat, pos = torch.randn(1, 9, 4), torch.rand(1, 9, 3) * 0.5
-    shifted = pos + 0.25
-    for fourier, invariant in ((0, True), (3, False)):
-        dec = TopologyAutoencoder(AutoencoderConfig(**{**AE.__dict__, "decoder_fourier": fourier})).decoder.eval()
-        dn = TopologyDenoiser(DenoiserConfig(**{**DN.__dict__, "fourier": fourier})).eval()
-        _perturb_zero_init(dn)
-        t = torch.tensor([0.5])
+    dec = TopologyAutoencoder(AE).decoder.eval()
+    dn = TopologyDenoiser(DN).eval()
+    _perturb_zero_init(dn)
+    t = torch.tensor([0.5])
+    for moved, invariant in ((pos + 0.25, True), (pos * 1.5, False)):
         with torch.no_grad():
-            pairs = [(dec(lat, pos), dec(lat, shifted)), (dn(lat, t, pos), dn(lat, t, shifted))]
+            pairs = [(dec(lat, pos), dec(lat, moved)), (dn(lat, t, pos), dn(lat, t, moved))]
         for a, b in pairs:
-            assert torch.allclose(a, b, atol=1e-4) == invariant, fourier
+            assert torch.allclose(a, b, atol=1e-4) == invariant, invariant
 
 
 def test_shared_embedding_repeats_the_edge_embedding(shards):

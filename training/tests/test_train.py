@@ -137,3 +137,34 @@ def test_checkpoints_with_deleted_options_off_still_load_and_on_say_so():
     d["train"]["graph_negative_weight"] = 0.5
     with pytest.raises(ValueError, match="graph_negative_weight"):
         from_dict(d)
+
+
+def test_configs_and_checkpoints_with_deleted_model_options_off_still_load_and_on_say_so(tmp_path):
+    import pytest
+    from nexus_training.config import DELETED_MODEL_KEYS, RunConfig, from_dict, to_dict
+    from nexus_training.models.autoencoder import TopologyAutoencoder
+    from nexus_training.models.denoiser import TopologyDenoiser
+    from nexus_training.train import load_autoencoder, load_denoiser
+    assert DELETED_MODEL_KEYS == {"autoencoder": {"decoder_fourier": 0}, "denoiser": {"fourier": 0}}
+    cfg = RunConfig()
+    cfg.autoencoder.__dict__.update(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8, face_width=8,
+                                    latent=4)
+    cfg.denoiser.__dict__.update(width=24, heads=2, layers=1, latent=4)
+    old = to_dict(cfg)
+    old["autoencoder"]["decoder_fourier"] = 0  # as a checkpoint or bundle manifest of before the deletion recorded it
+    old["denoiser"]["fourier"] = 0
+    assert from_dict(old) == cfg
+    ae, dn = TopologyAutoencoder(cfg.autoencoder), TopologyDenoiser(cfg.denoiser)
+    torch.save({"config": old, "model": ae.state_dict()}, tmp_path / "ae.pt")
+    torch.save({"config": old, "model": dn.state_dict()}, tmp_path / "dn.pt")
+    assert load_autoencoder(tmp_path / "ae.pt")[0].cfg == cfg.autoencoder
+    assert load_denoiser(tmp_path / "dn.pt")[0].cfg == cfg.denoiser
+    for section, key in (("autoencoder", "decoder_fourier"), ("denoiser", "fourier")):
+        used = json.loads(json.dumps(old))
+        used[section][key] = 3
+        with pytest.raises(ValueError, match=f"{section}.{key}"):
+            from_dict(used)
+        path = tmp_path / f"{section}-used.pt"
+        torch.save({"config": used, "model": (ae if section == "autoencoder" else dn).state_dict()}, path)
+        with pytest.raises(ValueError, match=f"{section}.{key}"):
+            (load_autoencoder if section == "autoencoder" else load_denoiser)(path)

@@ -50,8 +50,6 @@ class TopologyDecoder(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.latent_in = nn.Linear(cfg.latent, cfg.width)
-        # RoPE only gives relative positions; the interval's space part is easier to fit from absolute ones
-        self.position_in = nn.Linear(3 + 6 * cfg.decoder_fourier, cfg.width) if cfg.decoder_fourier else None
         self.blocks = nn.ModuleList(Block(cfg.width, cfg.heads, cfg.mlp_ratio) for _ in range(cfg.decoder_layers))
         self.rope = Rope3d(cfg.width // cfg.heads)
         self.norm = nn.LayerNorm(cfg.width)
@@ -61,8 +59,6 @@ class TopologyDecoder(nn.Module):
     def forward(self, latents, positions, vertex_mask=None):
         # latents (B,V,L), positions (B,V,3)
         x = self.latent_in(latents)
-        if self.position_in is not None:
-            x = x + self.position_in(fourier_features(positions, self.cfg.decoder_fourier))
         rope = self.rope.angles(rope_coordinates(positions, self.cfg.depth))
         for block in self.blocks:
             x = block(x, rope, vertex_mask)

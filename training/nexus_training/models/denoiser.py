@@ -5,7 +5,7 @@ from __future__ import annotations
 from torch import nn
 
 from ..config import DenoiserConfig
-from .layers import AdaBlock, Rope3d, fourier_features, modulate, rope_coordinates, timestep_embedding
+from .layers import AdaBlock, Rope3d, modulate, rope_coordinates, timestep_embedding
 
 TIME_FREQ_DIM = 256  # width of the sinusoidal time features before the MLP
 
@@ -13,15 +13,15 @@ TIME_FREQ_DIM = 256  # width of the sinusoidal time features before the MLP
 class TopologyDenoiser(nn.Module):
     """x_t (B,V,L), t (B,), positions (B,V,3) [, condition tokens (B,M,Cc)] -> velocity (B,V,L).
 
-    Vertex positions enter through 3D RoPE (and, with `cfg.fourier`, absolute features); the condition cross-attention
-    exists only when `cfg.condition > 0` (the vertex issue switches it on).
+    Vertex positions enter through 3D RoPE only (relative; absolute features generated worse:
+    training/experiments/0013-decoder-positions.md); the condition cross-attention exists only when
+    `cfg.condition > 0` (the vertex issue switches it on).
     """
 
     def __init__(self, cfg: DenoiserConfig):
         super().__init__()
         self.cfg = cfg
         self.latent_in = nn.Linear(cfg.latent, cfg.width)
-        self.position_in = nn.Linear(3 + 6 * cfg.fourier, cfg.width) if cfg.fourier else None
         self.time = nn.Sequential(nn.Linear(TIME_FREQ_DIM, cfg.width), nn.SiLU(), nn.Linear(cfg.width, cfg.width))
         self.blocks = nn.ModuleList(
             AdaBlock(cfg.width, cfg.heads, cfg.mlp_ratio, cfg.condition) for _ in range(cfg.layers))
@@ -36,8 +36,6 @@ class TopologyDenoiser(nn.Module):
     def forward(self, x, t, positions, vertex_mask=None, cond=None, cond_mask=None):
         c = self.time(timestep_embedding(t, TIME_FREQ_DIM))  # (B,C)
         h = self.latent_in(x)  # (B,V,C)
-        if self.position_in is not None:
-            h = h + self.position_in(fourier_features(positions, self.cfg.fourier))
         rope = self.rope.angles(rope_coordinates(positions, self.cfg.depth))
         for block in self.blocks:
             h = block(h, c, rope, vertex_mask, cond, cond_mask)
