@@ -211,15 +211,24 @@ mod tests {
         alloc::vec![0.0; v * 8]
     }
 
-    #[test]
-    fn evidence_alone_recovers_a_sphere_from_uninformative_embeddings() {
-        let (positions, truth) = crate::test_shapes::icosphere();
+    /// The test icosphere, its faces, and 4,000 points sampled on it as evidence.
+    fn sphere_and_its_points() -> (Vec<[f32; 3]>, Vec<[u32; 3]>, Evidence) {
+        let (positions, faces) = crate::test_shapes::icosphere();
         let mesh = crate::Mesh {
             positions: positions.clone(),
-            faces: truth.clone(),
+            faces: faces.clone(),
         };
         let s = crate::sample::sample_surface(&mesh, 4000, &mut Rng::new(3)).unwrap();
-        let evidence = Evidence::new(&s.points, &s.normals).unwrap();
+        (
+            positions,
+            faces,
+            Evidence::new(&s.points, &s.normals).unwrap(),
+        )
+    }
+
+    #[test]
+    fn evidence_alone_recovers_a_sphere_from_uninformative_embeddings() {
+        let (positions, truth, evidence) = sphere_and_its_points();
         let z = flat_embeddings(positions.len());
         let decode = |evidence: Option<&Evidence>| {
             decode_surface(
@@ -268,13 +277,7 @@ mod tests {
 
     #[test]
     fn keep_going_is_asked_through_the_work_and_false_stops_it() {
-        let (positions, truth) = crate::test_shapes::icosphere();
-        let mesh = crate::Mesh {
-            positions: positions.clone(),
-            faces: truth,
-        };
-        let s = crate::sample::sample_surface(&mesh, 4000, &mut Rng::new(3)).unwrap();
-        let evidence = Evidence::new(&s.points, &s.normals).unwrap();
+        let (positions, _, evidence) = sphere_and_its_points();
         let z = flat_embeddings(positions.len());
         let run = |keep_going: &mut dyn FnMut() -> bool| {
             decode_surface(
