@@ -18,6 +18,7 @@ import { parseArgs } from 'node:util';
 import { chromium } from 'playwright-core';
 
 import { serve } from '../scripts/serve.js';
+import { GENERATION_MODELS } from '../src/bundle.js';
 
 const repo = fileURLToPath(new URL('../../', import.meta.url));
 const { values: args } = parseArgs({
@@ -90,15 +91,21 @@ async function nativeRun() {
 async function sizes() {
   const wasm = await readFile(join(repo, 'web/dist/nexus_wasm_bg.wasm'));
   const dir = resolve(repo, args.bundle);
+  const manifest = JSON.parse(await readFile(join(dir, 'manifest.json'), 'utf8'));
+  // what a default generation fetches: the manifest and the GENERATION_MODELS' files (the worker's `bundle`)
+  const fetched = new Set(['manifest.json', ...GENERATION_MODELS.map((m) => manifest.models[m].file)]);
   let bundleRaw = 0;
   let bundleGzip = 0;
+  let defaultGzip = 0;
   for (const name of await readdir(dir)) {
     if (name.endsWith('.npz') || name.endsWith('.md')) continue; // test references, not shipped to the page
     const bytes = await readFile(join(dir, name));
+    const gz = gzipSync(bytes, { level: 9 }).length;
     bundleRaw += bytes.length;
-    bundleGzip += gzipSync(bytes, { level: 9 }).length;
+    bundleGzip += gz;
+    if (fetched.has(name)) defaultGzip += gz;
   }
-  return { wasm: wasm.length, wasmGzip: gzipSync(wasm, { level: 9 }).length, bundleRaw, bundleGzip };
+  return { wasm: wasm.length, wasmGzip: gzipSync(wasm, { level: 9 }).length, bundleRaw, bundleGzip, defaultGzip };
 }
 
 const browser = await browserRun();
@@ -119,3 +126,4 @@ console.log('\n| cancel asked at (ms) | in stage | took effect after (ms) |\n|--
 for (const c of browser.cancelLatency) console.log(`| ${c.at} | ${c.stage} | ${(c.seconds * 1000).toFixed(0)} |`);
 const mb = (b) => `${(b / 1e6).toFixed(2)} MB`;
 console.log(`\nwasm ${mb(size.wasm)} (${mb(size.wasmGzip)} gzipped); bundle ${mb(size.bundleRaw)} (${mb(size.bundleGzip)} gzipped)`);
+console.log(`a default generation's first load (wasm and the topology models): ${mb(size.wasmGzip + size.defaultGzip)} gzipped`);
