@@ -115,6 +115,20 @@ try {
   assert.ok(cached >= 2, `${cached} bundle files in the cache`);
   assert.deepEqual(fetched, [], 'the reload fetched model files');
   console.log(`second visit: the ${cached} model files came from the cache`);
+
+  // A damaged cache entry (same key, other bytes): the load forgets the cache and fetches again, once.
+  await page.evaluate(async () => {
+    const store = await caches.open('nexus-bundles');
+    const [first] = (await store.keys()).filter((r) => r.url.includes('topology_decoder.onnx'));
+    await store.put(first, new Response(new Uint8Array([1, 2, 3])));
+  });
+  await page.reload();
+  await page.waitForFunction(() => /^(Models:|The models could not)/.test(document.querySelector('[data-testid=status]').textContent), null, {
+    timeout: 120_000,
+  });
+  assert.match(await text('status'), /^Models:/, 'a damaged cache entry broke the load');
+  assert.ok(fetched.some((u) => u.includes('topology_decoder.onnx')), 'the damaged file was not fetched again');
+  console.log('damaged cache entry: fetched again');
   assert.deepEqual(failures, []);
   console.log('e2e: ok');
 } finally {

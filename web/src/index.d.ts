@@ -135,7 +135,8 @@ export type BundleFiles = Map<string, Uint8Array | ArrayBuffer> | Record<string,
  * A bundle from a folder URL or from its files; the sha256 of each model is checked. With `models`, only
  * those are fetched and needed (`GENERATION_MODELS`: 4.5 of nexus-tiny's 9.6 MB); the others are then no
  * `hasModel`, and options that need them (`vertices: 'learned'`) are refused with a clear error. From a URL, each file is
- * kept in the Cache API (keyed by its sha256) for the next visit, and `onProgress` sees the bytes fetched.
+ * kept in the Cache API (keyed by its sha256) for the next visit, and `onProgress` sees the bytes fetched; a cached
+ * file that fails its sha256 empties that cache and the bundle is fetched once more.
  */
 export function loadBundle(source: string | URL | BundleFiles, options?: LoadOptions): Promise<Bundle>;
 

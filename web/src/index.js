@@ -265,11 +265,18 @@ export function evaluateMeshes(pred, truth, options = {}) {
  * or false.
  */
 export async function loadBundle(source, { models, onProgress, cache } = {}) {
-  const files = source instanceof Map || (typeof source === 'object' && !(source instanceof URL))
-    ? source
-    : await loadBundleFiles(source, openUrl, { models, onProgress, cache });
+  const given = source instanceof Map || (typeof source === 'object' && !(source instanceof URL));
+  const files = given ? source : await loadBundleFiles(source, openUrl, { models, onProgress, cache });
   await init();
-  return new Bundle(call('loadBundle', () => raw.ModelBundle.fromFiles(files, models !== undefined)));
+  try {
+    return new Bundle(call('loadBundle', () => raw.ModelBundle.fromFiles(files, models !== undefined)));
+  } catch (e) {
+    // A cached copy that no longer matches its sha256 (the store was damaged): forget it and fetch once more,
+    // rather than fail the same way on every visit.
+    if (given || cache === false || !globalThis.caches || !/sha256 mismatch/.test(e.message)) throw e;
+    await caches.delete(cache ?? DEFAULT_CACHE).catch(() => {});
+    return loadBundle(source, { models, onProgress, cache: false });
+  }
 }
 
 /** A checked bundle (manifest and single-file ONNX models). */
