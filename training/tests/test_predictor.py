@@ -30,6 +30,18 @@ def random_rotation(rng):
     return (q if np.linalg.det(q) > 0 else -q).astype(np.float32)
 
 
+def test_nearest_breaks_distance_ties_by_index_as_core_will():
+    # a 6 x 6 x 6 grid of cell centres: every vertex has several neighbours at exactly the same distance
+    g = (np.stack(np.meshgrid(*[np.arange(6)] * 3, indexing="ij"), -1).reshape(-1, 3) * 2 + 1) / 512.0 - 1
+    x = torch.from_numpy(np.random.default_rng(0).permutation(g).astype(np.float32))
+    dist, idx = feat.nearest(x, x, 16)
+    X = x.double().numpy()
+    d = np.sqrt(((X[:, None] - X[None]) ** 2).sum(-1))
+    want = np.lexsort((np.broadcast_to(np.arange(len(X)), d.shape), d), axis=1)[:, :16]
+    assert np.array_equal(idx.numpy(), want)
+    assert np.allclose(dist.numpy(), np.take_along_axis(d, want, 1), atol=1e-6)
+
+
 def test_features_do_not_change_when_the_mesh_moves():
     m = sphere_mesh()
     f = feat.mesh_features(m["positions"], m["points"])

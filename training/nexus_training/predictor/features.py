@@ -38,12 +38,20 @@ VERTEX_PAIR_FEATURES = 4  # the first four (d / r, |d| / r) come from the vertic
 COLOURS = 32  # one-hot colour channels in each space half
 TANGENT_SHARE = 0.1  # the frame's e1 comes from the nearest neighbour at least this far off the normal
 MIN_SCALE = 1e-3  # floor of the local spacing (coincident vertices)
+TIE_SLACK = 16  # extra neighbours asked of the k-d tree, so that ties at the k-th are settled by index
 
 
 def nearest(queries: torch.Tensor, points: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """(Q,3), (P,3) -> distances and indices (Q,k) of the k nearest points, ascending (a k-d tree)."""
-    dist, idx = cKDTree(points.double().numpy()).query(queries.double().numpy(), k=k)
-    dist, idx = np.asarray(dist).reshape(len(queries), k), np.asarray(idx).reshape(len(queries), k)
+    """(Q,3), (P,3) -> distances and indices (Q,k) of the k nearest points, by distance, ties by index.
+
+    Vertices are cell centres, so equal distances are common (about one tie per vertex among 16 neighbours on
+    val) and exact in float64; a k-d tree breaks them in no fixed order. So `TIE_SLACK` more are asked for and
+    each row is sorted by (distance, index): an order that core can reproduce."""
+    q = min(k + TIE_SLACK, len(points))
+    dist, idx = cKDTree(points.double().numpy()).query(queries.double().numpy(), k=q)
+    dist, idx = np.asarray(dist).reshape(len(queries), q), np.asarray(idx).reshape(len(queries), q)
+    order = np.lexsort((idx, dist), axis=1)[:, :k]
+    dist, idx = np.take_along_axis(dist, order, 1), np.take_along_axis(idx, order, 1)
     return torch.from_numpy(dist).float(), torch.from_numpy(idx).long()
 
 
