@@ -641,6 +641,19 @@ const EAR_PASSES: usize = 16;
 /// takes effect within about 100 ms.
 pub const CHECK_EVERY: usize = 256;
 
+/// Asks `keep_going` at the `n`th item of a loop when `n` is a multiple of
+/// [`CHECK_EVERY`] (pass 0 to ask at once): `Err(Cancelled)` on `false`.
+pub(crate) fn check_every(
+    n: usize,
+    keep_going: &mut dyn FnMut() -> bool,
+) -> Result<(), SurfaceError> {
+    if n % CHECK_EVERY == 0 && !keep_going() {
+        Err(SurfaceError::Cancelled)
+    } else {
+        Ok(())
+    }
+}
+
 pub type EarScore<'a> = &'a dyn Fn(&[u32; 3]) -> Option<f64>;
 
 /// The candidates (`[i, j, k]` into `positions`) that form a surface, in
@@ -685,13 +698,7 @@ pub fn select_surface_from(
     ears: Option<EarScore>,
     keep_going: &mut dyn FnMut() -> bool,
 ) -> Result<Vec<[u32; 3]>, SurfaceError> {
-    let mut check = |n: usize| {
-        if n % CHECK_EVERY == 0 && !keep_going() {
-            Err(SurfaceError::Cancelled)
-        } else {
-            Ok(())
-        }
-    };
+    let mut check = |n: usize| check_every(n, keep_going);
     for n in [scores.len(), first.len()] {
         if n != candidates.len() {
             return Err(SurfaceError::ScoreCountMismatch {

@@ -12,8 +12,7 @@ use crate::interval::edge_interval;
 use crate::math::ln64;
 use crate::metrics::{face_edges, Topology};
 use crate::surface::{
-    nearest_vertices, select_surface_from, EarScore, Evidence, SurfaceError, SurfaceOptions,
-    CHECK_EVERY,
+    check_every, nearest_vertices, select_surface_from, EarScore, Evidence, SurfaceOptions,
 };
 
 /// Edges and faces that form a surface: the candidate faces (triangles of
@@ -32,7 +31,7 @@ use crate::surface::{
 /// ears whose log-likelihood is above `log min_probability`.
 ///
 /// `keep_going` is asked between the steps and every
-/// [`CHECK_EVERY`] candidates within them: `false` stops the decoding with
+/// [`CHECK_EVERY`](crate::surface::CHECK_EVERY) candidates within them: `false` stops the decoding with
 /// [`SurfaceError::Cancelled`](crate::surface::SurfaceError::Cancelled).
 #[allow(clippy::too_many_arguments)]
 pub fn decode_surface(
@@ -46,7 +45,6 @@ pub fn decode_surface(
     evidence: Option<&Evidence>,
     keep_going: &mut dyn FnMut() -> bool,
 ) -> Result<Topology, TopologyError> {
-    let cancelled = || TopologyError::Surface(SurfaceError::Cancelled);
     let ve = shared_vertex_count(edge, edge_width, face, face_width)?;
     if positions.len() != ve {
         return Err(TopologyError::VertexCountMismatch {
@@ -93,9 +91,7 @@ pub fn decode_surface(
             .max(positions.len().saturating_mul(per_vertex * per_vertex / 2)),
         ..*opts
     };
-    if !keep_going() {
-        return Err(cancelled());
-    }
+    check_every(0, keep_going).map_err(TopologyError::Surface)?;
     let candidates = triangles_where(face, face_width, &candidate_edges, &bounded, |f| {
         face_log_p(f).max(log_floor) > min_log_p
     })?;
@@ -104,9 +100,7 @@ pub fn decode_surface(
     let log_main = ln64(main);
     let mut scored: Vec<([u32; 3], f64, bool)> = Vec::new();
     for (n, f) in candidates.iter().enumerate() {
-        if n % CHECK_EVERY == 0 && !keep_going() {
-            return Err(cancelled());
-        }
+        check_every(n, keep_going).map_err(TopologyError::Surface)?;
         let learned = face_log_p(f).max(log_floor);
         let first = learned >= log_main;
         match &geometry {
@@ -204,6 +198,7 @@ mod tests {
     use super::*;
     use crate::metrics::{compare_topology, mesh_topology};
     use crate::rng::Rng;
+    use crate::surface::SurfaceError;
 
     /// Uninformative embeddings (every interval 0: each face has probability
     /// 1/16) for `v` vertices.
@@ -226,18 +221,27 @@ mod tests {
         )
     }
 
+    /// `decode_surface` of uninformative embeddings over `positions`, with
+    /// the default decode options.
+    fn decode_flat(
+        positions: &[[f32; 3]],
+        surface: &SurfaceOptions,
+        evidence: Option<&Evidence>,
+        keep_going: &mut dyn FnMut() -> bool,
+    ) -> Result<Topology, TopologyError> {
+        let z = flat_embeddings(positions.len());
+        let opts = DecodeOptions::default();
+        decode_surface(
+            &z, 8, &z, 8, positions, &opts, surface, evidence, keep_going,
+        )
+    }
+
     #[test]
     fn evidence_alone_recovers_a_sphere_from_uninformative_embeddings() {
         let (positions, truth, evidence) = sphere_and_its_points();
-        let z = flat_embeddings(positions.len());
         let decode = |evidence: Option<&Evidence>| {
-            decode_surface(
-                &z,
-                8,
-                &z,
-                8,
+            decode_flat(
                 &positions,
-                &DecodeOptions::default(),
                 &SurfaceOptions::default(),
                 evidence,
                 &mut || true,
@@ -251,21 +255,11 @@ mod tests {
         let without = compare_topology(&decode(None), &mesh_topology(&truth));
         assert!(without.face.f1 < 0.5, "{without:?}");
         // a bad option is an error, not a panic
-        let err = decode_surface(
-            &z,
-            8,
-            &z,
-            8,
-            &positions,
-            &DecodeOptions::default(),
-            &SurfaceOptions {
-                evidence_scale: f64::NAN,
-                ..SurfaceOptions::default()
-            },
-            Some(&evidence),
-            &mut || true,
-        )
-        .unwrap_err();
+        let bad = SurfaceOptions {
+            evidence_scale: f64::NAN,
+            ..SurfaceOptions::default()
+        };
+        let err = decode_flat(&positions, &bad, Some(&evidence), &mut || true).unwrap_err();
         assert!(matches!(
             err,
             TopologyError::Surface(SurfaceError::InvalidOption {
@@ -278,15 +272,9 @@ mod tests {
     #[test]
     fn keep_going_is_asked_through_the_work_and_false_stops_it() {
         let (positions, _, evidence) = sphere_and_its_points();
-        let z = flat_embeddings(positions.len());
         let run = |keep_going: &mut dyn FnMut() -> bool| {
-            decode_surface(
-                &z,
-                8,
-                &z,
-                8,
+            decode_flat(
                 &positions,
-                &DecodeOptions::default(),
                 &SurfaceOptions::default(),
                 Some(&evidence),
                 keep_going,

@@ -61,13 +61,14 @@ def remeshed_meshes(meshes: list[dict], cache: Path, seed: int, write: bool) -> 
     """Each mesh's `remeshed` twin (in the same order), computed once per run folder (minutes for the train split)
     and cached there."""
     done = torch.load(cache, weights_only=False) if cache.exists() else {}
-    out = []
+    out, computed = [], False
     for i, m in enumerate(meshes):
         if m["id"] not in done:
             r = remeshed(m, np.random.default_rng([seed, i]))
             done[m["id"]] = {"positions": r["positions"], "faces": r["faces"]}
+            computed = True
         out.append({"id": m["id"] + "#remeshed", "points": m["points"]} | done[m["id"]])
-    if write:
+    if write and computed:  # the cache is tens of MB: rewritten only when it grew
         torch.save(done, cache)
     return out
 
