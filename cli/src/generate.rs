@@ -20,7 +20,7 @@ use nexus_core::{
     Mesh, Rng,
 };
 use nexus_engine::{
-    pipeline::GenerateOptions,
+    pipeline::{GenerateOptions, TopologySource},
     topology::parse_sampler,
     vertex::{parse_selection, GrowOptions, VertexSource},
     Bundle, Pipeline, Progress, VertexModels,
@@ -139,6 +139,11 @@ pub struct GenerateArgs {
     output: PathBuf,
     #[command(flatten)]
     stage: VertexStageArgs,
+    /// Which models give the topology: predictor (one pass over the vertices
+    /// and the input points around them) or latent (the topology denoiser's
+    /// flow and decoder). Default: predictor where the bundle has one.
+    #[arg(long, value_name = "SOURCE")]
+    topology: Option<String>,
     /// Flow steps of the topology latents (default: the bundle's).
     #[arg(long)]
     topology_steps: Option<usize>,
@@ -189,6 +194,11 @@ impl GenerateArgs {
             faces: self.stage.faces,
             seed: self.stage.seed,
             vertex_steps: self.stage.steps,
+            topology: self
+                .topology
+                .as_deref()
+                .map(TopologySource::from_name)
+                .transpose()?,
             topology_steps: self.topology_steps,
             topology_samples: self.topology_samples,
             sampler: self.sampler.as_deref().map(parse_sampler).transpose()?,
@@ -252,6 +262,7 @@ pub fn generate(args: &GenerateArgs) -> Result<()> {
     );
     report.insert("seed".into(), json!(args.stage.seed));
     report.insert("vertex_source".into(), json!(options.vertices.name()));
+    report.insert("topology_source".into(), json!(generated.topology.name()));
     report.insert("vertices".into(), json!(vertices));
     report.insert("faces".into(), json!(faces));
     report.insert(

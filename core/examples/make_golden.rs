@@ -13,7 +13,11 @@ use nexus_core::{
     morton::morton_encode,
     octree::encode_octree,
     symmetry::{yaw_symmetry, YAW_SYMMETRIES},
-    topology::{decode_topology, DecodeOptions},
+    topology::{
+        decode_topology,
+        features::{predictor_features, PAIR_FEATURES, SURFACE_FEATURES},
+        DecodeOptions,
+    },
     Rng,
 };
 use serde_json::{json, Value};
@@ -23,8 +27,15 @@ fn golden_dir() -> PathBuf {
 }
 
 fn write(name: &str, value: &Value) {
+    write_text(
+        name,
+        serde_json::to_string_pretty(value).expect("serializable"),
+    );
+}
+
+fn write_text(name: &str, text: String) {
     let path = golden_dir().join(name);
-    let text = serde_json::to_string_pretty(value).expect("serializable") + "\n";
+    let text = text + "\n";
     std::fs::write(&path, text).unwrap_or_else(|e| panic!("writing {}: {e}", path.display()));
     println!("wrote {}", path.display());
 }
@@ -226,6 +237,148 @@ fn symmetries(rng: &mut Rng) -> Value {
     })
 }
 
+/// JSON like `to_string_pretty`, but an array of numbers or booleans on
+/// one line (the feature file has thousands of short rows), and a float that
+/// is a float32 written as the shortest decimal that reads back as that
+/// float32 (JSON holds the float32 arrays as float64 values).
+fn rows_json(v: &Value, indent: usize) -> String {
+    let pad = |n: usize| "  ".repeat(n);
+    let scalar = |v: &Value| !v.is_array() && !v.is_object();
+    let number = |v: &Value| match v.as_f64() {
+        Some(x) if v.is_f64() && f64::from(x as f32) == x => format!("{:?}", x as f32),
+        _ => v.to_string(),
+    };
+    match v {
+        Value::Array(a) if a.iter().all(scalar) => {
+            let items: Vec<String> = a.iter().map(number).collect();
+            format!("[{}]", items.join(", "))
+        }
+        Value::Array(a) => {
+            let items: Vec<String> = a
+                .iter()
+                .map(|x| format!("{}{}", pad(indent + 1), rows_json(x, indent + 1)))
+                .collect();
+            format!("[\n{}\n{}]", items.join(",\n"), pad(indent))
+        }
+        Value::Object(o) => {
+            let items: Vec<String> = o
+                .iter()
+                .map(|(k, x)| {
+                    let key = Value::String(k.clone());
+                    format!("{}{key}: {}", pad(indent + 1), rows_json(x, indent + 1))
+                })
+                .collect();
+            format!("{{\n{}\n{}}}", items.join(",\n"), pad(indent))
+        }
+        _ => number(v),
+    }
+}
+
+/// One case of the predictor's features: the inputs and every output array,
+/// nested by vertex (and neighbour or sample).
+fn feature_case(
+    name: &str,
+    positions: &[[f32; 3]],
+    points: &[[f32; 3]],
+    normals: &[[f32; 3]],
+    k: usize,
+    m: usize,
+) -> Value {
+    let f = predictor_features(positions, points, normals, k, m).expect("valid features input");
+    let nest = |x: &[f32], inner: usize, per: usize| -> Vec<Vec<Vec<f32>>> {
+        x.chunks(inner * per)
+            .map(|v| v.chunks(inner).map(<[f32]>::to_vec).collect())
+            .collect()
+    };
+    json!({
+        "name": name,
+        "neighbours": k,
+        "surface": m,
+        "input": {"positions": positions, "points": points, "normals": normals},
+        "features": {
+            "positions": f.positions.chunks(3).collect::<Vec<_>>(),
+            "neighbours": f.neighbours.chunks(k).collect::<Vec<_>>(),
+            "neighbour_mask": f.neighbour_mask.chunks(k).collect::<Vec<_>>(),
+            "scale": f.scale,
+            "pair": nest(&f.pair, PAIR_FEATURES, k),
+            "surface": nest(&f.surface, SURFACE_FEATURES, m),
+            "colour": f.colour,
+            "spacing": f.spacing,
+        },
+    })
+}
+
+/// The topology predictor's features (`topology::features`, the mirror of
+/// `training/nexus_training/predictor/features.py`). The main case: 60 cell
+/// centres at depth 9 on a curved bowl (so neighbours at exactly equal
+/// distances abound, in a scrambled vertex order), and 400 samples of the
+/// bowl with unit normals. Then a mesh of fewer vertices than K and fewer
+/// samples than M, a lone vertex, and two points whose float64 distances
+/// from a third are equal though their squared distances are not (K = 2,
+/// M = 1).
+fn predictor(rng: &mut Rng) -> Value {
+    let depth = 9u8;
+    let h = 2.0 / 512.0; // a cell
+    let (xc, yc, zc) = (1.0 / 512.0, -101.0 / 512.0, 0.25);
+    let bowl = |x: f64, y: f64| zc + 30.0 * ((x - xc).powi(2) + (y - yc).powi(2));
+    let normal = |x: f64, y: f64| {
+        let n = [-60.0 * (x - xc), -60.0 * (y - yc), 1.0];
+        let l = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+        n.map(|c| (c / l) as f32)
+    };
+    let mut cells: Vec<[f32; 3]> = Vec::new();
+    for i in 0..8 {
+        for j in 0..8 {
+            let c = dequantize_point([252 + i, 206 + j, 0], depth);
+            let (x, y) = (c[0] as f64, c[1] as f64);
+            let q = quantize_point([c[0], c[1], bowl(x, y) as f32], depth);
+            cells.push(dequantize_point(q, depth));
+        }
+    }
+    for _ in 0..4 {
+        cells.swap_remove(rng.below(cells.len() as u64) as usize);
+    }
+    for i in (1..cells.len()).rev() {
+        cells.swap(i, rng.below(i as u64 + 1) as usize);
+    }
+    let lo = dequantize_point([252, 206, 0], depth).map(|c| c as f64 - h);
+    let (mut points, mut normals) = (Vec::new(), Vec::new());
+    for _ in 0..400 {
+        let x = lo[0] + rng.next_f64() * 9.0 * h;
+        let y = lo[1] + rng.next_f64() * 9.0 * h;
+        points.push([x as f32, y as f32, bowl(x, y) as f32]);
+        normals.push(normal(x, y));
+    }
+    let tiny: Vec<[f32; 3]> = [[0u32, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 1], [3, 0, 1]]
+        .iter()
+        .map(|&q| dequantize_point(q.map(|c| c + 300), depth))
+        .collect();
+    let tiny_points: Vec<[f32; 3]> = random_points(rng, 7, 0.01)
+        .iter()
+        .map(|p| core::array::from_fn(|a| p[a] + tiny[0][a]))
+        .collect();
+    let tiny_normals: Vec<[f32; 3]> = (0..7).map(|i| normal(i as f64 * 0.004, 0.01)).collect();
+    // Squared distances from the origin one rounding apart (pb's the larger)
+    // that share their float64 root: by distance, ties by index, pb comes
+    // first, as vertex (1) and as sample (0).
+    let (pb, pa) = (
+        [0.037_115_794f32, 0.023_888_31, 0.999_025_4],
+        [0.340_914_13f32, 0.279_199_5, 0.897_677_66],
+    );
+    let root_tie = [[0.0f32; 3], pb, pa];
+    let root_tie_normals = [[1.0f32, 0.0, 0.0], [0.0, 1.0, 0.0]];
+    json!({
+        "about": "topology::features::predictor_features = features.py mesh_features: per vertex its K neighbours (itself first, then nearest by float64 distance, ties by index; fewer than K vertices repeat itself, masked), scale (mean distance to 4 nearest others, >= 1e-3), pair features (V,K,9), surface features (V,M,6) in the vertex's frame, greedy colours, spacing = lower median of scale; features.positions = input positions / spacing (what the model reads)",
+        "tolerance": {"relative": 1e-5, "absolute": 1e-5, "note": "neighbours, neighbour_mask and colour exact; floats within absolute + relative * |value|"},
+        "cases": [
+            feature_case("bowl", &cells, &points, &normals, 16, 16),
+            feature_case("fewer than K and M", &tiny, &tiny_points, &tiny_normals, 16, 16),
+            feature_case("lone vertex", &tiny[..1], &tiny_points[..2], &tiny_normals[..2], 16, 16),
+            feature_case("distances one root", &root_tie, &root_tie[1..], &root_tie_normals, 2, 1),
+        ],
+    })
+}
+
 fn main() {
     std::fs::create_dir_all(golden_dir()).expect("creating tests/golden");
     let mut rng = Rng::new(20_261_214);
@@ -235,4 +388,8 @@ fn main() {
     write("intervals.json", &intervals(&mut rng));
     write("decoding.json", &decoding(&mut rng));
     write("symmetries.json", &symmetries(&mut rng));
+    write_text(
+        "predictor_features.json",
+        rows_json(&predictor(&mut rng), 0),
+    );
 }

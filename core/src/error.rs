@@ -4,7 +4,8 @@ use core::fmt;
 
 use crate::{
     flow::FlowError, mesh::MeshError, metrics::MetricsError, octree::OctreeError,
-    orient::OrientError, sample::SampleError, topology::TopologyError,
+    orient::OrientError, sample::SampleError, topology::features::FeatureError,
+    topology::TopologyError,
 };
 
 /// Any error of `nexus-core`. Its `Display` is the wrapped module error's.
@@ -18,6 +19,7 @@ pub enum Error {
     Sample(SampleError),
     Metrics(MetricsError),
     Flow(FlowError),
+    Features(FeatureError),
 }
 
 impl fmt::Display for Error {
@@ -30,6 +32,7 @@ impl fmt::Display for Error {
             Error::Sample(e) => e.fmt(f),
             Error::Metrics(e) => e.fmt(f),
             Error::Flow(e) => e.fmt(f),
+            Error::Features(e) => e.fmt(f),
         }
     }
 }
@@ -54,4 +57,5 @@ wrap!(
     Sample(SampleError),
     Metrics(MetricsError),
     Flow(FlowError),
+    Features(FeatureError),
 );

@@ -126,6 +126,14 @@ impl KdTree {
 
     /// The input indices of the `k` points nearest to `q` with their squared
     /// distances, nearest first (fewer when the tree has fewer points).
+    ///
+    /// The order is total and independent of the tree's shape: by squared
+    /// distance (`f64`, from the `f32` coordinates), ties by input index, and
+    /// the `k` returned are the first `k` points of that order (so a tie at
+    /// the `k`-th goes to the lower indices): an order that the training
+    /// code reproduces, so the predictor's features
+    /// ([`crate::topology::features`]) are built on it. A query with NaN or
+    /// infinite coordinates gets no points.
     pub fn nearest_k(&self, q: [f32; 3], k: usize) -> Vec<(usize, f64)> {
         let mut best = BestK {
             k,
@@ -167,7 +175,9 @@ impl KdTree {
             (right, left)
         };
         self.search(near.0, near.1, near.2, level + 1, q, best);
-        if diff * diff < best.bound() {
+        // Every far point has a squared distance of at least `diff^2` (the
+        // rounded sums of squares are monotone), so this skips none it wants.
+        if best.wants(diff * diff) {
             self.search(far.0, far.1, far.2, level + 1, q, best);
         }
     }
@@ -175,8 +185,9 @@ impl KdTree {
 
 /// What a [`KdTree`] search keeps of the points it visits.
 trait Found {
-    /// Squared distance beyond which no point is kept.
-    fn bound(&self) -> f64;
+    /// Whether a point at squared distance `d2` (or farther) could still be
+    /// kept: the far side of a split is searched only then.
+    fn wants(&self, d2: f64) -> bool;
     fn offer(&mut self, index: u32, d2: f64);
 }
 
@@ -184,8 +195,8 @@ trait Found {
 struct Best((u32, f64));
 
 impl Found for Best {
-    fn bound(&self) -> f64 {
-        self.0 .1
+    fn wants(&self, d2: f64) -> bool {
+        d2 < self.0 .1
     }
     fn offer(&mut self, index: u32, d2: f64) {
         if d2 < self.0 .1 {
@@ -194,23 +205,36 @@ impl Found for Best {
     }
 }
 
-/// The `k` nearest points so far, nearest first.
+/// `(d2, index)` before `(e2, other)` in the order of [`KdTree::nearest_k`].
+#[inline]
+fn before(d2: f64, index: u32, e2: f64, other: u32) -> bool {
+    d2 < e2 || (d2 == e2 && index < other)
+}
+
+/// The `k` first points so far in the order of [`KdTree::nearest_k`]
+/// (squared distance, then index), in that order.
 struct BestK {
     k: usize,
     found: Vec<(u32, f64)>,
 }
 
 impl Found for BestK {
-    fn bound(&self) -> f64 {
-        if self.found.len() < self.k {
-            f64::INFINITY
-        } else {
-            self.found[self.k - 1].1
-        }
+    fn wants(&self, d2: f64) -> bool {
+        // A point exactly as far as the k-th may still have a lower index.
+        self.found.len() < self.k || self.found.last().is_some_and(|&(_, last)| d2 <= last)
     }
     fn offer(&mut self, index: u32, d2: f64) {
-        if d2 < self.bound() {
-            let at = self.found.partition_point(|x| x.1 <= d2);
+        let keep = if self.found.len() < self.k {
+            d2 < f64::INFINITY // neither NaN nor infinite
+        } else {
+            self.found
+                .last()
+                .is_some_and(|&(j, last)| before(d2, index, last, j))
+        };
+        if keep {
+            let at = self
+                .found
+                .partition_point(|&(j, e2)| before(e2, j, d2, index));
             self.found.insert(at, (index, d2));
             self.found.truncate(self.k);
         }
@@ -233,6 +257,54 @@ pub(crate) mod tests {
             })
             .min_by(f64::total_cmp)
             .unwrap()
+    }
+
+    /// The first `k` points by (squared distance, index), by sorting them all.
+    fn brute_nearest_k(points: &[[f32; 3]], q: [f32; 3], k: usize) -> Vec<(usize, f64)> {
+        let mut all: Vec<(usize, f64)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, &p)| (i, dist2(q, p)))
+            .collect();
+        all.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        all.truncate(k);
+        all
+    }
+
+    #[test]
+    fn nearest_k_breaks_ties_by_index_on_a_grid() {
+        // A 7 x 7 x 7 grid of depth-9 cell centres in a scrambled order: every
+        // point has 6 neighbours at one distance, 12 at the next, ... so the
+        // k-th is almost always a tie, settled by index only.
+        let side = 7u32;
+        let mut points: Vec<[f32; 3]> = (0..side * side * side)
+            .map(|c| {
+                let q = [c / (side * side), c / side % side, c % side];
+                crate::mesh::dequantize_point(q.map(|a| a + 250), 9)
+            })
+            .collect();
+        let mut rng = crate::rng::Rng::new(7);
+        for i in (1..points.len()).rev() {
+            points.swap(i, rng.below(i as u64 + 1) as usize);
+        }
+        let tree = KdTree::new(&points).unwrap();
+        let mut ties = 0;
+        for (i, &q) in points.iter().enumerate() {
+            for k in [1, 2, 7, 16, 19, 27, 40] {
+                let got = tree.nearest_k(q, k);
+                assert_eq!(got, brute_nearest_k(&points, q, k), "point {i}, k {k}");
+                assert_eq!(got[0], (i, 0.0));
+                let next = brute_nearest_k(&points, q, k + 1);
+                ties += usize::from(next.len() > k && next[k].1 == next[k - 1].1);
+            }
+        }
+        assert!(ties > points.len() * 3, "{ties} ties at the k-th");
+        // a query off the grid, equally far from the 8 corners of a cell
+        let c = points[0];
+        let h = 1.0 / 512.0;
+        let q = [c[0] + h, c[1] + h, c[2] + h];
+        assert_eq!(tree.nearest_k(q, 5), brute_nearest_k(&points, q, 5));
+        assert!(tree.nearest_k([f32::NAN, 0.0, 0.0], 3).is_empty());
     }
 
     pub(crate) fn point() -> impl Strategy<Value = [f32; 3]> {
@@ -266,14 +338,8 @@ pub(crate) mod tests {
         ) {
             let tree = KdTree::new(&points).unwrap();
             for &q in &queries {
-                let got = tree.nearest_k(q, k);
-                let mut all: Vec<f64> = points.iter().map(|&p| dist2(q, p)).collect();
-                all.sort_by(|a, b| a.total_cmp(b));
-                all.truncate(k);
-                prop_assert_eq!(got.iter().map(|x| x.1).collect::<Vec<_>>(), all);
-                for &(i, d) in &got {
-                    prop_assert_eq!(dist2(q, points[i]), d);
-                }
+                // exactly the first k by (squared distance, index)
+                prop_assert_eq!(tree.nearest_k(q, k), brute_nearest_k(&points, q, k));
             }
         }
 

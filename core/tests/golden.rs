@@ -10,7 +10,11 @@ use nexus_core::{
     mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
     morton::morton_encode,
     octree::{encode_octree, Octree},
-    topology::{decode_topology, DecodeOptions},
+    topology::{
+        decode_topology,
+        features::{predictor_features, PAIR_FEATURES, SURFACE_FEATURES},
+        DecodeOptions,
+    },
 };
 use serde_json::Value;
 
@@ -243,4 +247,95 @@ fn decoding_matches() {
         probable.faces.len() > plain.faces.len(),
         "faces are recovered"
     );
+}
+
+/// Every value of a nested JSON array, depth first.
+fn leaves(v: &Value) -> Vec<&Value> {
+    match v.as_array() {
+        Some(a) => a.iter().flat_map(leaves).collect(),
+        None => vec![v],
+    }
+}
+
+#[test]
+fn predictor_features_match() {
+    let g = load("predictor_features.json");
+    let rel = g["tolerance"]["relative"].as_f64().unwrap();
+    let abs = g["tolerance"]["absolute"].as_f64().unwrap();
+    let cases = g["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 4);
+    for case in cases {
+        let name = case["name"].as_str().unwrap();
+        let (k, m) = (
+            case["neighbours"].as_u64().unwrap() as usize,
+            case["surface"].as_u64().unwrap() as usize,
+        );
+        let input = &case["input"];
+        let f = predictor_features(
+            &points(&input["positions"]),
+            &points(&input["points"]),
+            &points(&input["normals"]),
+            k,
+            m,
+        )
+        .unwrap();
+        let want = &case["features"];
+        let v = f.vertices;
+        let ints = |key: &str| -> Vec<u64> {
+            leaves(&want[key])
+                .iter()
+                .map(|x| x.as_u64().expect("integer"))
+                .collect()
+        };
+        assert_eq!(
+            f.neighbours.iter().map(|&j| j as u64).collect::<Vec<_>>(),
+            ints("neighbours"),
+            "{name}"
+        );
+        assert_eq!(
+            f.colour.iter().map(|&c| c as u64).collect::<Vec<_>>(),
+            ints("colour"),
+            "{name}"
+        );
+        let mask: Vec<bool> = leaves(&want["neighbour_mask"])
+            .iter()
+            .map(|x| x.as_bool().expect("boolean"))
+            .collect();
+        assert_eq!(f.neighbour_mask, mask, "{name}");
+        let floats = |key: &str, got: &[f32], len: usize| {
+            let want: Vec<f64> = leaves(&want[key])
+                .iter()
+                .map(|x| x.as_f64().expect("number"))
+                .collect();
+            assert_eq!((got.len(), want.len()), (len, len), "{name} {key}");
+            for (i, (&a, &b)) in got.iter().zip(&want).enumerate() {
+                assert!(
+                    (a as f64 - b).abs() <= abs + rel * b.abs(),
+                    "{name} {key}[{i}]: {a} vs {b}"
+                );
+            }
+        };
+        floats("positions", &f.positions, v * 3);
+        floats("scale", &f.scale, v);
+        floats("pair", &f.pair, v * k * PAIR_FEATURES);
+        floats("surface", &f.surface, v * m * SURFACE_FEATURES);
+        floats("spacing", &[f.spacing], 1);
+    }
+    // The main case has what it is there for: neighbours at exactly equal
+    // distances, among a row and at its end.
+    let bowl = &cases[0];
+    let x = points(&bowl["input"]["positions"]);
+    let k = bowl["neighbours"].as_u64().unwrap() as usize;
+    let nb = leaves(&bowl["features"]["neighbours"]);
+    let d = |i: usize, c: usize| {
+        let j = nb[i * k + c].as_u64().unwrap() as usize;
+        (0..3)
+            .map(|a| (x[j][a] as f64 - x[i][a] as f64).powi(2))
+            .sum::<f64>()
+    };
+    let ties = (0..x.len())
+        .flat_map(|i| (2..k).map(move |c| (i, c)))
+        .filter(|&(i, c)| d(i, c) == d(i, c - 1))
+        .count();
+    assert!(ties > 100, "{ties} ties");
 }

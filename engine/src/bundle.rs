@@ -81,6 +81,20 @@ pub struct Dims {
     /// refused when true.
     #[serde(default)]
     pub shared: bool,
+    /// The topology predictor's edge embedding width (its own, not
+    /// `edge_width`, which is the latent decoder's).
+    #[serde(default)]
+    pub predictor_edge_width: Option<usize>,
+    /// The topology predictor's face embedding width.
+    #[serde(default)]
+    pub predictor_face_width: Option<usize>,
+    /// Neighbours K of each vertex in the predictor's features, itself
+    /// included.
+    #[serde(default)]
+    pub predictor_neighbours: Option<usize>,
+    /// Surface samples M around each vertex in the predictor's features.
+    #[serde(default)]
+    pub predictor_surface: Option<usize>,
     /// Anything else (width, layers, heads, ...), informational.
     #[serde(flatten)]
     pub extra: BTreeMap<String, serde_json::Value>,
@@ -274,10 +288,12 @@ impl Dims {
             );
         }
         for (name, w) in [
-            ("edge_width", self.edge_width),
-            ("face_width", self.face_width),
+            ("edge_width", Some(self.edge_width)),
+            ("face_width", Some(self.face_width)),
+            ("predictor_edge_width", self.predictor_edge_width),
+            ("predictor_face_width", self.predictor_face_width),
         ] {
-            if w == 0 || w % 2 != 0 {
+            if let Some(w) = w.filter(|w| *w == 0 || w % 2 != 0) {
                 return bad(format!("{name} {w} is not a positive even number"));
             }
         }
@@ -292,6 +308,18 @@ impl Dims {
             ("latent", Some(self.latent), MAX_DIM),
             ("edge_width", Some(self.edge_width), MAX_DIM),
             ("face_width", Some(self.face_width), MAX_DIM),
+            ("predictor_edge_width", self.predictor_edge_width, MAX_DIM),
+            ("predictor_face_width", self.predictor_face_width, MAX_DIM),
+            (
+                "predictor_neighbours",
+                self.predictor_neighbours,
+                crate::predictor::MAX_NEIGHBOURS,
+            ),
+            (
+                "predictor_surface",
+                self.predictor_surface,
+                crate::predictor::MAX_SURFACE,
+            ),
         ] {
             match n {
                 Some(0) => return bad(format!("{name} is 0")),

@@ -25,6 +25,9 @@ pub enum ModelKind {
     TopologyDecoder,
     /// The latent flow's velocity.
     TopologyDenoiser,
+    /// Vertices and the surface around them to edge and face embeddings in
+    /// one pass (`crate::predictor`).
+    TopologyPredictor,
     /// Input points to condition tokens.
     ConditionEncoder,
     /// The octree bits' flow velocity.
@@ -33,10 +36,11 @@ pub enum ModelKind {
 
 impl ModelKind {
     /// Every kind, in the contract file's order.
-    pub const ALL: [ModelKind; 5] = [
+    pub const ALL: [ModelKind; 6] = [
         ModelKind::TopologyEncoder,
         ModelKind::TopologyDecoder,
         ModelKind::TopologyDenoiser,
+        ModelKind::TopologyPredictor,
         ModelKind::ConditionEncoder,
         ModelKind::VertexDenoiser,
     ];
@@ -47,6 +51,7 @@ impl ModelKind {
             ModelKind::TopologyEncoder => "topology_encoder",
             ModelKind::TopologyDecoder => "topology_decoder",
             ModelKind::TopologyDenoiser => "topology_denoiser",
+            ModelKind::TopologyPredictor => "topology_predictor",
             ModelKind::ConditionEncoder => "condition_encoder",
             ModelKind::VertexDenoiser => "vertex_denoiser",
         }
@@ -130,6 +135,10 @@ fn dim_entry(dims: &Dims, name: &str) -> Option<usize> {
         "edge_width" => Some(dims.edge_width),
         "face_width" => Some(dims.face_width),
         "condition_width" => dims.condition_width,
+        "predictor_edge_width" => dims.predictor_edge_width,
+        "predictor_face_width" => dims.predictor_face_width,
+        "predictor_neighbours" => dims.predictor_neighbours,
+        "predictor_surface" => dims.predictor_surface,
         _ => None,
     }
 }
@@ -153,6 +162,8 @@ mod tests {
     fn dims(condition_width: Option<usize>) -> Dims {
         serde_json::from_value(serde_json::json!({
             "depth": 9, "latent": 8, "edge_width": 6, "face_width": 4, "condition_width": condition_width,
+            "predictor_edge_width": 70, "predictor_face_width": 66, "predictor_neighbours": 16,
+            "predictor_surface": 12,
         }))
         .unwrap()
     }
@@ -168,7 +179,7 @@ mod tests {
             let (inputs, outputs) = kind.contract(&dims(Some(5))).unwrap();
             assert!(!inputs.is_empty() && !outputs.is_empty(), "{kind:?}");
         }
-        assert_eq!(ModelKind::from_name("topology_predictor"), None);
+        assert_eq!(ModelKind::from_name("topology_autoencoder"), None);
     }
 
     #[test]
@@ -188,6 +199,21 @@ mod tests {
                 "embeddings",
                 vec![Dim::Symbol("V".into()), Dim::Fixed(6 + 4)]
             )]
+        );
+    }
+
+    #[test]
+    fn the_predictor_reads_its_own_widths_and_counts() {
+        let (inputs, outputs) = ModelKind::TopologyPredictor.contract(&dims(None)).unwrap();
+        let v = || Dim::Symbol("V".into());
+        assert_eq!(inputs[1], ("neighbours", vec![v(), Dim::Fixed(16)]));
+        assert_eq!(
+            inputs[5],
+            ("surface", vec![v(), Dim::Fixed(12), Dim::Fixed(6)])
+        );
+        assert_eq!(
+            outputs,
+            vec![("embeddings", vec![v(), Dim::Fixed(70 + 66)])]
         );
     }
 

@@ -30,8 +30,8 @@ pub enum EngineError {
     InvalidDims { message: String },
     /// The manifest lists no model under this name.
     MissingModel { model: String },
-    /// The manifest lists the model, but the bundle came without its file
-    /// (`Bundle::from_available_files`).
+    /// These options need a model that was not loaded: the bundle came
+    /// without its file (`Bundle::from_available_files`), or has none.
     ModelNotLoaded { model: String },
     /// tract could not parse, analyse or optimize the ONNX file.
     Onnx { model: String, message: String },
@@ -108,6 +108,11 @@ pub enum EngineError {
     CoverWithoutModels,
     /// A vertex source other than `farthest` and `learned`.
     UnknownVertexSource { name: String },
+    /// A topology source other than `predictor` and `latent`.
+    UnknownTopologySource { name: String },
+    /// The topology predictor's features cannot be computed from these
+    /// vertices and points.
+    Features(nexus_core::topology::features::FeatureError),
     /// A cap of faces per edge asked of the surface decoding, which keeps at
     /// most two by construction.
     FacesPerEdgeWithSurface,
@@ -245,6 +250,11 @@ impl fmt::Display for EngineError {
                 f,
                 "unknown vertex source {name:?} (farthest or learned)"
             ),
+            EngineError::UnknownTopologySource { name } => write!(
+                f,
+                "unknown topology source {name:?} (predictor or latent)"
+            ),
+            EngineError::Features(e) => write!(f, "the topology predictor's features: {e}"),
             EngineError::NothingGenerated { vertices } => write!(
                 f,
                 "the models generated no faces ({vertices} vertices); try another seed or a larger face budget"
@@ -291,6 +301,12 @@ impl From<nexus_core::orient::OrientError> for EngineError {
 impl From<nexus_core::simplify::SimplifyError> for EngineError {
     fn from(e: nexus_core::simplify::SimplifyError) -> Self {
         EngineError::Simplify(e)
+    }
+}
+
+impl From<nexus_core::topology::features::FeatureError> for EngineError {
+    fn from(e: nexus_core::topology::features::FeatureError) -> Self {
+        EngineError::Features(e)
     }
 }
 

@@ -4,7 +4,8 @@
 //! directory or from memory); [`OnnxModel`] is one optimized tract plan with
 //! checked input and output names and shapes. [`VertexModels`] (condition
 //! encoder and vertex denoiser) grow the vertex octree level by level;
-//! [`TopologyModels`] (topology autoencoder and denoiser) give the faces;
+//! [`TopologyPredictor`] (or [`TopologyModels`], the topology autoencoder
+//! and denoiser) gives the embeddings that core decodes into faces;
 //! [`Pipeline`] chains them: points with normals in, oriented mesh out.
 //!
 //! ```no_run
@@ -28,6 +29,7 @@ pub mod error;
 pub mod model;
 pub mod pipeline;
 pub mod points;
+pub mod predictor;
 pub mod progress;
 pub mod topology;
 pub mod vertex;
@@ -36,7 +38,8 @@ pub use bundle::{Bundle, Dims, Manifest};
 pub use contract::ModelKind;
 pub use error::EngineError;
 pub use model::OnnxModel;
-pub use pipeline::{GenerateOptions, Generated, Pipeline};
+pub use pipeline::{GenerateOptions, Generated, Pipeline, TopologySource};
+pub use predictor::TopologyPredictor;
 pub use progress::{Progress, Stage};
 pub use topology::TopologyModels;
 pub use vertex::VertexModels;

@@ -8,9 +8,12 @@
 //! 2. The condition encoder turns `dims.points` of them into condition tokens.
 //! 3. The vertex denoiser grows the octree level by level (steps per level
 //!    from the bundle unless given), with the face budget as input.
-//! 4. The topology denoiser generates per-vertex latents at the cell centres.
-//! 5. The topology decoder gives edge and face embeddings; core decodes edges
-//!    and faces from them, and orients the faces.
+//! 4. The topology predictor gives edge and face embeddings of the vertices
+//!    from the input points around them (where the bundle has one, the
+//!    default); or the topology denoiser generates per-vertex latents at the
+//!    cell centres and the topology decoder turns them into embeddings.
+//! 5. Core decodes edges and faces from the embeddings, and orients the
+//!    faces.
 //! 6. Unused vertices are dropped and the mesh is mapped back to the frame of
 //!    the input points.
 //!
@@ -34,7 +37,9 @@ use nexus_core::Mesh;
 use web_time::Instant;
 
 use crate::bundle::Bundle;
+use crate::contract::ModelKind;
 use crate::error::EngineError;
+use crate::predictor::TopologyPredictor;
 use crate::progress::{heartbeat, report, Progress, ProgressFn, Stage};
 use crate::topology::{check_topology_samples, pool_embeddings, TopologyModels, MAX_VERTICES};
 use crate::vertex::{
@@ -69,6 +74,37 @@ pub const MIN_DECODED_FACES: u32 = 300;
 /// seed itself, the point subset [`POINT_STREAM`]).
 const TOPOLOGY_STREAM: u64 = 0x746f_706f_6c6f_6779;
 
+/// Which models give the embeddings of the topology stage.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TopologySource {
+    /// The topology predictor reads the vertices and the input points around
+    /// them ([`TopologyPredictor`]): one model run, no flow.
+    Predictor,
+    /// The topology denoiser's latents, decoded by the topology decoder
+    /// (`topology_steps`, `topology_samples` and `sampler` apply to it).
+    Latent,
+}
+
+impl TopologySource {
+    /// The source of a name, `predictor` or `latent`.
+    pub fn from_name(name: &str) -> Result<TopologySource, EngineError> {
+        match name {
+            "predictor" => Ok(TopologySource::Predictor),
+            "latent" => Ok(TopologySource::Latent),
+            _ => Err(EngineError::UnknownTopologySource {
+                name: name.to_string(),
+            }),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            TopologySource::Predictor => "predictor",
+            TopologySource::Latent => "latent",
+        }
+    }
+}
+
 /// Options of [`Pipeline::generate`]; `None` takes the bundle's default.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GenerateOptions {
@@ -77,6 +113,9 @@ pub struct GenerateOptions {
     pub seed: u64,
     /// Flow steps per octree level.
     pub vertex_steps: Option<usize>,
+    /// Which models give the topology (default: the predictor where the
+    /// bundle has one, else the latent models).
+    pub topology: Option<TopologySource>,
     /// Flow steps of the topology latents.
     pub topology_steps: Option<usize>,
     /// Topology samples whose decoded intervals are averaged, `1..=`
@@ -119,6 +158,7 @@ impl Default for GenerateOptions {
             faces: None,
             seed: 0,
             vertex_steps: None,
+            topology: None,
             topology_steps: None,
             topology_samples: None,
             sampler: None,
@@ -135,6 +175,7 @@ impl Default for GenerateOptions {
 /// [`GenerateOptions`] checked, with the bundle's defaults filled in.
 struct Resolved {
     faces: u32,
+    topology: TopologySource,
     level: u8,
     vertex_flow: FlowOptions,
     topology_flow: FlowOptions,
@@ -155,29 +196,67 @@ pub struct Generated {
     pub stage_seconds: Vec<(Stage, f64)>,
     /// Seconds spent on each octree level.
     pub level_seconds: Vec<f64>,
+    /// The models that gave the topology.
+    pub topology: TopologySource,
 }
 
 /// Every model of a generation bundle, loaded and checked.
 #[derive(Debug, Clone)]
 pub struct Pipeline {
     pub vertex: VertexModels,
-    pub topology: TopologyModels,
+    /// The topology predictor, where the bundle has one.
+    pub predictor: Option<TopologyPredictor>,
+    /// The latent topology models (decoder and denoiser): required without a
+    /// predictor, loaded beside one where their files are there.
+    pub topology: Option<TopologyModels>,
 }
 
 impl Pipeline {
-    /// Loads the condition encoder, the vertex denoiser and the topology
-    /// decoder and denoiser of `bundle`.
+    /// Loads the vertex models (those whose files are there), the topology
+    /// predictor where the bundle has one, and the topology decoder and
+    /// denoiser (required without a predictor).
     pub fn from_bundle(bundle: &Bundle) -> Result<Pipeline, EngineError> {
+        let predictor = TopologyPredictor::from_bundle(bundle)?;
+        let latent = [ModelKind::TopologyDecoder, ModelKind::TopologyDenoiser]
+            .iter()
+            .all(|k| bundle.has_model(k.name()));
+        let topology = if predictor.is_none() || latent {
+            Some(TopologyModels::from_bundle(bundle)?)
+        } else {
+            None
+        };
         let pipeline = Pipeline {
             vertex: VertexModels::from_bundle(bundle)?,
-            topology: TopologyModels::from_bundle(bundle)?,
+            predictor,
+            topology,
         };
-        if pipeline.vertex.depth != pipeline.topology.dims.depth {
+        if pipeline
+            .topology
+            .as_ref()
+            .is_some_and(|t| t.dims.depth != pipeline.vertex.depth)
+        {
             return Err(EngineError::InvalidDims {
                 message: "the vertex and topology models disagree on the depth".to_string(),
             });
         }
         Ok(pipeline)
+    }
+
+    /// The topology source of `options`, checked against the models loaded.
+    fn topology_source(&self, options: &GenerateOptions) -> Result<TopologySource, EngineError> {
+        let source = options.topology.unwrap_or(if self.predictor.is_some() {
+            TopologySource::Predictor
+        } else {
+            TopologySource::Latent
+        });
+        let missing = match source {
+            TopologySource::Predictor if self.predictor.is_none() => ModelKind::TopologyPredictor,
+            TopologySource::Latent if self.topology.is_none() => ModelKind::TopologyDenoiser,
+            _ => return Ok(source),
+        };
+        Err(EngineError::ModelNotLoaded {
+            model: missing.name().to_string(),
+        })
     }
 
     /// Checks `options` against the bundle and fills in the bundle's
@@ -203,11 +282,18 @@ impl Pipeline {
             sampler: options.sampler.unwrap_or(default.sampler),
         };
         let vertex_flow = flow(options.vertex_steps, self.vertex.flow);
-        let topology_flow = flow(options.topology_steps, self.topology.flow);
+        let latent = self.topology.as_ref();
+        let topology_flow = flow(
+            options.topology_steps,
+            latent.map_or_else(FlowOptions::default, |t| t.flow),
+        );
         for f in [vertex_flow, topology_flow] {
             f.check().map_err(EngineError::Flow)?;
         }
-        let samples = options.topology_samples.unwrap_or(self.topology.samples);
+        let topology = self.topology_source(options)?;
+        let samples = options
+            .topology_samples
+            .unwrap_or(latent.map_or(1, |t| t.samples));
         check_topology_samples(samples)?;
         if let Some(p) = options
             .min_face_probability
@@ -233,6 +319,7 @@ impl Pipeline {
         Ok(Resolved {
             surface,
             faces,
+            topology,
             level,
             vertex_flow,
             topology_flow,
@@ -285,6 +372,8 @@ impl Pipeline {
             resolved: &r,
             options,
             evidence: evidence.as_ref(),
+            points,
+            normals,
         };
         let (grown, mut mesh) = match options.vertices {
             VertexSource::Learned { cover } => {
@@ -355,6 +444,7 @@ impl Pipeline {
             vertices_per_level: grown.per_level,
             stage_seconds: clock.stages,
             level_seconds: grown.level_seconds,
+            topology: r.topology,
         })
     }
 
@@ -387,21 +477,10 @@ impl Pipeline {
             .iter()
             .map(|&q| dequantize_point(q, grown.level))
             .collect();
-        let latents = self.topology.sample_latents(
-            &positions,
-            r.topology_flow,
-            options.seed ^ TOPOLOGY_STREAM,
-            r.samples,
-            progress,
-        )?;
+        let (decoded, widths) = self.embeddings(&positions, pass, progress)?;
         clock.lap(Stage::Topology);
 
         report(progress, one_step(Stage::Decode))?;
-        let decoded = latents
-            .iter()
-            .map(|x| self.topology.decode(x, &positions))
-            .collect::<Result<Vec<_>, _>>()?;
-        let dims = &self.topology.dims;
         let limits = DecodeOptions {
             max_faces: face_cap(faces),
             // the budget selection bounds the faces as it bounds the vertices
@@ -413,7 +492,7 @@ impl Pipeline {
         let topology = {
             let mut keep_going = heartbeat(progress, Stage::Decode);
             let mut decode = |samples: &[(Vec<f32>, Vec<f32>)]| {
-                let e = pool_embeddings(samples, dims.edge_width, dims.face_width)?;
+                let e = pool_embeddings(samples, widths.0, widths.1)?;
                 match &r.surface {
                     None => decode_topology(&e.edge, e.edge_width, &e.face, e.face_width, &limits),
                     Some(s) => decode_surface(
@@ -461,17 +540,71 @@ impl Pipeline {
     }
 }
 
+/// The edge and face embeddings of one sample (vertex-major).
+type EdgeFace = (Vec<f32>, Vec<f32>);
+
+impl Pipeline {
+    /// The topology stage of `positions`: the `(edge, face)` embeddings of
+    /// each sample (one from the predictor) and their widths.
+    fn embeddings(
+        &self,
+        positions: &[[f32; 3]],
+        pass: &Pass<'_>,
+        progress: &mut ProgressFn<'_>,
+    ) -> Result<(Vec<EdgeFace>, (usize, usize)), EngineError> {
+        let r = pass.resolved;
+        match (r.topology, &self.predictor, &self.topology) {
+            (TopologySource::Predictor, Some(predictor), _) => {
+                report(progress, one_step(Stage::Topology))?;
+                let e = predictor.embeddings(positions, pass.points, pass.normals)?;
+                Ok((vec![(e.edge, e.face)], (e.edge_width, e.face_width)))
+            }
+            (TopologySource::Latent, _, Some(latent)) => {
+                let latents = latent.sample_latents(
+                    positions,
+                    r.topology_flow,
+                    pass.options.seed ^ TOPOLOGY_STREAM,
+                    r.samples,
+                    progress,
+                )?;
+                let decoded = latents
+                    .iter()
+                    .map(|x| latent.decode(x, positions))
+                    .collect::<Result<Vec<_>, _>>()?;
+                Ok((decoded, (latent.dims.edge_width, latent.dims.face_width)))
+            }
+            // resolve() checked that the source's models are loaded
+            (source, ..) => Err(EngineError::ModelNotLoaded {
+                model: match source {
+                    TopologySource::Predictor => ModelKind::TopologyPredictor,
+                    TopologySource::Latent => ModelKind::TopologyDenoiser,
+                }
+                .name()
+                .to_string(),
+            }),
+        }
+    }
+}
+
 /// What every pass of [`Pipeline::faces_of`] shares.
 struct Pass<'a> {
     resolved: &'a Resolved,
     options: &'a GenerateOptions,
     evidence: Option<&'a Evidence>,
+    /// The normalized input points and their unit normals.
+    points: &'a [[f32; 3]],
+    normals: &'a [[f32; 3]],
 }
 
 /// The reports of [`Pipeline::faces_of`]: the topology evaluations, the
 /// decoding and the orientation.
 fn faces_reports(r: &Resolved) -> usize {
-    2 + r.samples * r.topology_flow.sampler.evaluations(r.topology_flow.steps)
+    2 + match r.topology {
+        TopologySource::Predictor => 1,
+        TopologySource::Latent => {
+            r.samples * r.topology_flow.sampler.evaluations(r.topology_flow.steps)
+        }
+    }
 }
 
 /// The reports of one pass from farthest point sampling: the sampling, then

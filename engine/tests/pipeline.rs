@@ -14,7 +14,7 @@ use nexus_core::metrics::{evaluate_meshes, EvalOptions};
 use nexus_core::occupancy::Selection;
 use nexus_core::sample::sample_surface;
 use nexus_core::{Mesh, Rng};
-use nexus_engine::pipeline::{GenerateOptions, MAX_FACE_BUDGET, MIN_DECODED_FACES};
+use nexus_engine::pipeline::{GenerateOptions, TopologySource, MAX_FACE_BUDGET, MIN_DECODED_FACES};
 use nexus_engine::points::MIN_POINTS;
 use nexus_engine::vertex::{budget_vertices, GrowOptions, VertexSource};
 use nexus_engine::{Bundle, EngineError, Pipeline, Progress, Stage};
@@ -50,6 +50,14 @@ fn quick(faces: u32) -> GenerateOptions {
     GenerateOptions {
         faces: Some(faces),
         ..GenerateOptions::default()
+    }
+}
+
+/// The latent topology models instead of the predictor.
+fn latent(faces: u32) -> GenerateOptions {
+    GenerateOptions {
+        topology: Some(TopologySource::Latent),
+        ..quick(faces)
     }
 }
 
@@ -269,11 +277,11 @@ fn a_minimum_face_probability_decodes_a_valid_mesh_and_refuses_bad_values() {
 #[test]
 fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
     let (p, n) = cloud(&rock(), 1000);
-    let flow = pipeline().topology.flow;
+    let flow = pipeline().topology.as_ref().unwrap().flow;
     let mut topology_steps = Vec::new();
     let options = GenerateOptions {
         topology_samples: Some(3),
-        ..quick(300)
+        ..latent(300)
     };
     let pooled = pipeline()
         .generate(&p, &n, &options, &mut |p| {
@@ -290,7 +298,7 @@ fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
     assert_eq!(topology_steps, want);
     let one = GenerateOptions {
         topology_samples: Some(1),
-        ..quick(300)
+        ..latent(300)
     };
     let single = run(&p, &n, &one).unwrap();
     assert_ne!(single.faces, pooled.faces);
@@ -303,7 +311,7 @@ fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
             seed,
             topology_samples: Some(k),
             selection: Some(nexus_core::occupancy::Selection::Budget),
-            ..quick(faces)
+            ..latent(faces)
         };
         let (one, four) = (
             run(&p, &n, &with(1)).unwrap(),
@@ -616,12 +624,37 @@ fn shipped_files() -> std::collections::BTreeMap<String, Vec<u8>> {
 }
 
 #[test]
-fn the_default_generation_needs_only_the_topology_models() {
+fn the_default_topology_is_the_predictor_in_one_evaluation() {
+    let (p, n) = cloud(&rock(), 1000);
+    let mut topology = Vec::new();
+    let generated = pipeline()
+        .generate(&p, &n, &quick(600), &mut |p| {
+            if p.stage == Stage::Topology {
+                topology.push((p.step, p.steps));
+            }
+            true
+        })
+        .unwrap();
+    assert_eq!(generated.topology, TopologySource::Predictor);
+    assert_eq!(topology, vec![(0, 1)], "one predictor run, one report");
+    assert_valid(&generated.mesh);
+    let other = run(&p, &n, &latent(600)).unwrap();
+    assert_valid(&other);
+    assert_ne!(
+        other.faces, generated.mesh.faces,
+        "the latent models differ"
+    );
+}
+
+#[test]
+fn the_default_generation_needs_only_the_predictor() {
     let mut files = shipped_files();
     for name in [
         "condition_encoder.onnx",
         "vertex_denoiser.onnx",
         "topology_encoder.onnx",
+        "topology_decoder.onnx",
+        "topology_denoiser.onnx",
     ] {
         assert!(files.remove(name).is_some(), "{name}");
     }
@@ -644,6 +677,11 @@ fn the_default_generation_needs_only_the_topology_models() {
         .unwrap_err();
     assert!(matches!(err, EngineError::ModelNotLoaded { .. }), "{err}");
     assert!(err.to_string().contains("condition_encoder"), "{err}");
+    // and so do the latent topology models
+    let err = partial
+        .generate(&p, &n, &latent(300), &mut |_| panic!("no work"))
+        .unwrap_err();
+    assert!(err.to_string().contains("topology_denoiser"), "{err}");
 }
 
 #[test]

@@ -22,6 +22,11 @@ def names(model: str) -> tuple[list[str], list[str]]:
     return [t[0] for t in m["inputs"]], [t[0] for t in m["outputs"]]
 
 
+def dtype(model: str, tensor: str) -> str:
+    """The tensor's element type: float32 unless the model's `dtypes` names another."""
+    return models()[model].get("dtypes", {}).get(tensor, "float32")
+
+
 def dynamic_axes(model: str) -> dict:
     """`torch.onnx.export`'s dynamic_axes: each tensor's upper-case (dynamic) axes by position."""
     m = models()[model]

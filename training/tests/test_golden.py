@@ -112,3 +112,31 @@ def test_yaw_symmetries_match_core_exactly():
     assert len(mats) == len(g["images"]) == 8
     for m, want in zip(mats, g["images"]):
         np.testing.assert_array_equal(p @ m.T, np.asarray(want, np.float32))
+
+
+def test_predictor_features_match_core():
+    """nexus-core's topology::features mirrors mesh_features, which the model was trained on: the same inputs give
+    the same neighbours, mask and colours exactly, and the same floats within the file's tolerance."""
+    from nexus_training.predictor.features import mesh_features
+
+    g = load("predictor_features")
+    tol = g["tolerance"]
+    ties = 0
+    for case in g["cases"]:
+        x = np.asarray(case["input"]["positions"], np.float32)
+        pts = np.concatenate([np.asarray(case["input"][k], np.float32).reshape(-1, 3) for k in ("points", "normals")],
+                             1)
+        f = mesh_features(x, pts, case["neighbours"], case["surface"])
+        want = case["features"]
+        name = case["name"]
+        for key in ("neighbours", "neighbour_mask", "colour"):
+            assert np.array_equal(f[key], np.asarray(want[key], f[key].dtype)), (name, key)
+        got = dict(f, positions=(x / f["spacing"]).astype(np.float32))  # the model reads positions in spacings
+        for key in ("positions", "scale", "pair", "surface", "spacing"):
+            w = np.asarray(want[key], np.float32)
+            assert np.shape(got[key]) == w.shape, (name, key)
+            assert _close(got[key], w, tol), (name, key, np.abs(np.asarray(got[key], np.float64) - w).max())
+        # the main case pins the tie order: exactly equal distances among the first neighbours
+        d = np.linalg.norm(x.astype(np.float64)[f["neighbours"]] - x.astype(np.float64)[:, None], axis=-1)
+        ties += int(((np.diff(d[:, 1:], axis=1) == 0) & f["neighbour_mask"][:, 2:]).sum())
+    assert ties > 50, ties

@@ -4,6 +4,7 @@ the faces of the test meshes, and its runs resume."""
 import json
 
 import numpy as np
+import pytest
 import torch
 import torch.nn.functional as F
 
@@ -141,3 +142,55 @@ def test_a_run_writes_its_learning_curve_and_resumes(shards, tmp_path):
     assert ck["step"] == 5 and ck["dataset"]
     best = torch.load(out / "best.pt", weights_only=False)  # the best by val cap-2 face F1
     assert best["step"] in (3, 5) and best["best_face_f1"] == max(v["val"]["cap2"]["face_f1"] for v in vals)
+
+
+def test_thinned_points_are_a_subset_between_the_least_and_all():
+    from nexus_training.predictor.train import thin_points
+
+    rng = np.random.default_rng(0)
+    meshes = [{"points": rng.standard_normal((500, 6)).astype(np.float32)} for _ in range(40)]
+    originals = [m["points"].copy() for m in meshes]
+    thin_points(meshes, 100, seed=0)
+    counts = [len(m["points"]) for m in meshes]
+    assert min(counts) >= 100 and max(counts) <= 500 and len(set(counts)) > 10, counts
+    for m, full in zip(meshes, originals):
+        rows = {r.tobytes() for r in full}
+        assert all(r.tobytes() in rows for r in m["points"])
+    few = [{"points": originals[0][:50]}]
+    thin_points(few, 100, seed=0)
+    assert len(few[0]["points"]) == 50  # fewer than the least: kept whole
+
+
+def test_the_export_adds_the_predictor_to_a_bundle_under_the_contract(shards, tmp_path):
+    from nexus_training import contract
+    from nexus_training.predictor.export import NAME, add_to_bundle
+
+    out = tmp_path / "run"
+    small = ["--set", "model.width=32", "--set", "model.layers=1", "--set", "model.edge_width=72",
+             "--set", "model.face_width=72", "--set", "train.threads=1"]
+    main(["--data", str(shards), "--out", str(out), "--steps", "1"] + small)
+    ck = torch.load(out / "ckpt.pt", weights_only=False)
+    dataset = next(iter(ck["dataset"].values()))
+    bundle = tmp_path / "bundle"
+    bundle.mkdir()
+    manifest = {"format": "nexus-bundle-v1", "name": "t", "dims": {"depth": 9}, "models": {},
+                "dataset": {"manifest_sha256": dataset["manifest_sha256"]}}
+    (bundle / "manifest.json").write_text(json.dumps(manifest))
+    m = add_to_bundle(out / "ckpt.pt", shards, bundle)
+    entry = m["models"][NAME]
+    inputs, outputs = contract.names(NAME)
+    assert [t["name"] for t in entry["inputs"]] == inputs and [t["name"] for t in entry["outputs"]] == outputs
+    assert {t["name"]: t["dtype"] for t in entry["inputs"]}["neighbour_mask"] == "bool"
+    assert entry["outputs"][0]["shape"] == ["V", 72 + 72]
+    assert m["dims"]["predictor_neighbours"] == 16 and m["dims"]["predictor_edge_width"] == 72
+    assert m["training"][NAME]["steps"] == 1
+    for name in [entry["io"], *entry["io_extra"]]:
+        io = np.load(bundle / name)
+        v = len(io["vertices"])
+        assert io["embeddings"].shape == (v, 144) and io["neighbours"].shape == (v, 16)
+        assert io["points"].shape == io["normals"].shape
+    # a checkpoint of other data than the bundle's is refused
+    manifest["dataset"]["manifest_sha256"] = "0" * 64
+    (bundle / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(SystemExit, match="other data"):
+        add_to_bundle(out / "ckpt.pt", shards, bundle)

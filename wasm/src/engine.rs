@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use js_sys::{Array, Function, Map, Object, Reflect};
 use nexus_engine::topology::parse_sampler;
 use nexus_engine::vertex::{parse_selection, VertexSource};
-use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress, Stage};
+use nexus_engine::{Bundle, EngineError, GenerateOptions, Progress, Stage, TopologySource};
 use wasm_bindgen::prelude::*;
 
 use crate::convert::{
@@ -184,11 +184,12 @@ const MAX_STEPS: f64 = 10_000.0;
 
 /// Every key of `Pipeline.generate`'s options, as `GenerateOptions` in
 /// `web/src/index.d.ts` names them (a node test compares the two).
-const GENERATE_OPTIONS: [&str; 13] = [
+const GENERATE_OPTIONS: [&str; 14] = [
     "faces",
     "seed",
     "vertices",
     "cover",
+    "topology",
     "vertexSteps",
     "topologySteps",
     "topologySamples",
@@ -229,6 +230,9 @@ fn generate_options(options: &JsValue) -> Result<GenerateOptions, JsError> {
         faces: integer(options, "faces", f64::from(u32::MAX))?.map(|x| x as u32),
         seed: integer(options, "seed", MAX_SEED)?.map_or(0, |x| x as u64),
         vertex_steps: integer(options, "vertexSteps", MAX_STEPS)?.map(|x| x as usize),
+        topology: string(options, "topology")?
+            .map(|name| TopologySource::from_name(&name))
+            .transpose()?,
         topology_steps: integer(options, "topologySteps", MAX_STEPS)?.map(|x| x as usize),
         topology_samples: integer(options, "topologySamples", f64::from(u32::MAX))?
             .map(|x| x as usize),
@@ -282,8 +286,10 @@ impl Pipeline {
     /// Generates a mesh. `options`: `{ faces, seed, vertices ("farthest",
     /// the default: farthest point sampling of the points; or "learned": the
     /// vertex models), cover (with "learned": vertices for the parts they
-    /// left bare, this many median spacings apart), vertexSteps,
-    /// topologySteps, topologySamples, sampler ("euler", "heun" or "dpm-solver-2"), selection
+    /// left bare, this many median spacings apart), topology ("predictor",
+    /// the default where the bundle has one: one pass over the vertices and
+    /// the points around them; or "latent": the topology denoiser and
+    /// decoder), vertexSteps, topologySteps (with "latent"), topologySamples, sampler ("euler", "heun" or "dpm-solver-2"), selection
     /// ("threshold" or "budget"), depth, decode ("surface", the default, or
     /// "threshold", the paper's rule), facesPerEdge (with decode
     /// "threshold"; 2: edge-manifold), minFaceProbability (in (0, 1)) }`,

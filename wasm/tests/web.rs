@@ -243,13 +243,14 @@ fn bundle_files() -> Vec<(&'static str, &'static [u8])> {
         tiny_file!("vertex_denoiser.onnx"),
         tiny_file!("topology_decoder.onnx"),
         tiny_file!("topology_denoiser.onnx"),
+        tiny_file!("topology_predictor.onnx"),
     ]
 }
 
 /// One array of an `.npz` reference file.
 struct Npy {
     shape: Vec<usize>,
-    /// `f4`, `f8`, `i4` or `i8` (little-endian).
+    /// `f4`, `f8`, `i4`, `i8` (little-endian) or `b1`.
     kind: String,
     data: Vec<u8>,
 }
@@ -702,6 +703,7 @@ fn every_shipped_model_matches_pytorch_in_wasm() {
         tiny_file!("vertex_denoiser.onnx"),
         tiny_file!("topology_decoder.onnx"),
         tiny_file!("topology_denoiser.onnx"),
+        tiny_file!("topology_predictor.onnx"),
     ]
     .into_iter()
     .map(|(n, b)| (n.to_string(), b.to_vec()))
@@ -713,6 +715,7 @@ fn every_shipped_model_matches_pytorch_in_wasm() {
         tiny_file!("vertex_denoiser.io.npz"),
         tiny_file!("topology_decoder.io.npz"),
         tiny_file!("topology_denoiser.io.npz"),
+        tiny_file!("topology_predictor.io.npz"),
     ];
     for (file, bytes) in references {
         let name = file.trim_end_matches(".io.npz");
@@ -723,9 +726,13 @@ fn every_shipped_model_matches_pytorch_in_wasm() {
             .iter()
             .map(|s| {
                 let a = &io[&s.name];
-                // Integer inputs (the vertex denoiser's depth) stay integers.
+                // Integer inputs (the vertex denoiser's depth, the
+                // predictor's neighbours) stay integers, masks booleans.
                 let tensor = if a.kind == "i8" {
                     Tensor::from_shape(&a.shape, &a.i64s()).unwrap()
+                } else if a.kind == "b1" {
+                    let mask: Vec<bool> = a.data.iter().map(|&b| b != 0).collect();
+                    Tensor::from_shape(&a.shape, &mask).unwrap()
                 } else {
                     Tensor::from_shape(&a.shape, &a.f32s()).unwrap()
                 };

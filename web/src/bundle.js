@@ -2,8 +2,14 @@
 // lists (single-file ONNX models), with byte progress and a Cache API copy
 // of each file keyed by its sha256. The wasm checks the sha256 of each.
 
-/** The models a generation with the default options uses (farthest point vertices). */
-export const GENERATION_MODELS = ['topology_denoiser', 'topology_decoder'];
+/**
+ * The models a generation with the default options uses (farthest point
+ * vertices): the topology predictor where the manifest lists one, else the
+ * topology denoiser and decoder.
+ */
+export function generationModels(manifest) {
+  return manifest?.models?.topology_predictor ? ['topology_predictor'] : ['topology_denoiser', 'topology_decoder'];
+}
 
 /** The Cache API cache that keeps bundle files between visits (pass `cache: false` to skip it). */
 export const DEFAULT_CACHE = 'nexus-bundles';
@@ -17,7 +23,8 @@ export const DEFAULT_CACHE = 'nexus-bundles';
  * it, calling `onChunk(byteCount)` per chunk, to a Uint8Array; `cache` is
  * `{ name, key }` or null. `openUrl` in index.js is the one the package uses.
  *
- * Options: `models` (model names): only their files are fetched, besides
+ * Options: `models` (model names, or a function of the manifest that gives
+ * them, such as `generationModels`): only their files are fetched, besides
  * the manifest. `onProgress({ loaded, total })`: bytes of the listed files
  * read so far, and their sum (null when a server does not send a length).
  * Every file is opened before any is read, so `total` is known from the
@@ -39,7 +46,8 @@ export async function loadBundleFiles(baseUrl, open, { models, onProgress, cache
     throw new Error(`nexus: ${root.href}manifest.json is not JSON: ${e.message}`);
   }
   const all = Object.values(manifest.models ?? {});
-  const wanted = Object.entries(manifest.models ?? {}).filter(([name]) => !models || models.includes(name));
+  const names = typeof models === 'function' ? models(manifest) : models;
+  const wanted = Object.entries(manifest.models ?? {}).filter(([name]) => !names || names.includes(name));
   const byFile = new Map(wanted.map(([, m]) => [m.file, m.sha256]));
   for (const name of byFile.keys()) {
     if (typeof name !== 'string' || name.includes('/') || name.includes('\\')) {

@@ -100,8 +100,8 @@ export interface LoadProgress {
 
 /** Options of a bundle's load. */
 export interface LoadOptions {
-  /** Only these models' files are fetched (and usable). */
-  models?: string[];
+  /** Only these models' files are fetched (and usable): names, or a function of the manifest (`generationModels`). */
+  models?: string[] | ((manifest: any) => string[]);
   onProgress?: (progress: LoadProgress) => void;
   /** The Cache API cache that keeps the files for the next visit (default `DEFAULT_CACHE`), or false. */
   cache?: string | false;
@@ -126,14 +126,17 @@ export function loadBundleFiles(
 /** The Cache API cache name that bundle files are kept in by default. */
 export const DEFAULT_CACHE: string;
 
-/** The models a generation with the default options uses: the topology denoiser and decoder. */
-export const GENERATION_MODELS: string[];
+/**
+ * The models a generation with the default options uses: the topology predictor where the manifest lists one,
+ * else the topology denoiser and decoder.
+ */
+export function generationModels(manifest: any): string[];
 
 export type BundleFiles = Map<string, Uint8Array | ArrayBuffer> | Record<string, Uint8Array | ArrayBuffer>;
 
 /**
  * A bundle from a folder URL or from its files; the sha256 of each model is checked. With `models`, only
- * those are fetched and needed (`GENERATION_MODELS`: 4.5 of nexus-tiny's 9.6 MB); the others are then no
+ * those are fetched and needed (`generationModels`: 1.7 of nexus-tiny's 11.3 MB); the others are then no
  * `hasModel`, and options that need them (`vertices: 'learned'`) are refused with a clear error. From a URL, each file is
  * kept in the Cache API (keyed by its sha256) for the next visit, and `onProgress` sees the bytes fetched; a cached
  * file that fails its sha256 empties that cache and the bundle is fetched once more.
@@ -203,9 +206,15 @@ export interface GenerateOptions {
    * many median vertex spacings of one (default: off).
    */
   cover?: number;
+  /**
+   * Which models give the topology. 'predictor' (the default where the
+   * bundle has one): one pass over the vertices and the points around them;
+   * 'latent': the topology denoiser's flow and the topology decoder.
+   */
+  topology?: 'predictor' | 'latent';
   /** Flow steps per octree level, with `vertices: 'learned'` (default: the bundle's). */
   vertexSteps?: number;
-  /** Flow steps of the topology latents (default: the bundle's). */
+  /** Flow steps of the topology latents, with `topology: 'latent'` (default: the bundle's). */
   topologySteps?: number;
   /**
    * Topology samples whose decoded edge intervals are averaged, 1 to 64

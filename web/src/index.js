@@ -3,9 +3,9 @@
 // main thread blocks the page while it runs: pages should use the worker
 // (`nexus-web/worker`), which runs this same API off the main thread.
 import initWasm, * as raw from '../dist/nexus_wasm.js';
-import { loadBundleFiles, GENERATION_MODELS, DEFAULT_CACHE } from './bundle.js';
+import { loadBundleFiles, generationModels, DEFAULT_CACHE } from './bundle.js';
 
-export { loadBundleFiles, GENERATION_MODELS, DEFAULT_CACHE };
+export { loadBundleFiles, generationModels, DEFAULT_CACHE };
 
 /** The default location of the wasm, next to this package's files. */
 export const defaultWasmUrl = new URL('../dist/nexus_wasm_bg.wasm', import.meta.url);
@@ -258,7 +258,7 @@ export function evaluateMeshes(pred, truth, options = {}) {
 /**
  * A model bundle: from a URL of its folder (manifest.json and the files it
  * lists are fetched) or from a Map / object of file name to bytes. Options:
- * `models` (model names, e.g. `GENERATION_MODELS`): only those are fetched
+ * `models` (model names, or `generationModels`): only those are fetched
  * and needed; the others are then no `hasModel`. `onProgress({ loaded,
  * total })`: bytes fetched (see `loadBundleFiles`). `cache`: the Cache API
  * cache that keeps the files for the next visit (default `DEFAULT_CACHE`),

@@ -51,12 +51,14 @@ async function handle(msg) {
       await nexus.init({ wasm: msg.wasm });
       if (msg.bundle) {
         // Only the models the default generation uses are fetched; the
-        // vertex models follow when `vertices: 'learned'` first asks.
+        // others follow when `vertices: 'learned'` or `topology: 'latent'`
+        // first asks for them.
         bundleSource = msg.bundle;
         bundleCache = msg.cache;
         const onProgress = (progress) => self.postMessage({ type: 'progress', id: msg.id, progress });
-        bundle = await nexus.loadBundle(msg.bundle, { models: nexus.GENERATION_MODELS, onProgress, cache: msg.cache });
-        pipeline = bundle.hasModel('topology_denoiser') ? new nexus.Pipeline(bundle) : null;
+        bundle = await nexus.loadBundle(msg.bundle, { models: nexus.generationModels, onProgress, cache: msg.cache });
+        const generates = bundle.hasModel('topology_predictor') || bundle.hasModel('topology_denoiser');
+        pipeline = generates ? new nexus.Pipeline(bundle) : null;
       }
       return { type: 'ready', id: msg.id, manifest: bundle?.manifest ?? null };
     }
@@ -68,10 +70,16 @@ async function handle(msg) {
     }
     case 'generate': {
       if (!bundle) throw new Error('nexus worker: no model bundle was loaded (pass `bundle` to createWorker)');
-      if (!pipeline) throw new Error(`nexus worker: the bundle ${bundle.name} has no topology_denoiser`);
-      if (msg.options?.vertices === 'learned' && !bundle.hasModel('vertex_denoiser')) {
+      if (!pipeline) {
+        throw new Error(`nexus worker: the bundle ${bundle.name} has no topology_predictor and no topology_denoiser`);
+      }
+      const needed = [
+        ...(msg.options?.vertices === 'learned' ? ['vertex_denoiser', 'condition_encoder'] : []),
+        ...(msg.options?.topology === 'latent' ? ['topology_denoiser', 'topology_decoder'] : []),
+      ];
+      if (needed.some((m) => !bundle.hasModel(m))) {
         const all = await nexus.loadBundle(bundleSource, { cache: bundleCache });
-        if (all.hasModel('vertex_denoiser') && all.hasModel('condition_encoder')) {
+        if (needed.every((m) => all.hasModel(m))) {
           pipeline.free();
           bundle.free();
           [bundle, pipeline] = [all, new nexus.Pipeline(all)];

@@ -238,16 +238,21 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   assert.throws(() => pipeline.generate(input, { ...quick, facesPerEdge: 2 }), { message: /threshold decoding/ });
   assert.throws(() => pipeline.generate(input, { ...quick, decode: 'poisson' }), { message: /decode must be/ });
   // only the models the default uses: the same mesh; the learned vertices refused
-  const partial = await nexus.loadBundle(new URL('models/nexus-tiny/', repo), { models: nexus.GENERATION_MODELS });
-  assert.ok(partial.hasModel('topology_denoiser') && !partial.hasModel('condition_encoder'));
+  const partial = await nexus.loadBundle(new URL('models/nexus-tiny/', repo), { models: nexus.generationModels });
+  assert.ok(partial.hasModel('topology_predictor') && !partial.hasModel('topology_denoiser'));
+  assert.ok(!partial.hasModel('condition_encoder'));
   const lean = new nexus.Pipeline(partial);
   assert.deepEqual(lean.generate(input, quick).indices, r.indices);
   assert.throws(() => lean.generate(input, { ...quick, vertices: 'learned' }), {
     message: /loaded without the model condition_encoder/,
   });
+  assert.throws(() => lean.generate(input, { ...quick, topology: 'latent' }), { message: /topology_denoiser/ });
+  const latent = pipeline.generate(input, { ...quick, topology: 'latent' });
+  assert.ok(latent.indices.length > 0 && latent.indices.every((i) => i < latent.positions.length / 3));
+  assert.throws(() => pipeline.generate(input, { ...quick, topology: 'flow' }), { message: /unknown topology source/ });
   lean.free();
   partial.free();
-  const pooled = pipeline.generate(input, { ...quick, topologySamples: 2 });
+  const pooled = pipeline.generate(input, { ...quick, topology: 'latent', topologySamples: 2 });
   assert.ok(pooled.indices.length > 0 && pooled.indices.every((i) => i < pooled.positions.length / 3));
   assert.throws(() => pipeline.generate(input, { ...quick, topologySamples: 0 }), { message: /topology samples/ });
   assert.throws(() => pipeline.generate({ points: new Float32Array(9), normals: new Float32Array(9) }, quick), Error);

@@ -6,12 +6,12 @@ import { test } from 'node:test';
 import assert from 'node:assert/strict';
 import { readFile, stat } from 'node:fs/promises';
 
-import { loadBundleFiles, GENERATION_MODELS } from '../src/bundle.js';
+import { loadBundleFiles, generationModels } from '../src/bundle.js';
 import { openUrl } from '../src/index.js';
 
 const bundle = new URL('../../models/nexus-tiny/', import.meta.url);
 const manifest = JSON.parse(await readFile(new URL('manifest.json', bundle), 'utf8'));
-const generationFiles = GENERATION_MODELS.map((m) => manifest.models[m].file);
+const generationFiles = generationModels(manifest).map((m) => manifest.models[m].file);
 
 /** The file's bytes in `chunks` pieces; `size` is what a header would say (the true length unless given). */
 function chunked(chunks, sizeOf = (bytes) => bytes.length) {
@@ -37,7 +37,7 @@ function assertMonotoneToOne(reports, total) {
 
 test('only the asked models are read, with their bytes as progress', async () => {
   const reports = [];
-  const files = await loadBundleFiles(bundle, chunked(7), { models: GENERATION_MODELS, onProgress: (p) => reports.push(p) });
+  const files = await loadBundleFiles(bundle, chunked(7), { models: generationModels, onProgress: (p) => reports.push(p) });
   assert.deepEqual([...files.keys()].sort(), ['manifest.json', ...generationFiles].sort());
   let total = 0;
   for (const f of generationFiles) total += (await stat(new URL(f, bundle))).size;
@@ -56,12 +56,12 @@ test('a transfer longer than its header (compressed) still ends at exactly 1 and
 test('an unknown length gives a null total; file: URLs under node read from the disk', async () => {
   const reports = [];
   const files = await loadBundleFiles(bundle, chunked(3, () => null), {
-    models: GENERATION_MODELS,
+    models: generationModels,
     onProgress: (p) => reports.push(p),
   });
   assert.ok(reports.every((r) => r.total === null));
   assert.equal(reports.at(-1).loaded, generationFiles.reduce((s, f) => s + files.get(f).length, 0));
-  const disk = await loadBundleFiles(bundle, openUrl, { models: GENERATION_MODELS });
+  const disk = await loadBundleFiles(bundle, openUrl, { models: generationModels });
   for (const f of generationFiles) assert.deepEqual(disk.get(f), files.get(f));
 });
 
@@ -73,4 +73,10 @@ test('a manifest naming a file outside its folder is refused before anything is 
     return { size: bytes.length, read: async () => bytes };
   };
   await assert.rejects(loadBundleFiles(bundle, open), /"\.\.\/secret\.onnx" is not a plain file name/);
+});
+
+test('a default generation needs the predictor alone, or the latent pair without one', () => {
+  assert.deepEqual(generationModels(manifest), ['topology_predictor']);
+  const { topology_predictor: _, ...latent } = manifest.models;
+  assert.deepEqual(generationModels({ ...manifest, models: latent }), ['topology_denoiser', 'topology_decoder']);
 });

@@ -16,6 +16,8 @@
 //! - [`decode_surface`] keeps the faces that form a surface, by probability
 //!   and, given the input points, their evidence; [`ensemble_embeddings`]
 //!   pools the embeddings of several samples before any of these.
+//! - [`features`]: the geometric inputs of the topology predictor (the
+//!   network that outputs the embeddings), mirroring the training code.
 //! - The inverse direction (a mesh's edges and faces) and the scores of a
 //!   decoded topology against it are metrics: [`crate::metrics::mesh_topology`],
 //!   [`crate::metrics::compare_topology`].
@@ -53,6 +55,7 @@ use crate::surface::SurfaceError;
 mod edges;
 mod ensemble;
 mod faces;
+pub mod features;
 mod select;
 #[cfg(test)]
 mod test_embeddings;

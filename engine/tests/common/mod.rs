@@ -7,17 +7,18 @@ use std::path::Path;
 
 use nexus_engine::model::Tensor;
 
-/// One array of a reference file: float32 (float64 narrowed) or int64
-/// (int32 widened), with its shape.
+/// One array of a reference file: float32 (float64 narrowed), int64
+/// (int32 widened) or bool, with its shape.
 pub enum Array {
     F32(Vec<usize>, Vec<f32>),
     I64(Vec<usize>, Vec<i64>),
+    Bool(Vec<usize>, Vec<bool>),
 }
 
 impl Array {
     pub fn shape(&self) -> &[usize] {
         match self {
-            Array::F32(s, _) | Array::I64(s, _) => s,
+            Array::F32(s, _) | Array::I64(s, _) | Array::Bool(s, _) => s,
         }
     }
 
@@ -25,13 +26,14 @@ impl Array {
         match self {
             Array::F32(s, v) => Tensor::from_shape(s, v).unwrap(),
             Array::I64(s, v) => Tensor::from_shape(s, v).unwrap(),
+            Array::Bool(s, v) => Tensor::from_shape(s, v).unwrap(),
         }
     }
 
     pub fn f32s(&self) -> &[f32] {
         match self {
             Array::F32(_, v) => v,
-            Array::I64(..) => panic!("expected a float32 array"),
+            _ => panic!("expected a float32 array"),
         }
     }
 
@@ -40,6 +42,7 @@ impl Array {
         match self {
             Array::F32(_, v) => v.clone(),
             Array::I64(_, v) => v.iter().map(|&x| x as f32).collect(),
+            Array::Bool(_, v) => v.iter().map(|&x| f32::from(u8::from(x))).collect(),
         }
     }
 }
@@ -75,6 +78,7 @@ pub fn read_npz(path: &Path) -> BTreeMap<String, Array> {
                     .collect(),
             ),
             "i8" => Array::I64(shape, npy.into_vec::<i64>().unwrap()),
+            "b1" => Array::Bool(shape, npy.into_vec::<bool>().unwrap()),
             other => panic!("{n}: unsupported dtype {other}"),
         };
         out.insert(n, array);

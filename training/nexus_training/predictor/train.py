@@ -48,6 +48,8 @@ class PredictorTrainConfig:
     wedge_triplets: int = 2  # wedges of the true edge graph per vertex
     random_triplets: int = 1  # random triplets per vertex
     remeshed_share: float = 0.5  # share of steps' meshes with the pipeline's vertices (remesh.py), not the artist's
+    min_points: int = 0  # > 0: each train mesh keeps a random subset of its surface samples, log-uniform in count
+    # between this and all of them (users give clouds of any density; 0: all)
     val_every: int = 1000
     val_meshes: int = 96
     val_max_vertices: int = 1000
@@ -55,6 +57,19 @@ class PredictorTrainConfig:
     log_every: int = 25
     seed: int = 0
     threads: int = 2
+
+
+def thin_points(meshes: list[dict], least: int, seed: int) -> None:
+    """Each mesh keeps a uniform random subset of its surface samples, `least` to all of them (log-uniform count,
+    drawn once per mesh): the features then cover the densities users give (`nexus generate` keeps up to 8,192
+    points, `tools/eval_set.py` gives 2,048)."""
+    rng = np.random.default_rng([seed, 7])
+    for m in meshes:
+        total = len(m["points"])
+        if total <= least:
+            continue
+        count = int(round(np.exp(rng.uniform(np.log(least), np.log(total)))))
+        m["points"] = m["points"][np.sort(rng.choice(total, size=count, replace=False))]
 
 
 def remeshed_meshes(meshes: list[dict], cache: Path, seed: int, write: bool) -> list[dict]:
@@ -219,6 +234,8 @@ def train(args) -> dict:
     t0 = time.time()
     twins = remeshed_meshes(train_ds.meshes, Path(args.out) / "remeshed.pt", t.seed, run.main) \
         if t.remeshed_share > 0 else []
+    if t.min_points > 0:
+        thin_points(train_ds.meshes + twins, t.min_points, t.seed)
     attach_features(train_ds.meshes + twins + val_ds.meshes, mc)
     run.log({"event": "start", "config": {k: dataclasses.asdict(v) for k, v in cfg.items()},
              "train_meshes": len(train_ds), "remeshed_meshes": sum(len(m["faces"]) > 0 for m in twins), "train_skipped": train_ds.skipped, "val_meshes": len(val_ds),
