@@ -84,6 +84,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                    help="`--decode` of ours and topology (default: nexus's, the surface)")
     p.add_argument("--evidence-scale", type=float,
                    help="`--evidence-scale` of ours and topology (the surface decoding; 0: no input points)")
+    p.add_argument("--min-learned-probability", type=float,
+                   help="`--min-learned-probability` of ours and topology (the surface decoding; 1: the points alone)")
+    p.add_argument("--topology", choices=("predictor", "latent"),
+                   help="`nexus generate --topology` of ours (default: the bundle's, the predictor where it has one)")
     p.add_argument("--vertices", choices=("farthest", "learned"),
                    help="`nexus generate --vertices` of ours (default: its own, farthest)")
     p.add_argument("--cover", type=float,
@@ -187,10 +191,12 @@ def run_method(
             # the options ours and topology share (`--name value` of both commands)
             shared = dict(bundle=args.bundle, faces_per_edge=args.faces_per_edge,
                           topology_samples=args.topology_samples, min_face_probability=args.min_face_probability,
-                          decode=args.decode, evidence_scale=args.evidence_scale)
+                          decode=args.decode, evidence_scale=args.evidence_scale,
+                          min_learned_probability=args.min_learned_probability)
             if method == "ours":
                 record["report"] = nexus.generate(points, out, faces, args.seed, selection=args.selection,
                                                    topology_steps=args.topology_steps, vertices=args.vertices,
+                                                   topology=args.topology,
                                                    cover=args.cover, **shared)
             elif method == "topology":
                 gt = args.out / "gt" / f"{item.id}.ply"

@@ -30,7 +30,10 @@ use alloc::vec::Vec;
 use hashbrown::HashMap;
 
 use crate::math::{cos64, floor64, sqrt64};
+
+mod flip;
 use crate::spatial::KdTree;
+pub use flip::{flip_edges, FLIP_BEND};
 
 /// Options of [`select_surface`].
 #[derive(Debug, Clone, Copy, PartialEq)]

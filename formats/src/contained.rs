@@ -85,6 +85,12 @@ pub fn contained_path(dir: &Path, name: &str) -> Result<PathBuf, ContainedError>
             message: e.to_string(),
         },
     };
+    // `Path::new("scene.gltf").parent()` is the empty path: the current folder
+    let dir = if dir.as_os_str().is_empty() {
+        Path::new(".")
+    } else {
+        dir
+    };
     let joined = dir.join(name);
     // A missing folder is reported as the missing file it should hold.
     let root = dir.canonicalize().map_err(|e| io(&joined, e))?;
@@ -138,6 +144,20 @@ mod tests {
         std::fs::write(dir.join("inner/a.bin"), b"abc").unwrap();
         std::fs::write(dir.join("inner/sub/b.bin"), b"0123456789").unwrap();
         dir
+    }
+
+    #[test]
+    fn the_empty_folder_of_a_bare_file_name_is_the_current_one() {
+        // what `Path::new("scene.gltf").parent()` gives; the test runs in the
+        // crate's folder, which holds Cargo.toml
+        assert_eq!(Path::new("scene.gltf").parent(), Some(Path::new("")));
+        assert!(read_contained(Path::new(""), "Cargo.toml", 1 << 20).is_ok());
+        assert_eq!(
+            read_contained(Path::new(""), "../Cargo.toml", 1 << 20),
+            Err(ContainedError::NotRelative {
+                name: "../Cargo.toml".into()
+            })
+        );
     }
 
     #[test]

@@ -75,8 +75,8 @@ def sha256(path: Path) -> str:
 
 
 def to_onnx(module: nn.Module, name: str, args: tuple) -> onnx.ModelProto:
-    """The checked ONNX graph of `module` under the contract of SPECS[name]."""
-    in_names, out_names, axes = SPECS[name]
+    """The checked ONNX graph of `module` under the bundle contract's names and dynamic axes of model `name`."""
+    in_names, out_names, axes = contract.spec(name)
     buf = io.BytesIO()
     torch.onnx.export(module, args, buf, input_names=in_names, output_names=out_names, dynamic_axes=axes,
                       opset_version=OPSET, dynamo=False, do_constant_folding=True)

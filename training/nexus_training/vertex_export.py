@@ -19,7 +19,6 @@ they are (files, entries, training record, evaluation): a retrained topology sta
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import shutil
 import time
@@ -32,7 +31,7 @@ from torch import nn
 
 from . import contract
 from .data import MeshDataset
-from .export import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, OPSET, sha256
+from .export import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, sha256, to_onnx
 from .geometry import child_distances, level_tokens, node_centres
 from .vertex_data import bits_of, condition_inputs, near_cloud
 from .vertex_sample import SELECTIONS
@@ -73,12 +72,7 @@ def export_model(module: nn.Module, name: str, inputs: list[dict], out: Path) ->
     """Writes out/name.onnx and one io file per input dict (`io.npz`, `io2.npz`, …); returns the manifest entry."""
     in_names, out_names, axes = SPECS[name]
     module.eval()
-    args = tuple(torch.from_numpy(inputs[0][k]) for k in in_names)
-    buf = io.BytesIO()
-    torch.onnx.export(module, args, buf, input_names=in_names, output_names=out_names, dynamic_axes=axes,
-                      opset_version=OPSET, dynamo=False, do_constant_folding=True)
-    proto = onnx.load_from_string(buf.getvalue())
-    onnx.checker.check_model(proto, full_check=True)
+    proto = to_onnx(module, name, tuple(torch.from_numpy(inputs[0][k]) for k in in_names))
     path = out / f"{name}.onnx"
     onnx.save_model(proto, str(path), save_as_external_data=False)
     ios = []

@@ -2,11 +2,12 @@
 
 from nexus_training import contract
 from nexus_training.export import SPECS
+from nexus_training.predictor.export import NAME as PREDICTOR
 from nexus_training.vertex_export import SPECS as VERTEX_SPECS
 
 
 def test_every_model_the_exports_write_is_in_the_contract_and_nothing_else():
-    assert set(SPECS) | set(VERTEX_SPECS) == set(contract.models())
+    assert set(SPECS) | set(VERTEX_SPECS) | {PREDICTOR} == set(contract.models())
 
 
 def test_shapes_resolve_dims_and_sums_and_keep_dynamic_axes():

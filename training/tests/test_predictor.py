@@ -183,7 +183,7 @@ def test_the_export_adds_the_predictor_to_a_bundle_under_the_contract(shards, tm
     assert {t["name"]: t["dtype"] for t in entry["inputs"]}["neighbour_mask"] == "bool"
     assert entry["outputs"][0]["shape"] == ["V", 72 + 72]
     assert m["dims"]["predictor_neighbours"] == 16 and m["dims"]["predictor_edge_width"] == 72
-    assert m["training"][NAME]["steps"] == 1
+    assert m["training"]["predictor"]["steps"] == 1
     for name in [entry["io"], *entry["io_extra"]]:
         io = np.load(bundle / name)
         v = len(io["vertices"])

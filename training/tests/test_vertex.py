@@ -243,7 +243,7 @@ def test_teacher_and_student_train_resume_and_export(shards, tmp_path):
     man = assemble_bundle(tmp_path / "s" / "ckpt.pt", REPO / "models" / "nexus-tiny", out, shards)
     shipped = json.loads((REPO / "models" / "nexus-tiny" / "manifest.json").read_text())
     topo = {k: v for k, v in shipped["models"].items() if k.startswith("topology_")}
-    assert len(topo) == 3
+    assert {"topology_encoder", "topology_decoder", "topology_denoiser", "topology_predictor"} == set(topo)
     assert set(man["models"]) == set(topo) | {"condition_encoder", "vertex_denoiser"}
     assert man["training"]["topology"] == shipped["training"]["topology"]
     for name, entry in topo.items():

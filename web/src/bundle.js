@@ -11,6 +11,15 @@ export function generationModels(manifest) {
   return manifest?.models?.topology_predictor ? ['topology_predictor'] : ['topology_denoiser', 'topology_decoder'];
 }
 
+/**
+ * Whether a manifest's file name names a file of the bundle's own folder as
+ * a URL: not empty, `.` or `..`, and free of what a URL reads as a path,
+ * scheme, escape, query or fragment (`/ \\ : % ? #`), checked before any fetch.
+ */
+export function isPlainName(name) {
+  return typeof name === 'string' && name !== '' && name !== '.' && name !== '..' && !/[/\\:%?#\0]/.test(name);
+}
+
 /** The Cache API cache that keeps bundle files between visits (pass `cache: false` to skip it). */
 export const DEFAULT_CACHE = 'nexus-bundles';
 
@@ -50,7 +59,7 @@ export async function loadBundleFiles(baseUrl, open, { models, onProgress, cache
   const wanted = Object.entries(manifest.models ?? {}).filter(([name]) => !names || names.includes(name));
   const byFile = new Map(wanted.map(([, m]) => [m.file, m.sha256]));
   for (const name of byFile.keys()) {
-    if (typeof name !== 'string' || name.includes('/') || name.includes('\\')) {
+    if (!isPlainName(name)) {
       throw new Error(`nexus: manifest file name ${JSON.stringify(name)} is not a plain file name`);
     }
   }

@@ -66,13 +66,18 @@ test('an unknown length gives a null total; file: URLs under node read from the 
 });
 
 test('a manifest naming a file outside its folder is refused before anything is read', async () => {
-  const open = async (url) => {
+  const refusing = (file) => async (url) => {
     if (!url.pathname.endsWith('manifest.json')) throw new Error(`read ${url.href}`);
-    const bad = { models: { m: { file: '../secret.onnx', sha256: '00' } } };
+    const bad = { models: { m: { file, sha256: '00' } } };
     const bytes = new TextEncoder().encode(JSON.stringify(bad));
     return { size: bytes.length, read: async () => bytes };
   };
+  const open = refusing('../secret.onnx');
   await assert.rejects(loadBundleFiles(bundle, open), /"\.\.\/secret\.onnx" is not a plain file name/);
+  // what a URL resolves to the parent folder or another origin, though it has no slash
+  for (const file of ['..', '.', '', '%2e%2e', 'http:evil.example', 'a?b', 'a#b', 'a\\b']) {
+    await assert.rejects(loadBundleFiles(bundle, refusing(file)), /is not a plain file name/, file);
+  }
 });
 
 test('a default generation needs the predictor alone, or the latent pair without one', () => {

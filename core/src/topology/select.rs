@@ -12,7 +12,8 @@ use crate::interval::edge_interval;
 use crate::math::ln64;
 use crate::metrics::{face_edges, Topology};
 use crate::surface::{
-    check_every, nearest_vertices, select_surface_from, EarScore, Evidence, SurfaceOptions,
+    check_every, flip_edges, nearest_vertices, select_surface_from, EarScore, Evidence,
+    SurfaceOptions, FLIP_BEND,
 };
 
 /// Edges and faces that form a surface: the candidate faces (triangles of
@@ -149,6 +150,10 @@ pub fn decode_surface(
         keep_going,
     )
     .map_err(TopologyError::Surface)?;
+    // each quad's better diagonal, by the same evidence
+    if let Some(g) = &geometry {
+        flip_edges(positions, &mut faces, g, FLIP_BEND);
+    }
     faces.sort_unstable();
     let mut edges: Vec<[u32; 2]> = faces.iter().flat_map(face_edges).collect();
     edges.sort_unstable();

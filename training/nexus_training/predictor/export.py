@@ -7,7 +7,7 @@ The graph takes the features of `features.mesh_features` (which nexus-core mirro
 predictor_features.json) and gives the edge and face embeddings (V, ce + cf). The bundle gains the model, two
 reference files (`topology_predictor.io.npz` and `.io2.npz`, from two val meshes at the pipeline's farthest point
 vertices, with the raw vertices, points and normals the features were computed from, so that the engine's test
-checks core's features and tract's run together), `dims.predictor_*`, the run under `training.topology_predictor`
+checks core's features and tract's run together), `dims.predictor_*`, the run under `training.topology.predictor`
 and, with `--eval`, a `predictor_eval.py` summary under `metrics.topology_predictor`. The bundle's other models and
 entries are kept as they are; without `--out` the bundle is updated in place.
 """
@@ -15,7 +15,6 @@ entries are kept as they are; without `--out` the bundle is updated in place.
 from __future__ import annotations
 
 import argparse
-import io
 import json
 import shutil
 import time
@@ -27,7 +26,7 @@ import torch
 
 from .. import contract
 from ..data import MeshDataset
-from ..export import ONNX_TOLERANCE, OPSET, sha256, training_record
+from ..export import ONNX_TOLERANCE, sha256, to_onnx, training_record
 from . import features as feat
 from .remesh import farthest_vertices
 from .train import PredictorCollate, PredictorTrainConfig, load_predictor
@@ -55,12 +54,7 @@ def reference_case(mesh: dict, cfg) -> dict:
 def export_predictor(model, cases: list[dict], out: Path) -> tuple[dict, dict]:
     """Writes out/topology_predictor.onnx and one reference file per case; returns (manifest entry, checks)."""
     in_names, out_names, axes = contract.spec(NAME)
-    args = tuple(torch.from_numpy(cases[0][k]) for k in in_names)
-    buf = io.BytesIO()
-    torch.onnx.export(model, args, buf, input_names=in_names, output_names=out_names, dynamic_axes=axes,
-                      opset_version=OPSET, dynamo=False, do_constant_folding=True)
-    proto = onnx.load_from_string(buf.getvalue())
-    onnx.checker.check_model(proto, full_check=True)
+    proto = to_onnx(model, NAME, tuple(torch.from_numpy(cases[0][k]) for k in in_names))
     path = out / f"{NAME}.onnx"
     onnx.save_model(proto, str(path), save_as_external_data=False)
     from onnx.reference import ReferenceEvaluator
@@ -114,7 +108,9 @@ def add_to_bundle(checkpoint, data, bundle, out=None, evaluation: dict | None = 
                          "predictor_neighbours": cfg.neighbours, "predictor_surface": cfg.surface,
                          "predictor_width": cfg.width, "predictor_layers": cfg.layers}
     manifest.setdefault("checks", {})[NAME] = checks
-    manifest.setdefault("training", {})[NAME] = training_record(ck)
+    # beside the other topology models' runs (training.topology of a generation bundle, which assembling keeps)
+    training = manifest.setdefault("training", {})
+    (training.setdefault("topology", {}) if "vertex" in training else training)["predictor"] = training_record(ck)
     if evaluation is not None:
         manifest.setdefault("metrics", {})[NAME] = evaluation
     if note:
