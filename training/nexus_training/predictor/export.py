@@ -113,8 +113,8 @@ def add_to_bundle(checkpoint, data, bundle, out=None, evaluation: dict | None = 
     (training.setdefault("topology", {}) if "vertex" in training else training)["predictor"] = training_record(ck)
     if evaluation is not None:
         manifest.setdefault("metrics", {})[NAME] = evaluation
-    if note:
-        manifest["note"] = note
+    if note:  # after the notes of the bundle's other models
+        manifest["note"] = "; ".join(n for n in (manifest.get("note"), note) if n)
     manifest["exported_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     return manifest
@@ -127,7 +127,7 @@ def main(argv=None):
     ap.add_argument("--bundle", required=True, help="the generation bundle that gains the predictor")
     ap.add_argument("--out", help="write the bundle here instead of updating --bundle in place")
     ap.add_argument("--eval", help="summary.json of scripts/predictor_eval.py, stored as metrics.topology_predictor")
-    ap.add_argument("--note", help="free text stored in the manifest")
+    ap.add_argument("--note", help="free text appended to the manifest's note")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     ev = json.loads(Path(a.eval).read_text()) if a.eval else None
