@@ -303,10 +303,11 @@ fn pooled_topology_samples_give_a_valid_mesh_and_report_each_evaluation() {
     let single = run(&p, &n, &one).unwrap();
     assert_ne!(single.faces, pooled.faces);
     // Under the budget the pooled decoding never keeps fewer faces than its
-    // first sample alone (the one-sample run of the same seed); at budgets
-    // near the rock's 34 faces, pooling alone keeps far fewer (8 against 20
-    // for budget 34 and seed 0).
-    for (faces, seed) in [(34, 0), (34, 2), (40, 0), (60, 3)] {
+    // first sample alone (the one-sample run of the same seed). Budgets from
+    // MIN_DECODED_FACES on, where the decoded mesh is the result: under it
+    // the simplifier sets the final count.
+    let least = MIN_DECODED_FACES;
+    for (faces, seed) in [(least, 0), (least, 2), (least + 40, 0), (least + 100, 3)] {
         let with = |k| GenerateOptions {
             seed,
             topology_samples: Some(k),
