@@ -27,7 +27,8 @@ pub const BUNDLE_FORMAT: &str = "nexus-bundle-v1";
 /// The manifest's file name inside a bundle.
 pub const MANIFEST_FILE: &str = "manifest.json";
 
-/// The largest file a bundle may hold (bundles aim at 10 MB in all).
+/// The largest file a bundle may hold (the shipped one is 12 MB in all, of
+/// which a default generation loads 1.7 MB).
 pub const MAX_FILE_BYTES: u64 = 256 << 20;
 
 /// `manifest.json` (the fields the engine uses; the rest is kept as JSON).

@@ -22,8 +22,12 @@ use nexus_engine::{Bundle, ModelKind, OnnxModel};
 const TOLERANCE: f32 = 1e-4;
 const CONDITION_ENCODER: &str = ModelKind::ConditionEncoder.name();
 const VERTEX_DENOISER: &str = ModelKind::VertexDenoiser.name();
-/// What a browser loads (the manifest and its model files) must stay small.
-const MAX_BUNDLE_BYTES: u64 = 10_000_000;
+/// What a browser loads for a default generation (the manifest and the
+/// topology predictor, `generationModels` in the npm package) must stay small.
+const MAX_GENERATION_BYTES: u64 = 4_000_000;
+/// The manifest and every model file: the vertex and latent topology models
+/// load only when an option asks for them.
+const MAX_BUNDLE_BYTES: u64 = 12_500_000;
 /// The reference input/output files (tests only, never loaded by a page).
 const MAX_REFERENCE_BYTES: u64 = 1_000_000;
 
@@ -229,7 +233,15 @@ fn the_bundle_is_small_and_its_reference_files_are_hashed() {
             .values()
             .map(|m| size(m["file"].as_str().unwrap()))
             .sum::<u64>();
-    assert!(loaded <= MAX_BUNDLE_BYTES, "{loaded} bytes loaded");
+    assert!(loaded <= MAX_BUNDLE_BYTES, "{loaded} bytes of models");
+    let predictor = models[ModelKind::TopologyPredictor.name()]["file"]
+        .as_str()
+        .unwrap();
+    let generation = size(MANIFEST_FILE) + size(predictor);
+    assert!(
+        generation <= MAX_GENERATION_BYTES,
+        "{generation} bytes for a default generation"
+    );
     let mut total = 0;
     for entry in std::fs::read_dir(bundle_dir()).unwrap() {
         total += entry.unwrap().metadata().unwrap().len();
