@@ -322,7 +322,7 @@ def test_swap_topology_keeps_the_vertex_stage_byte_for_byte(tmp_path):
     topo |= {"training": shipped["training"]["topology"] | {"marker": 1},
              "metrics": {k: v for k, v in shipped["metrics"].items() if k != "vertex"}}
     for entry in topo["models"].values():
-        for f in (entry["file"], entry["io"]):
+        for f in (entry["file"], entry["io"], *entry.get("io_extra", [])):
             (topology / f).write_bytes((shipped_dir / f).read_bytes())
     (topology / "manifest.json").write_text(json.dumps(topo))
     out = tmp_path / "bundle"
