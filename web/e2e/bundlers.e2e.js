@@ -122,7 +122,7 @@ try {
     assert.ok(requested.includes('/models/nexus-tiny/manifest.json'), `${bundler}: the worker never fetched the bundle`);
     // only the models the default generation uses
     const onnx = requested.filter((r) => r.endsWith('.onnx')).sort();
-    assert.deepEqual(onnx, ['/models/nexus-tiny/topology_decoder.onnx', '/models/nexus-tiny/topology_denoiser.onnx'],
+    assert.deepEqual(onnx, ['/models/nexus-tiny/topology_predictor.onnx'],
       `${bundler}: the worker fetched ${JSON.stringify(onnx)}`);
     for (const f of built.filter((f) => f.endsWith('.js'))) {
       assert.doesNotMatch(readFileSync(join(out, f), 'utf8'), /data:(text|application)\/javascript/, `${bundler}: ${f} inlines a script`);

@@ -112,14 +112,14 @@ try {
     timeout: 120_000,
   });
   const cached = await page.evaluate(async () => (await (await caches.open('nexus-bundles')).keys()).length);
-  assert.ok(cached >= 2, `${cached} bundle files in the cache`);
+  assert.ok(cached >= 1, `${cached} bundle files in the cache`);
   assert.deepEqual(fetched, [], 'the reload fetched model files');
   console.log(`second visit: the ${cached} model files came from the cache`);
 
   // A damaged cache entry (same key, other bytes): the load forgets the cache and fetches again, once.
   await page.evaluate(async () => {
     const store = await caches.open('nexus-bundles');
-    const [first] = (await store.keys()).filter((r) => r.url.includes('topology_decoder.onnx'));
+    const [first] = (await store.keys()).filter((r) => r.url.includes('topology_predictor.onnx'));
     await store.put(first, new Response(new Uint8Array([1, 2, 3])));
   });
   await page.reload();
@@ -127,7 +127,7 @@ try {
     timeout: 120_000,
   });
   assert.match(await text('status'), /^Models:/, 'a damaged cache entry broke the load');
-  assert.ok(fetched.some((u) => u.includes('topology_decoder.onnx')), 'the damaged file was not fetched again');
+  assert.ok(fetched.some((u) => u.includes('topology_predictor.onnx')), 'the damaged file was not fetched again');
   console.log('damaged cache entry: fetched again');
   assert.deepEqual(failures, []);
   console.log('e2e: ok');
