@@ -18,7 +18,7 @@ import { parseArgs } from 'node:util';
 import { chromium } from 'playwright-core';
 
 import { serve } from '../scripts/serve.js';
-import { GENERATION_MODELS } from '../src/bundle.js';
+import { generationModels } from '../src/bundle.js';
 
 const repo = fileURLToPath(new URL('../../', import.meta.url));
 const { values: args } = parseArgs({
@@ -92,8 +92,8 @@ async function sizes() {
   const wasm = await readFile(join(repo, 'web/dist/nexus_wasm_bg.wasm'));
   const dir = resolve(repo, args.bundle);
   const manifest = JSON.parse(await readFile(join(dir, 'manifest.json'), 'utf8'));
-  // what a default generation fetches: the manifest and the GENERATION_MODELS' files (the worker's `bundle`)
-  const fetched = new Set(['manifest.json', ...GENERATION_MODELS.map((m) => manifest.models[m].file)]);
+  // what a default generation fetches: the manifest and the files of generationModels (the worker's `bundle`)
+  const fetched = new Set(['manifest.json', ...generationModels(manifest).map((m) => manifest.models[m].file)]);
   let bundleRaw = 0;
   let bundleGzip = 0;
   let defaultGzip = 0;
