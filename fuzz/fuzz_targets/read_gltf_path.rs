@@ -2,7 +2,7 @@
 //! reads a file outside the glTF's own folder. The folder holds `buf.bin`
 //! (three vertices); beside the folder lies `secret.bin`, whose floats are
 //! all `SECRET`, so a mesh with that coordinate was read from outside. The
-//! corpus (`fuzz/corpus/read_gltf_path`) seeds escaping URIs: `../`, its
+//! corpus (`fuzz/seeds/read_gltf_path`) seeds escaping URIs: `../`, its
 //! percent-encodings, absolute paths, schemes, and `..` inside a path.
 #![no_main]
 use std::path::PathBuf;
