@@ -103,6 +103,20 @@ impl TopologySource {
             TopologySource::Latent => "latent",
         }
     }
+
+    /// The model whose absence the source's error names.
+    fn model(self) -> ModelKind {
+        match self {
+            TopologySource::Predictor => ModelKind::TopologyPredictor,
+            TopologySource::Latent => ModelKind::TopologyDenoiser,
+        }
+    }
+}
+
+fn not_loaded(source: TopologySource) -> EngineError {
+    EngineError::ModelNotLoaded {
+        model: source.model().name().to_string(),
+    }
 }
 
 /// Options of [`Pipeline::generate`]; `None` takes the bundle's default.
@@ -249,14 +263,15 @@ impl Pipeline {
         } else {
             TopologySource::Latent
         });
-        let missing = match source {
-            TopologySource::Predictor if self.predictor.is_none() => ModelKind::TopologyPredictor,
-            TopologySource::Latent if self.topology.is_none() => ModelKind::TopologyDenoiser,
-            _ => return Ok(source),
+        let loaded = match source {
+            TopologySource::Predictor => self.predictor.is_some(),
+            TopologySource::Latent => self.topology.is_some(),
         };
-        Err(EngineError::ModelNotLoaded {
-            model: missing.name().to_string(),
-        })
+        if loaded {
+            Ok(source)
+        } else {
+            Err(not_loaded(source))
+        }
     }
 
     /// Checks `options` against the bundle and fills in the bundle's
@@ -574,14 +589,7 @@ impl Pipeline {
                 Ok((decoded, (latent.dims.edge_width, latent.dims.face_width)))
             }
             // resolve() checked that the source's models are loaded
-            (source, ..) => Err(EngineError::ModelNotLoaded {
-                model: match source {
-                    TopologySource::Predictor => ModelKind::TopologyPredictor,
-                    TopologySource::Latent => ModelKind::TopologyDenoiser,
-                }
-                .name()
-                .to_string(),
-            }),
+            (source, ..) => Err(not_loaded(source)),
         }
     }
 }

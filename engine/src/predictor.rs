@@ -16,7 +16,7 @@ use crate::bundle::Bundle;
 use crate::contract::ModelKind;
 use crate::error::{tract_message, EngineError};
 use crate::model::{values, OnnxModel};
-use crate::topology::Embeddings;
+use crate::topology::{split_embeddings, Embeddings};
 
 /// Most neighbours per vertex a bundle may declare (the features hold
 /// `V * K * 9` floats).
@@ -56,24 +56,17 @@ impl TopologyPredictor {
             return Ok(None);
         }
         let dims = &bundle.manifest().dims;
-        let missing = |entry: &str| EngineError::InvalidDims {
-            message: format!("the bundle has a {} but no dims.{entry}", kind.name()),
+        let need = |value: Option<usize>, entry: &str| {
+            value.ok_or_else(|| EngineError::InvalidDims {
+                message: format!("the bundle has a {} but no dims.{entry}", kind.name()),
+            })
         };
-        let model = kind.load(bundle)?;
         Ok(Some(TopologyPredictor {
-            model,
-            neighbours: dims
-                .predictor_neighbours
-                .ok_or_else(|| missing("predictor_neighbours"))?,
-            surface: dims
-                .predictor_surface
-                .ok_or_else(|| missing("predictor_surface"))?,
-            edge_width: dims
-                .predictor_edge_width
-                .ok_or_else(|| missing("predictor_edge_width"))?,
-            face_width: dims
-                .predictor_face_width
-                .ok_or_else(|| missing("predictor_face_width"))?,
+            neighbours: need(dims.predictor_neighbours, "predictor_neighbours")?,
+            surface: need(dims.predictor_surface, "predictor_surface")?,
+            edge_width: need(dims.predictor_edge_width, "predictor_edge_width")?,
+            face_width: need(dims.predictor_face_width, "predictor_face_width")?,
+            model: kind.load(bundle)?,
         }))
     }
 
@@ -102,14 +95,10 @@ impl TopologyPredictor {
             ("surface", tensor("surface", &[v, m, 6], &f.surface)?),
             ("colour", tensor("colour", &[v], &colour)?),
         ])?;
+        // the output's shape [V, ce + cf] was checked by the run
         let emb = values(&self.model, "embeddings", &out[0])?;
         let (ce, cf) = (self.edge_width, self.face_width);
-        let mut edge = Vec::with_capacity(v * ce);
-        let mut face = Vec::with_capacity(v * cf);
-        for row in emb.chunks_exact(ce + cf) {
-            edge.extend_from_slice(&row[..ce]);
-            face.extend_from_slice(&row[ce..]);
-        }
+        let (edge, face) = split_embeddings(&emb, ce, cf);
         Ok(Embeddings {
             edge,
             edge_width: ce,

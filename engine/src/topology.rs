@@ -241,13 +241,7 @@ impl TopologyModels {
         ])?;
         let emb = values(&self.decoder, "embeddings", &out[0])?;
         self.check_len("embeddings", v * (ce + cf), emb.len())?;
-        let mut edge = Vec::with_capacity(v * ce);
-        let mut face = Vec::with_capacity(v * cf);
-        for row in emb.chunks_exact(ce + cf) {
-            edge.extend_from_slice(&row[..ce]);
-            face.extend_from_slice(&row[ce..]);
-        }
-        Ok((edge, face))
+        Ok(split_embeddings(&emb, ce, cf))
     }
 
     /// The denoiser as a velocity field over `[V, L]` latents at these
@@ -370,6 +364,19 @@ impl TopologyModels {
         }
         Ok(())
     }
+}
+
+/// Rows `[edge | face]` of widths `ce` and `cf` (a model's `embeddings`
+/// output) as the edge `[V, ce]` and face `[V, cf]` parts.
+pub(crate) fn split_embeddings(rows: &[f32], ce: usize, cf: usize) -> (Vec<f32>, Vec<f32>) {
+    let v = rows.len() / (ce + cf).max(1);
+    let mut edge = Vec::with_capacity(v * ce);
+    let mut face = Vec::with_capacity(v * cf);
+    for row in rows.chunks_exact(ce + cf) {
+        edge.extend_from_slice(&row[..ce]);
+        face.extend_from_slice(&row[ce..]);
+    }
+    (edge, face)
 }
 
 /// [`EngineError::TopologySamples`] unless `samples` is in
