@@ -6,15 +6,19 @@
 //! computes. Integers must match exactly; floats within the tolerance that
 //! each file states.
 
-use std::path::PathBuf;
+use std::{collections::BTreeSet, path::PathBuf};
 
 use nexus_core::{
     mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
+    metrics::{chamfer_distance, compare_topology, mesh_topology, Scores, Topology},
     morton::morton_encode,
+    occupancy::{child_distances, Selection},
     octree::encode_octree,
+    sample::farthest_point_sampling,
+    spatial::KdTree,
     symmetry::{yaw_symmetry, YAW_SYMMETRIES},
     topology::{
-        decode_topology,
+        decode_topology, ensemble_embeddings,
         features::{predictor_features, PAIR_FEATURES, SURFACE_FEATURES},
         DecodeOptions,
     },
@@ -379,6 +383,287 @@ fn predictor(rng: &mut Rng) -> Value {
     })
 }
 
+/// Analog child bits of the vertex denoiser read back to occupancy bytes by
+/// each [`Selection`]: rows of quarter values (so that equal values, and
+/// values at exactly 0, abound within rows and across them), rows of
+/// continuous values, and the corner rows: all equal, none positive, NaN
+/// (written as `null`) beside values, and all NaN.
+fn selection(rng: &mut Rng) -> Value {
+    let mut rows: Vec<[f32; 8]> = (0..24)
+        .map(|_| [0; 8].map(|_| (rng.below(13) as f32 - 6.0) / 4.0))
+        .collect();
+    rows.extend((0..8).map(|_| [0; 8].map(|_| (rng.next_f32() * 2.0 - 1.0) * 1.5)));
+    let mut nan = [-1.0f32; 8];
+    (nan[1], nan[4], nan[6]) = (f32::NAN, 0.25, -3.0);
+    let mut negative_nan = [-2.0f32; 8];
+    (negative_nan[0], negative_nan[5]) = (f32::NAN, -0.5);
+    rows.extend([
+        [0.0; 8],
+        [-1.0; 8],
+        [-0.4; 8],
+        [-0.5, -0.25, -0.25, -1.0, -0.75, -0.25, -1.5, -2.0],
+        nan,
+        negative_nan,
+        [f32::NAN; 8],
+    ]);
+    for i in (1..rows.len()).rev() {
+        rows.swap(i, rng.below(i as u64 + 1) as usize);
+    }
+    let values: Vec<f32> = rows.iter().flatten().copied().collect();
+    let parents = rows.len();
+    let budget: Vec<Value> = [0, parents, parents + 9, parents + 40, 1_000_000_000]
+        .iter()
+        .map(|&max_nodes| {
+            json!({
+                "max_nodes": max_nodes,
+                "occupancy": Selection::Budget.occupancy(&values, max_nodes),
+            })
+        })
+        .collect();
+    json!({
+        "about": "occupancy::Selection on analog child bits [N, 8] (row n, bit k = child k): threshold: bit k set where v > 0, a row with none keeping its largest (the first on ties, NaN smallest); budget: p = clamp((v + 1) / 2, 0, 1), K = min(floor(sum p + 0.5), max_nodes) over the non-NaN values, every row keeps its largest, then the K - N largest others in descending value (the lower flat index n * 8 + k on ties, NaN never); null in values is NaN",
+        "tolerance": {"note": "exact (occupancy bytes)"},
+        "values": rows,
+        "threshold": Selection::Threshold.occupancy(&values, 0),
+        "budget": budget,
+    })
+}
+
+/// The vertex denoiser's `near` input, [`child_distances`]: the root's
+/// children against one point, random level-4 nodes against random points
+/// (at level 5), and level-9 nodes near points that include their own
+/// child centres (distances of exactly 0).
+fn child_distance_cases(rng: &mut Rng) -> Value {
+    let case = |level: u8, parents: Vec<[u32; 3]>, points: Vec<[f32; 3]>| {
+        let tree = KdTree::new(&points).expect("finite points");
+        let d = child_distances(&parents, level, &tree);
+        json!({
+            "level": level,
+            "parents": parents,
+            "points": points,
+            "distances": d.chunks(8).collect::<Vec<_>>(),
+        })
+    };
+    let unique = |cells: Vec<[u32; 3]>| -> Vec<[u32; 3]> {
+        cells
+            .into_iter()
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect()
+    };
+    let coarse = unique(
+        (0..40)
+            .map(|_| [0; 3].map(|_| rng.below(16) as u32))
+            .collect(),
+    );
+    let coarse_points = random_points(rng, 300, 1.0);
+    let fine = unique(
+        (0..30)
+            .map(|_| [0; 3].map(|_| 120 + rng.below(16) as u32))
+            .collect(),
+    );
+    let mut fine_points = random_points(rng, 50, 0.05);
+    fine_points.extend(
+        fine.iter()
+            .step_by(5)
+            .map(|q| dequantize_point(q.map(|c| 2 * c + 1), 9)),
+    );
+    json!({
+        "about": "occupancy::child_distances (Python geometry.child_distances): for node n of level L - 1 (parents, integer coordinates) and child bit k = 4 bx + 2 by + bz, the Euclidean distance from the child's centre at level L, ((2 q + b + 0.5) / 2^L) * 2 - 1, to the nearest of points, divided by the child's side 2 / 2^L; squared distance in float64 from the float32 centre and points, the scaled root rounded to float32 once",
+        "tolerance": {"relative": 1e-6, "absolute": 1e-5, "note": "absolute + relative * |value|, in child sides (a float64 |c|^2 + |p|^2 - 2 c.p loses about 1e-8 of a distance near 0, times 2^L / 2)"},
+        "cases": [
+            case(1, vec![[0, 0, 0]], vec![[0.5, 0.5, 0.5]]),
+            case(5, coarse, coarse_points),
+            case(9, fine, fine_points),
+        ],
+    })
+}
+
+/// Pooling of several samples' topology embeddings ([`ensemble_embeddings`]).
+fn ensemble(rng: &mut Rng) -> Value {
+    let (v, width, k) = (10, 8, 3);
+    let samples: Vec<Vec<f32>> = (0..k)
+        .map(|_| (0..v * width).map(|_| rng.next_normal()).collect())
+        .collect();
+    let refs: Vec<&[f32]> = samples.iter().map(Vec::as_slice).collect();
+    let pooled = ensemble_embeddings(&refs, width).expect("valid samples");
+    let one = ensemble_embeddings(&refs[..1], width).expect("valid sample");
+    let rows = |z: &[f32], w: usize| z.chunks(w).map(<[f32]>::to_vec).collect::<Vec<_>>();
+    json!({
+        "about": "topology::ensemble_embeddings: K samples [V, w] with [s, t] halves -> [V, K w], per vertex [s_1 .. s_K, t_1 .. t_K] / sqrt(K) (one sample: itself); its edge interval is the mean of the samples' edge intervals",
+        "tolerance": {"relative": 1e-6, "absolute": 1e-6, "note": "absolute + relative * |value| (core multiplies by the float32 1 / sqrt(K), torch divides by sqrt(K))"},
+        "width": width,
+        "samples": samples.iter().map(|z| rows(z, width)).collect::<Vec<_>>(),
+        "pooled": rows(&pooled, k * width),
+        "pooled_one": rows(&one, width),
+    })
+}
+
+/// One case of the topology scores: `pred` and `truth` (canonical lists),
+/// the counts of their canonical sets and core's [`compare_topology`].
+fn scores_case(name: &str, pred: &Topology, truth: &Topology) -> Value {
+    fn counts<T: Ord + Copy>(pred: &[T], truth: &[T]) -> [usize; 3] {
+        let (p, t): (BTreeSet<T>, BTreeSet<T>) = (
+            pred.iter().copied().collect(),
+            truth.iter().copied().collect(),
+        );
+        let tp = p.intersection(&t).count();
+        [tp, p.len() - tp, t.len() - tp]
+    }
+    let [etp, efp, efn] = counts(&pred.edges, &truth.edges);
+    let [ftp, ffp, ffn] = counts(&pred.faces, &truth.faces);
+    let s = compare_topology(pred, truth);
+    let three = |x: Scores| [x.precision, x.recall, x.f1];
+    let [ep, er, ef] = three(s.edge);
+    let [fp, fr, ff] = three(s.face);
+    json!({
+        "name": name,
+        "pred": {"edges": pred.edges, "faces": pred.faces},
+        "truth": {"edges": truth.edges, "faces": truth.faces},
+        "counts": {"edge_tp": etp, "edge_fp": efp, "edge_fn": efn, "face_tp": ftp, "face_fp": ffp, "face_fn": ffn},
+        "scores": {
+            "edge_precision": ep, "edge_recall": er, "edge_f1": ef,
+            "face_precision": fp, "face_recall": fr, "face_f1": ff,
+        },
+    })
+}
+
+/// The scores of `metrics`: Chamfer and Hausdorff distance of point sets and
+/// of cell centres, and the topology scores with every empty-set case.
+fn metrics(rng: &mut Rng) -> Value {
+    let chamfer_case = |name: &str, a: &[[f32; 3]], b: &[[f32; 3]]| {
+        let c = chamfer_distance(a, b).expect("non-empty finite sets");
+        json!({
+            "name": name,
+            "a": a,
+            "b": b,
+            "chamfer": c.chamfer,
+            "hausdorff": c.hausdorff,
+            "mean_ab": c.mean_ab,
+            "mean_ba": c.mean_ba,
+            "max_ab": c.max_ab,
+            "max_ba": c.max_ba,
+        })
+    };
+    let a = random_points(rng, 50, 1.0);
+    let b: Vec<[f32; 3]> = random_points(rng, 70, 0.6)
+        .into_iter()
+        .map(|p| [p[0] + 0.2, p[1], p[2] * 2.0])
+        .collect();
+    let mut superset = random_points(rng, 30, 0.5);
+    superset.extend_from_slice(&a[..20]);
+    let depth = 9u8;
+    let true_cells: Vec<[u32; 3]> = (0..40)
+        .map(|_| [0; 3].map(|_| 200 + rng.below(40) as u32))
+        .collect::<BTreeSet<_>>()
+        .into_iter()
+        .collect();
+    let mut gen_cells: Vec<[u32; 3]> = true_cells
+        .iter()
+        .step_by(2)
+        .map(|q| q.map(|c| c + rng.below(3) as u32 - 1))
+        .collect();
+    gen_cells.extend((0..5).map(|_| [0; 3].map(|_| 180 + rng.below(80) as u32)));
+    let centres = |cells: &[[u32; 3]]| -> Vec<[f32; 3]> {
+        cells.iter().map(|&q| dequantize_point(q, depth)).collect()
+    };
+    let c = chamfer_distance(&centres(&gen_cells), &centres(&true_cells)).expect("cells");
+
+    // A truth of 16 vertices: a strip of triangles, then a fan.
+    let truth_faces: Vec<[u32; 3]> = (0..10u32)
+        .map(|i| [i, i + 1, i + 2])
+        .chain((12..15u32).map(|i| [11, i, i + 1]))
+        .collect();
+    let truth = mesh_topology(&truth_faces);
+    let keep = |len: usize, rng: &mut Rng| -> Vec<usize> {
+        (0..len).filter(|_| rng.below(3) != 0).collect()
+    };
+    let mut pred = Topology {
+        edges: keep(truth.edges.len(), rng)
+            .into_iter()
+            .map(|i| truth.edges[i])
+            .collect(),
+        faces: keep(truth.faces.len(), rng)
+            .into_iter()
+            .map(|i| truth.faces[i])
+            .collect(),
+    };
+    pred.edges.extend([[0, 3], [5, 9], [12, 14]]);
+    pred.faces.extend([[0, 1, 3], [11, 12, 14]]);
+    pred.edges.sort_unstable();
+    pred.faces.sort_unstable();
+    let far = Topology {
+        edges: vec![[0, 5], [3, 9]],
+        faces: vec![[0, 5, 9]],
+    };
+    let empty = Topology::default();
+    let edges_only = Topology {
+        edges: truth.edges.clone(),
+        faces: Vec::new(),
+    };
+    json!({
+        "about": "metrics::chamfer_distance: Euclidean (not squared), chamfer = (mean_ab + mean_ba) / 2 with mean_ab the mean over a of the distance to the nearest b, hausdorff = max(max_ab, max_ba), in float64 from float32 points; cells: the same of the cell centres at depth (gen_cells against true_cells, Python vertex_metrics' vertex_cd); topology: compare_topology of canonical edge and face sets, counts tp = |pred & truth|, fp = |pred| - tp, fn = |truth| - tp, precision = tp / |pred|, recall = tp / |truth|, f1 = 2 p r / (p + r); two empty sets score 1, otherwise an empty denominator gives 0 (precision of an empty prediction, recall of an empty truth) and p + r = 0 gives f1 = 0",
+        "tolerance": {"relative": 1e-9, "absolute": 1e-9, "note": "distances absolute + relative * |value| (float64, summed in another order); topology counts exact; scores, float64 divisions, within the same (a JSON reader need not round the last bit as Rust wrote it)"},
+        "chamfer": [
+            chamfer_case("random sets", &a, &b),
+            chamfer_case("a subset", &a[..20], &superset),
+            chamfer_case("lone points", &a[..1], &b[..1]),
+        ],
+        "cells": {
+            "depth": depth,
+            "gen_cells": gen_cells,
+            "true_cells": true_cells,
+            "chamfer": c.chamfer,
+            "hausdorff": c.hausdorff,
+        },
+        "topology": [
+            scores_case("some hits", &pred, &truth),
+            scores_case("no hits", &far, &truth),
+            scores_case("edges without faces", &edges_only, &truth),
+            scores_case("no faces on either side", &edges_only, &edges_only),
+            scores_case("empty prediction", &empty, &truth),
+            scores_case("empty truth", &pred, &empty),
+            scores_case("both empty", &empty, &empty),
+        ],
+    })
+}
+
+/// Farthest point sampling ([`farthest_point_sampling`]): random points,
+/// a grid (equal distances everywhere, so the ties decide), and a grid with
+/// repeated points (duplicates come last); `count` above the points clamps.
+fn fps(rng: &mut Rng) -> Value {
+    let case = |name: &str, points: &[[f32; 3]], count: usize, start: usize| {
+        json!({
+            "name": name,
+            "points": points,
+            "count": count,
+            "start": start,
+            "indices": farthest_point_sampling(points, count, start).expect("valid input"),
+        })
+    };
+    let random = random_points(rng, 60, 1.0);
+    let grid: Vec<[f32; 3]> = (0..32)
+        .map(|i| {
+            [
+                (i % 4) as f32 * 0.25,
+                (i / 4 % 4) as f32 * 0.25,
+                (i / 16) as f32 * 0.25,
+            ]
+        })
+        .collect();
+    let mut repeated = grid[..12].to_vec();
+    repeated.extend((0..6).map(|_| grid[rng.below(12) as usize]));
+    json!({
+        "about": "sample::farthest_point_sampling: indices, the first start, each next the point of the largest squared distance (float64 from the float32 coordinates) to the chosen ones, ties to the lowest index, a chosen point never again (exact duplicates last); count clamps to the points",
+        "tolerance": {"note": "exact (indices)"},
+        "cases": [
+            case("random", &random, 12, 0),
+            case("grid ties", &grid, 32, 5),
+            case("repeated points", &repeated, 40, 3),
+        ],
+    })
+}
+
 fn main() {
     std::fs::create_dir_all(golden_dir()).expect("creating tests/golden");
     let mut rng = Rng::new(20_261_214);
@@ -392,4 +677,12 @@ fn main() {
         "predictor_features.json",
         rows_json(&predictor(&mut rng), 0),
     );
+    write_text("selection.json", rows_json(&selection(&mut rng), 0));
+    write_text(
+        "child_distances.json",
+        rows_json(&child_distance_cases(&mut rng), 0),
+    );
+    write_text("ensemble.json", rows_json(&ensemble(&mut rng), 0));
+    write_text("metrics.json", rows_json(&metrics(&mut rng), 0));
+    write_text("fps.json", rows_json(&fps(&mut rng), 0));
 }

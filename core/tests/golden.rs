@@ -8,10 +8,15 @@ use std::path::PathBuf;
 use nexus_core::{
     interval::{edge_interval, face_interval},
     mesh::{dequantize_point, normalize_positions, quantize_mesh, quantize_point, Mesh},
+    metrics::{chamfer_distance, compare_topology, Topology},
     morton::morton_encode,
+    occupancy::{child_distances, Selection},
     octree::{encode_octree, Octree},
+    sample::farthest_point_sampling,
+    spatial::KdTree,
+    symmetry::{yaw_symmetry, YAW_SYMMETRIES},
     topology::{
-        decode_topology,
+        decode_topology, ensemble_embeddings,
         features::{predictor_features, PAIR_FEATURES, SURFACE_FEATURES},
         DecodeOptions,
     },
@@ -338,4 +343,224 @@ fn predictor_features_match() {
         .filter(|&(i, c)| d(i, c) == d(i, c - 1))
         .count();
     assert!(ties > 100, "{ties} ties");
+}
+
+/// Every number of a nested JSON array as f32, depth first; `null` is NaN.
+fn f32_leaves(v: &Value) -> Vec<f32> {
+    leaves(v)
+        .iter()
+        .map(|x| x.as_f64().map_or(f32::NAN, |x| x as f32))
+        .collect()
+}
+
+fn bytes(v: &Value) -> Vec<u8> {
+    leaves(v)
+        .iter()
+        .map(|x| u8::try_from(x.as_u64().expect("integer")).expect("a byte"))
+        .collect()
+}
+
+#[test]
+fn selection_matches() {
+    let g = load("selection.json");
+    let values = f32_leaves(&g["values"]);
+    assert_eq!(values.len() % 8, 0);
+    let parents = values.len() / 8;
+    // The file has what it is there for: NaN, exact zeros, rows without a
+    // positive value, and equal values.
+    assert!(values.iter().any(|v| v.is_nan()) && values.contains(&0.0));
+    assert!(values
+        .chunks(8)
+        .any(|r| r.iter().all(|&v| v <= 0.0 || v.is_nan())));
+    let threshold = Selection::Threshold.occupancy(&values, 0);
+    assert_eq!(threshold, bytes(&g["threshold"]));
+    let budgets = g["budget"].as_array().unwrap();
+    assert_eq!(budgets.len(), 5);
+    let mut kept = Vec::new();
+    for b in budgets {
+        let max_nodes = b["max_nodes"].as_u64().unwrap() as usize;
+        let got = Selection::Budget.occupancy(&values, max_nodes);
+        assert_eq!(got, bytes(&b["occupancy"]), "max_nodes {max_nodes}");
+        kept.push(got.iter().map(|b| b.count_ones() as usize).sum::<usize>());
+    }
+    // Every parent keeps one child; the cap binds below the expected count.
+    assert_eq!(kept[0], parents);
+    assert!(kept.windows(2).all(|w| w[0] < w[1] || w[0] == parents));
+    assert!(kept[3] < kept[4]);
+}
+
+#[test]
+fn child_distances_match() {
+    let g = load("child_distances.json");
+    let rel = g["tolerance"]["relative"].as_f64().unwrap();
+    let abs = g["tolerance"]["absolute"].as_f64().unwrap();
+    let cases = g["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 3);
+    let mut zeros = 0;
+    for case in cases {
+        let level = case["level"].as_u64().unwrap() as u8;
+        let parents: Vec<[u32; 3]> = u32_rows(&case["parents"]);
+        let tree = KdTree::new(&points(&case["points"])).unwrap();
+        let got = child_distances(&parents, level, &tree);
+        let want = f32_leaves(&case["distances"]);
+        assert_eq!(got.len(), want.len(), "level {level}");
+        for (i, (&a, &b)) in got.iter().zip(&want).enumerate() {
+            let (a, b) = (f64::from(a), f64::from(b));
+            assert!(
+                (a - b).abs() <= abs + rel * b.abs(),
+                "level {level} [{i}]: {a} vs {b}"
+            );
+        }
+        zeros += want.iter().filter(|&&d| d == 0.0).count();
+    }
+    assert!(zeros > 1, "children on a point");
+}
+
+#[test]
+fn ensemble_matches() {
+    let g = load("ensemble.json");
+    let rel = g["tolerance"]["relative"].as_f64().unwrap();
+    let abs = g["tolerance"]["absolute"].as_f64().unwrap();
+    let width = g["width"].as_u64().unwrap() as usize;
+    let samples: Vec<Vec<f32>> = g["samples"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(f32_leaves)
+        .collect();
+    let refs: Vec<&[f32]> = samples.iter().map(Vec::as_slice).collect();
+    let close = |got: &[f32], want: &Value| {
+        let want = f32_leaves(want);
+        assert_eq!(got.len(), want.len());
+        for (&a, &b) in got.iter().zip(&want) {
+            let (a, b) = (f64::from(a), f64::from(b));
+            assert!((a - b).abs() <= abs + rel * b.abs(), "{a} vs {b}");
+        }
+    };
+    close(&ensemble_embeddings(&refs, width).unwrap(), &g["pooled"]);
+    close(
+        &ensemble_embeddings(&refs[..1], width).unwrap(),
+        &g["pooled_one"],
+    );
+}
+
+#[test]
+fn metrics_match() {
+    let g = load("metrics.json");
+    let rel = g["tolerance"]["relative"].as_f64().unwrap();
+    let abs = g["tolerance"]["absolute"].as_f64().unwrap();
+    let close = |a: f64, b: &Value, what: &str| {
+        let b = b.as_f64().expect("number");
+        assert!((a - b).abs() <= abs + rel * b.abs(), "{what}: {a} vs {b}");
+    };
+    for case in g["chamfer"].as_array().unwrap() {
+        let name = case["name"].as_str().unwrap();
+        let c = chamfer_distance(&points(&case["a"]), &points(&case["b"])).unwrap();
+        for (key, got) in [
+            ("chamfer", c.chamfer),
+            ("hausdorff", c.hausdorff),
+            ("mean_ab", c.mean_ab),
+            ("mean_ba", c.mean_ba),
+            ("max_ab", c.max_ab),
+            ("max_ba", c.max_ba),
+        ] {
+            close(got, &case[key], &format!("{name} {key}"));
+        }
+    }
+    let cells = &g["cells"];
+    let depth = cells["depth"].as_u64().unwrap() as u8;
+    let centres = |key: &str| -> Vec<[f32; 3]> {
+        u32_rows::<3>(&cells[key])
+            .iter()
+            .map(|&q| dequantize_point(q, depth))
+            .collect()
+    };
+    let c = chamfer_distance(&centres("gen_cells"), &centres("true_cells")).unwrap();
+    close(c.chamfer, &cells["chamfer"], "cells chamfer");
+    close(c.hausdorff, &cells["hausdorff"], "cells hausdorff");
+
+    let cases = g["topology"].as_array().unwrap();
+    assert_eq!(cases.len(), 7);
+    let topology = |v: &Value| Topology {
+        edges: u32_rows(&v["edges"]),
+        faces: u32_rows(&v["faces"]),
+    };
+    for case in cases {
+        let name = case["name"].as_str().unwrap();
+        let (pred, truth) = (topology(&case["pred"]), topology(&case["truth"]));
+        let s = compare_topology(&pred, &truth);
+        let want = &case["scores"];
+        for (key, got) in [
+            ("edge_precision", s.edge.precision),
+            ("edge_recall", s.edge.recall),
+            ("edge_f1", s.edge.f1),
+            ("face_precision", s.face.precision),
+            ("face_recall", s.face.recall),
+            ("face_f1", s.face.f1),
+        ] {
+            close(got, &want[key], &format!("{name} {key}"));
+        }
+        // The counts are those of these (canonical) lists.
+        let n = |key: &str| case["counts"][key].as_u64().unwrap() as usize;
+        let hits = |p: &[[u32; 2]], t: &[[u32; 2]]| p.iter().filter(|e| t.contains(e)).count();
+        let face_hits = pred
+            .faces
+            .iter()
+            .filter(|f| truth.faces.contains(f))
+            .count();
+        let edge_hits = hits(&pred.edges, &truth.edges);
+        assert_eq!(
+            [n("edge_tp"), n("edge_fp"), n("edge_fn")],
+            [
+                edge_hits,
+                pred.edges.len() - edge_hits,
+                truth.edges.len() - edge_hits
+            ],
+            "{name}"
+        );
+        assert_eq!(
+            [n("face_tp"), n("face_fp"), n("face_fn")],
+            [
+                face_hits,
+                pred.faces.len() - face_hits,
+                truth.faces.len() - face_hits
+            ],
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn symmetries_match() {
+    let g = load("symmetries.json");
+    let pts = points(&g["points"]);
+    let images = g["images"].as_array().unwrap();
+    assert_eq!(images.len(), YAW_SYMMETRIES);
+    for (k, want) in images.iter().enumerate() {
+        let got: Vec<[f32; 3]> = pts.iter().map(|&p| yaw_symmetry(k, p)).collect();
+        assert_eq!(got, points(want), "symmetry {k}");
+    }
+}
+
+#[test]
+fn fps_matches() {
+    let g = load("fps.json");
+    let cases = g["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 3);
+    for case in cases {
+        let name = case["name"].as_str().unwrap();
+        let pts = points(&case["points"]);
+        let count = case["count"].as_u64().unwrap() as usize;
+        let start = case["start"].as_u64().unwrap() as usize;
+        let want: Vec<u32> = leaves(&case["indices"])
+            .iter()
+            .map(|x| x.as_u64().unwrap() as u32)
+            .collect();
+        assert_eq!(want.len(), count.min(pts.len()), "{name}");
+        assert_eq!(
+            farthest_point_sampling(&pts, count, start).unwrap(),
+            want,
+            "{name}"
+        );
+    }
 }

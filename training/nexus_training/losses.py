@@ -374,7 +374,8 @@ def f1_from_counts(c: dict) -> dict:
     out = {}
     for k in ("edge", "face"):
         tp, fp, fn = c[f"{k}_tp"], c[f"{k}_fp"], c[f"{k}_fn"]
-        # as core's `topology::scores`: 1 for nothing against nothing, else 0 over an empty set
+        # as core's `metrics::compare_topology` (tests/golden/metrics.json): 1 for nothing against nothing, else 0
+        # over an empty set
         p = tp / (tp + fp) if tp + fp else (1.0 if fn == 0 else 0.0)
         r = tp / (tp + fn) if tp + fn else (1.0 if fp == 0 else 0.0)
         out[f"{k}_precision"], out[f"{k}_recall"] = p, r

@@ -17,7 +17,7 @@ mkdir -p "$out"
 run() {
     local name=$1
     shift
-    "$py" -m nexus_training.train --stage autoencoder --config tiny --data "$shards" \
+    "$py" -m nexus_training.latent.train --stage autoencoder --config tiny --data "$shards" \
         --out "$out/$name" --steps "$steps" --set "train.val_every=$steps" "$@" \
         > "$out/$name.out" 2>&1
 }

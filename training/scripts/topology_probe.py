@@ -40,8 +40,9 @@ from nexus_training.data import MeshCollate, MeshDataset
 from nexus_training.losses import (EDGE_CAP_PER_VERTEX, _counts, _keys, candidate_threshold, decode_topology,
                                    edge_logits, ensemble_embeddings, f1_from_counts, face_log_probability,
                                    face_logits, topology_counts, triangles_of, unique_edges)
-from nexus_training.sample import euler_sample
-from nexus_training.train import decoded_embeddings, load_autoencoder, load_denoiser, summarize, validate_autoencoder
+from nexus_training.latent.sample import euler_sample
+from nexus_training.latent.train import decoded_embeddings, load_autoencoder, load_denoiser, validate_autoencoder
+from nexus_training.run import summarize
 
 COLLATE = MeshCollate(triplets=False)
 

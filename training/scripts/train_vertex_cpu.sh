@@ -14,10 +14,10 @@ TEACHER_MINUTES=${5:-60}
 STUDENT_MINUTES=${6:-12}
 PY=${PYTHON:-python}
 cd "$(dirname "$0")/.."
-$PY -m nexus_training.vertex_train --stage teacher --config tiny --data "$SHARDS" --out "$OUT/vertex-teacher" \
+$PY -m nexus_training.vertex.train --stage teacher --config tiny --data "$SHARDS" --out "$OUT/vertex-teacher" \
     --steps "$TEACHER_STEPS" --resume --set train.max_minutes="$TEACHER_MINUTES"
 [ "$STUDENT_STEPS" -gt 0 ] || exit 0
-$PY -m nexus_training.vertex_train --stage student --config tiny --data "$SHARDS" --out "$OUT/vertex-student" \
+$PY -m nexus_training.vertex.train --stage student --config tiny --data "$SHARDS" --out "$OUT/vertex-student" \
     --teacher "$OUT/vertex-teacher/ckpt.pt" --steps "$STUDENT_STEPS" --resume \
     --set train.lr=3e-4 --set train.warmup=20 --set train.val_every=60 --set train.ckpt_every=30 \
     --set train.max_minutes="$STUDENT_MINUTES"

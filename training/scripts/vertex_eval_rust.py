@@ -1,4 +1,4 @@
-"""The vertex stage in Rust (`nexus vertices`, tract) on the meshes `nexus_training.vertex_eval` uses.
+"""The vertex stage in Rust (`nexus vertices`, tract) on the meshes `nexus_training.vertex.eval` uses.
 
     python scripts/vertex_eval_rust.py --shards SHARDS --data ../../shared/data --meshes 32 \
         [--nexus ../target/release/nexus] [--bundle ../models/nexus-tiny] [--seed-offset 0]

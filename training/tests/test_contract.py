@@ -1,9 +1,9 @@
 """The bundle contract that the export reads (engine/contract.json, shared with the engine)."""
 
 from nexus_training import contract
-from nexus_training.export import SPECS
+from nexus_training.latent.export import SPECS
 from nexus_training.predictor.export import NAME as PREDICTOR
-from nexus_training.vertex_export import SPECS as VERTEX_SPECS
+from nexus_training.vertex.export import SPECS as VERTEX_SPECS
 
 
 def test_every_model_the_exports_write_is_in_the_contract_and_nothing_else():

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from nexus_training import config as C
-from nexus_training.export import export_bundle
+from nexus_training.latent.export import export_bundle
 from nexus_training.models.autoencoder import TopologyAutoencoder
 from nexus_training.models.denoiser import TopologyDenoiser
 
@@ -81,8 +81,8 @@ def test_manifest_records_dims_hashes_and_training(bundle):
 
 
 def test_import_rebuilds_the_exported_weights(bundle, tmp_path):
-    from nexus_training.import_bundle import import_bundle
-    from nexus_training.train import load_autoencoder, load_denoiser
+    from nexus_training.latent.import_bundle import import_bundle
+    from nexus_training.latent.train import load_autoencoder, load_denoiser
     out, _, ae, dn = bundle
     res = import_bundle(out, tmp_path / "ck")
     assert set(res["checkpoints"]) == {"autoencoder", "denoiser"}
@@ -100,8 +100,8 @@ def test_import_rebuilds_the_exported_weights(bundle, tmp_path):
 def test_import_reads_the_shipped_bundle_whose_manifest_records_deleted_options_off(tmp_path):
     from pathlib import Path
 
-    from nexus_training.import_bundle import import_bundle
-    from nexus_training.train import load_autoencoder, load_denoiser
+    from nexus_training.latent.import_bundle import import_bundle
+    from nexus_training.latent.train import load_autoencoder, load_denoiser
     shipped = Path(__file__).resolve().parents[2] / "models" / "nexus-tiny"
     recorded = json.loads((shipped / "manifest.json").read_text())["training"]["topology"]["denoiser"]["config"]
     assert recorded["autoencoder"]["decoder_fourier"] == 0 and recorded["denoiser"]["fourier"] == 0
@@ -115,7 +115,7 @@ def test_import_reads_the_shipped_bundle_whose_manifest_records_deleted_options_
 def test_import_refuses_a_truncated_file(bundle, tmp_path):
     import shutil
 
-    from nexus_training.import_bundle import BundleImportError, import_bundle
+    from nexus_training.latent.import_bundle import BundleImportError, import_bundle
     out, _, _, _ = bundle
     broken = tmp_path / "broken"
     shutil.copytree(out, broken)

@@ -12,10 +12,13 @@ from nexus_training.geometry import cell_centres, morton_encode, octree_levels, 
 from nexus_training.losses import (
     decode_topology,
     edge_interval,
+    ensemble_embeddings,
+    f1_from_counts,
     face_interval,
     pairwise_edge_interval,
     triangles_of,
 )
+from nexus_training.vertex.sample import nearest_distances, vertex_metrics
 
 
 def load(name):
@@ -140,3 +143,43 @@ def test_predictor_features_match_core():
         d = np.linalg.norm(x.astype(np.float64)[f["neighbours"]] - x.astype(np.float64)[:, None], axis=-1)
         ties += int(((np.diff(d[:, 1:], axis=1) == 0) & f["neighbour_mask"][:, 2:]).sum())
     assert ties > 50, ties
+
+
+def test_ensemble_pooling_matches_core():
+    g = load("ensemble")
+    tol = g["tolerance"]
+    zs = [torch.tensor(z, dtype=torch.float32) for z in g["samples"]]
+    assert len(zs) > 1
+    pooled = ensemble_embeddings(zs)
+    assert pooled.shape == np.shape(g["pooled"])
+    assert _close(pooled.numpy(), g["pooled"], tol)
+    assert _close(ensemble_embeddings(zs[:1]).numpy(), g["pooled_one"], tol)
+
+
+def test_topology_scores_match_core_on_every_empty_set():
+    """f1_from_counts of core's counts gives core's `compare_topology` scores, empty predictions and truths included."""
+    g = load("metrics")
+    tol = g["tolerance"]
+    names = set()
+    for case in g["topology"]:
+        got = f1_from_counts(case["counts"])
+        assert set(got) == set(case["scores"]), case["name"]
+        for key, want in case["scores"].items():
+            assert _close(got[key], want, tol), (case["name"], key, got[key], want)
+        names.add(case["name"])
+    assert {"empty prediction", "empty truth", "both empty"} <= names
+
+
+def test_chamfer_and_vertex_cd_match_core():
+    g = load("metrics")
+    tol = g["tolerance"]
+    for case in g["chamfer"]:
+        a, b = np.asarray(case["a"], np.float32), np.asarray(case["b"], np.float32)
+        d_ab, d_ba = nearest_distances(a, b), nearest_distances(b, a)
+        got = {"mean_ab": d_ab.mean(), "mean_ba": d_ba.mean(), "max_ab": d_ab.max(), "max_ba": d_ba.max(),
+               "chamfer": (d_ab.mean() + d_ba.mean()) / 2, "hausdorff": max(d_ab.max(), d_ba.max())}
+        for key, value in got.items():
+            assert _close(value, case[key], tol), (case["name"], key, value, case[key])
+    c = g["cells"]
+    m = vertex_metrics(np.asarray(c["gen_cells"]), np.asarray(c["true_cells"]), c["depth"])
+    assert _close(m["vertex_cd"], c["chamfer"], tol), (m["vertex_cd"], c["chamfer"])

@@ -127,15 +127,6 @@ def test_topology_counts_on_a_hand_built_embedding():
     assert (c["face_tp"], c["face_fn"]) == (0, 1)
 
 
-def test_empty_sets_score_as_core_does():
-    """core `topology::scores`: nothing predicted for nothing true is 1, an empty side otherwise 0."""
-    counts = lambda tp, fp, fn: {f"{k}_{x}": v for k in ("edge", "face") for x, v in (("tp", tp), ("fp", fp), ("fn", fn))}
-    for (tp, fp, fn), want in [((0, 0, 0), (1.0, 1.0, 1.0)), ((0, 3, 0), (0.0, 0.0, 0.0)),
-                               ((0, 0, 2), (0.0, 0.0, 0.0)), ((1, 1, 0), (0.5, 1.0, 2 / 3))]:
-        got = f1_from_counts(counts(tp, fp, fn))
-        assert (got["face_precision"], got["face_recall"], got["face_f1"]) == pytest.approx(want), (tp, fp, fn)
-
-
 def test_an_ensemble_averages_the_edge_intervals_and_keeps_one_sample_as_it_is():
     g = torch.Generator().manual_seed(0)
     zs = [torch.randn(9, 6, generator=g, dtype=torch.float64) for _ in range(3)]
@@ -156,7 +147,7 @@ def test_flow_loss_adds_the_frozen_decoders_topology_loss():
     from nexus_training.data import MeshCollate
     from nexus_training.models.autoencoder import TopologyAutoencoder
     from nexus_training.models.denoiser import TopologyDenoiser
-    from nexus_training.train import _stack_x0, flow_loss
+    from nexus_training.latent.train import _stack_x0, flow_loss
     torch.manual_seed(0)
     ae = TopologyAutoencoder(AutoencoderConfig(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8,
                                                face_width=8, latent=4))

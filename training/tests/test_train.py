@@ -95,7 +95,7 @@ def test_symmetric_embeddings_pool_the_decodings_of_each_image(shards, tmp_path)
 
     from nexus_training.data import MeshCollate, MeshDataset, symmetry_matrices
     from nexus_training.losses import edge_logits
-    from nexus_training.train import decoded_embeddings, load_autoencoder, symmetric_batch
+    from nexus_training.latent.train import decoded_embeddings, load_autoencoder, symmetric_batch
 
     _run(shards, tmp_path / "ae", "autoencoder", 2, ["train.augment=yaw8"])
     ae, _ = load_autoencoder(tmp_path / "ae" / "ckpt.pt")
@@ -144,7 +144,7 @@ def test_configs_and_checkpoints_with_deleted_model_options_off_still_load_and_o
     from nexus_training.config import DELETED_MODEL_KEYS, RunConfig, from_dict, to_dict
     from nexus_training.models.autoencoder import TopologyAutoencoder
     from nexus_training.models.denoiser import TopologyDenoiser
-    from nexus_training.train import load_autoencoder, load_denoiser
+    from nexus_training.latent.train import load_autoencoder, load_denoiser
     assert DELETED_MODEL_KEYS == {"autoencoder": {"decoder_fourier": 0}, "denoiser": {"fourier": 0}}
     cfg = RunConfig()
     cfg.autoencoder.__dict__.update(width=24, heads=2, encoder_blocks=1, decoder_layers=1, edge_width=8, face_width=8,

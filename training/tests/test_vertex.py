@@ -13,8 +13,8 @@ from nexus_training.data import MeshDataset
 from nexus_training.geometry import child_cells, child_distances, farthest_point_sampling, level_tokens, morton_encode, \
     octree_levels
 from nexus_training.models.vertex import VertexModel
-from nexus_training.vertex_data import VertexCollate, bits_of, collate_samples, level_token_counts, make_sample
-from nexus_training.vertex_sample import consistent_occupancy, generate_cells, vertex_metrics
+from nexus_training.vertex.data import VertexCollate, bits_of, collate_samples, level_token_counts, make_sample
+from nexus_training.vertex.sample import consistent_occupancy, generate_cells, vertex_metrics
 
 from conftest import GOLDEN
 
@@ -53,10 +53,26 @@ def test_level_tokens_agree_with_octree_levels_on_random_cells():
         assert occ.tolist() == levels[d - 1] and counts[d - 1] == len(occ)
 
 
-def test_child_distances_by_hand_and_against_brute_force():
-    # level 1: the root's children are the octants, centres +-0.5, side 1; child bit k = 4x + 2y + z
-    d = child_distances(np.zeros((1, 3), np.int64), 1, np.array([[0.5, 0.5, 0.5]], np.float32))
-    assert d[0, 7] == 0 and d[0, 0] == pytest.approx(np.sqrt(3.0)) and d[0, 4] == pytest.approx(np.sqrt(2.0))
+def _golden(name):
+    return json.loads((GOLDEN / f"{name}.json").read_text())
+
+
+def test_child_distances_match_the_golden_file():
+    g = _golden("child_distances")
+    tol = g["tolerance"]
+    zeros = 0
+    for case in g["cases"]:
+        want = np.asarray(case["distances"], np.float64)
+        got = child_distances(np.asarray(case["parents"], np.int64), case["level"],
+                              np.asarray(case["points"], np.float32), chunk=7)
+        assert got.dtype == np.float32 and got.shape == want.shape, case["level"]
+        err = np.abs(got.astype(np.float64) - want)
+        assert np.all(err <= tol["absolute"] + tol["relative"] * np.abs(want)), (case["level"], err.max())
+        zeros += int((want == 0).sum())
+    assert zeros > 1  # children on a point: the float64 expansion near 0 is within the file's tolerance
+
+
+def test_child_distances_against_brute_force():
     rng = np.random.default_rng(5)
     parents = np.unique(rng.integers(0, 16, (40, 3)), axis=0)  # nodes of level 4, children at level 5
     pts = rng.uniform(-1, 1, (300, 3)).astype(np.float32)
@@ -75,6 +91,15 @@ def test_fps_hand_case_and_ties_to_the_lowest_index():
     same = np.zeros((4, 3), np.float32)
     assert farthest_point_sampling(same, 4).tolist() == [0, 1, 2, 3]  # duplicates are never re-picked
     assert farthest_point_sampling(line, 9).tolist() == [0, 4, 3, 1, 2]  # count clamps to the points
+
+
+def test_fps_matches_the_golden_file():
+    """core `sample::farthest_point_sampling`: ties to the lowest index (a grid), duplicates last, count clamped."""
+    cases = _golden("fps")["cases"]
+    assert len(cases) == 3
+    for case in cases:
+        got = farthest_point_sampling(np.asarray(case["points"], np.float32), case["count"], case["start"])
+        assert got.tolist() == case["indices"], case["name"]
 
 
 def test_fps_matches_a_brute_force_reference():
@@ -146,22 +171,19 @@ def test_consistency_rule_keeps_the_largest_child():
     assert consistent_occupancy(bits).tolist() == [1 << 4, 1 | 4 | 128]
 
 
-def test_budget_selection_matches_the_core_hand_cases():
-    # the cases of core octree::tests::expected_count_keeps_the_likeliest
-    ties = torch.tensor([[0.0] * 8, [-1.0] * 8])
-    assert consistent_occupancy(ties, "budget", 10**9).tolist() == [0b0111, 1]
-    assert consistent_occupancy(ties, "budget", 3).tolist() == [0b0011, 1]
-    assert consistent_occupancy(ties, "budget", 0).tolist() == [1, 1]
-    assert consistent_occupancy(ties).tolist() == [1, 1]
-    assert consistent_occupancy(torch.tensor([[-0.4] * 8, [-1.0] * 8]), "budget", 10**9).tolist() == [1, 1]
-    v = torch.full((2, 8), -1.0)
-    v[0, 2], v[1, 7], v[1, 1], v[0, 5] = 0.2, 0.9, 0.6, float("nan")
-    assert consistent_occupancy(v, "budget", 10**9).tolist() == [1 << 2, 1 << 7]
-    v[0, 4] = 0.7
-    assert consistent_occupancy(v, "budget", 10**9).tolist() == [1 << 4, 1 << 7 | 1 << 1]
-    assert consistent_occupancy(torch.full((1, 8), float("nan")), "budget", 9).tolist() == [1]
+def test_selections_match_the_golden_file():
+    """core `occupancy::Selection` on the file's analog bits (NaN as null), both readings, the budget at every cap."""
+    g = _golden("selection")
+    bits = torch.tensor(np.asarray(g["values"], np.float32))
+    assert torch.isnan(bits).any() and (bits == 0).any()
+    assert consistent_occupancy(bits).tolist() == g["threshold"]
+    assert consistent_occupancy(bits, "threshold", 7).tolist() == g["threshold"]  # the cap is the budget's only
+    assert len(g["budget"]) == 5
+    for case in g["budget"]:
+        got = consistent_occupancy(bits, "budget", case["max_nodes"])
+        assert got.tolist() == case["occupancy"], case["max_nodes"]
     with pytest.raises(ValueError):
-        consistent_occupancy(v, "median")
+        consistent_occupancy(bits, "median")
 
 
 def test_budget_selection_keeps_clean_bits_and_the_cap():
@@ -215,7 +237,7 @@ def test_vertex_metrics_by_hand():
 
 
 def _train(shards, out, stage, steps, extra=()):
-    from nexus_training.vertex_train import main
+    from nexus_training.vertex.train import main
 
     sets = ["vertex.points=16", "vertex.condition_tokens=8", "vertex.condition_width=27", "vertex.width=24",
             "vertex.heads=2", "vertex.layers=1", "vertex.fourier=4", "train.batch_size=2", "train.val_every=4",
@@ -226,7 +248,7 @@ def _train(shards, out, stage, steps, extra=()):
 
 
 def test_teacher_and_student_train_resume_and_export(shards, tmp_path):
-    from nexus_training.vertex_export import assemble_bundle
+    from nexus_training.vertex.export import assemble_bundle
 
     torch.manual_seed(0)
     rows = _train(shards, tmp_path / "t", "teacher", 4)
@@ -273,7 +295,7 @@ def test_collate_draws_levels_weighted_by_tokens(shards):
 
 
 def test_evaluation_reports_every_figure(shards):
-    from nexus_training.vertex_eval import evaluate
+    from nexus_training.vertex.eval import evaluate
 
     torch.manual_seed(0)
     model = VertexModel(SMALL)
@@ -294,7 +316,7 @@ def test_evaluation_reports_every_figure(shards):
 
 
 def test_the_topology_denoiser_trains_on_the_point_cloud_condition_and_export_refuses_it(shards, tmp_path):
-    from nexus_training.export import export_bundle
+    from nexus_training.latent.export import export_bundle
     from topology_runs import run_topology
 
     torch.manual_seed(0)
@@ -310,8 +332,8 @@ def test_the_topology_denoiser_trains_on_the_point_cloud_condition_and_export_re
 
 
 def test_swap_topology_keeps_the_vertex_stage_byte_for_byte(tmp_path):
-    from nexus_training.export import sha256
-    from nexus_training.vertex_export import main
+    from nexus_training.bundle import sha256
+    from nexus_training.vertex.export import main
 
     shipped_dir = REPO / "models" / "nexus-tiny"
     shipped = json.loads((shipped_dir / "manifest.json").read_text())

@@ -2,7 +2,7 @@
 
 import torch
 
-from nexus_training import train
+from nexus_training.latent import train
 
 TINY = ["autoencoder.width=24", "autoencoder.heads=2", "autoencoder.encoder_blocks=1", "autoencoder.decoder_layers=1",
         "autoencoder.edge_width=8", "autoencoder.face_width=8", "autoencoder.latent=4", "denoiser.width=24",

@@ -26,7 +26,7 @@ import torch
 
 from .. import contract
 from ..data import MeshDataset
-from ..export import ONNX_TOLERANCE, sha256, to_onnx, training_record
+from ..bundle import ONNX_TOLERANCE, sha256, to_onnx, training_record
 from . import features as feat
 from .remesh import farthest_vertices
 from .train import PredictorCollate, PredictorTrainConfig, load_predictor

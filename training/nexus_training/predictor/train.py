@@ -26,7 +26,7 @@ import torch.nn.functional as F
 from ..data import MeshDataset, dataset_info
 from ..losses import (_keys, balanced_bce, edge_interval, face_interval, flips, graph_triangles, topology_counts,
                       unique_edges, wedges)
-from ..train import Run, hardware, lr_at, optimizer_step, summarize
+from ..run import Run, hardware, lr_at, optimizer_step, summarize
 from . import features as feat
 from .remesh import remeshed
 from .model import PredictorConfig, TopologyPredictor, batch_inputs
@@ -212,7 +212,7 @@ def override(obj, pairs: list[str]) -> None:
         setattr(target, name, type(old)(value) if not isinstance(old, bool) else value.lower() in ("1", "true"))
 
 
-def train(args) -> dict:
+def train_predictor(args) -> dict:
     run = Run(Path(args.out))
     ckpt_path = Path(args.out) / "ckpt.pt"
     resume = torch.load(ckpt_path, map_location="cpu", weights_only=False) if args.resume and ckpt_path.exists() \
@@ -311,7 +311,7 @@ def main(argv=None):
     ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
     ap.add_argument("--set", action="append", help="override, e.g. --set model.width=128 --set train.lr=5e-4")
     ap.add_argument("--limit", type=int, help="use only the first N train meshes")
-    train(ap.parse_args(argv))
+    train_predictor(ap.parse_args(argv))
 
 
 if __name__ == "__main__":

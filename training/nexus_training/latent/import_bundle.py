@@ -1,7 +1,7 @@
 """PyTorch checkpoints of a bundle's topology models, rebuilt from its ONNX files, to fine-tune a shipped bundle.
 
-    python -m nexus_training.import_bundle ../models/nexus-tiny --out runs/shipped
-    python -m nexus_training.train --stage denoiser --data SHARDS --out runs/shipped/denoiser \\
+    python -m nexus_training.latent.import_bundle ../models/nexus-tiny --out runs/shipped
+    python -m nexus_training.latent.train --stage denoiser --data SHARDS --out runs/shipped/denoiser \\
         --resume --autoencoder runs/shipped/autoencoder/ckpt.pt --steps 45000
 
 A bundle ships ONNX files, not training checkpoints. The manifest records each run's full config,
@@ -11,7 +11,7 @@ merges equal ones. The map from graph input slot to parameter is therefore learn
 same modules, filled with distinct random values and exported the same way, give the same nodes,
 whose initializers are then matched by value. Every parameter must be found, and the rebuilt
 modules must reproduce the bundle's reference outputs (`<name>.io.npz`), or the import fails. The
-checkpoints carry no optimizer state: `train --resume` starts a fresh AdamW at the recorded step.
+checkpoints carry no optimizer state: `latent.train --resume` starts a fresh AdamW at the recorded step.
 """
 
 from __future__ import annotations
@@ -25,10 +25,11 @@ import onnx
 import torch
 from onnx import numpy_helper
 
-from . import config as C
-from .export import SPECS, DecoderExport, DenoiserExport, EncoderExport, to_onnx
-from .models.autoencoder import TopologyAutoencoder
-from .models.denoiser import TopologyDenoiser
+from .. import config as C
+from ..bundle import to_onnx
+from ..models.autoencoder import TopologyAutoencoder
+from ..models.denoiser import TopologyDenoiser
+from .export import SPECS, DecoderExport, DenoiserExport, EncoderExport
 
 IMPORT_TOLERANCE = 1e-4  # rebuilt torch vs the bundle's io.npz, absolute + relative
 

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .geometry import child_distances, farthest_point_sampling, level_tokens, morton_encode, node_centres
+from ..geometry import child_distances, farthest_point_sampling, level_tokens, morton_encode, node_centres
 
 
 def level_token_counts(cells: np.ndarray, depth: int) -> np.ndarray:

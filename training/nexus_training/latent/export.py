@@ -1,10 +1,9 @@
 """ONNX export of the topology models plus reference io.npz files and the bundle manifest (issue-3 contract).
 
-    python -m nexus_training.export --autoencoder runs/ae/ckpt.pt [--denoiser runs/dn/ckpt.pt] \
+    python -m nexus_training.latent.export --autoencoder runs/ae/ckpt.pt [--denoiser runs/dn/ckpt.pt] \
         --data SHARDS --out /work/runs/topology-tiny
 
-Graphs have no batch axis and dynamic V / F axes, float32, opset 17, legacy
-exporter (`dynamo=False`), single file. The exported latent space is the
+Graphs (`bundle.to_onnx`) have dynamic V / F axes. The exported latent space is the
 denoiser's unit-scale space: the encoder export divides its mean by
 `latent_scale` and the decoder export multiplies its input by it, so the
 Rust side needs no constant (latent_scale = 1 without a denoiser).
@@ -13,8 +12,6 @@ Rust side needs no constant (latent_scale = 1 without a denoiser).
 from __future__ import annotations
 
 import argparse
-import hashlib
-import io
 import json
 import math
 import time
@@ -25,16 +22,12 @@ import onnx
 import torch
 from torch import nn
 
-from . import contract
-from . import config as C
-from .data import MeshCollate, MeshDataset, face_centroids, incidence_matrices, to_device
+from .. import config as C
+from .. import contract
+from ..bundle import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, sha256, to_onnx, training_record
+from ..data import MeshDataset, face_centroids, incidence_matrices
 from .sample import euler_sample
 from .train import load_autoencoder, load_denoiser, validate_autoencoder
-
-OPSET = 17
-BUNDLE_FORMAT = "nexus-bundle-v1"
-IO_TARGET_VERTICES = 37  # the io.npz mesh is the val mesh whose vertex count is closest to this
-ONNX_TOLERANCE = 1e-4  # torch vs onnx reference evaluator, absolute + relative
 
 
 class EncoderExport(nn.Module):
@@ -68,21 +61,6 @@ class DenoiserExport(nn.Module):
 
 # (input names, output names, dynamic axes) of each model, from the bundle contract (engine/contract.json)
 SPECS = {name: contract.spec(name) for name in ("topology_encoder", "topology_decoder", "topology_denoiser")}
-
-
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
-def to_onnx(module: nn.Module, name: str, args: tuple) -> onnx.ModelProto:
-    """The checked ONNX graph of `module` under the bundle contract's names and dynamic axes of model `name`."""
-    in_names, out_names, axes = contract.spec(name)
-    buf = io.BytesIO()
-    torch.onnx.export(module, args, buf, input_names=in_names, output_names=out_names, dynamic_axes=axes,
-                      opset_version=OPSET, dynamo=False, do_constant_folding=True)
-    proto = onnx.load_from_string(buf.getvalue())
-    onnx.checker.check_model(proto, full_check=True)
-    return proto
 
 
 def export_model(module: nn.Module, name: str, inputs: dict, out: Path) -> dict:
@@ -147,13 +125,6 @@ def mesh_inputs(m: dict) -> dict:
     p, f = m["positions"].astype(np.float32), m["faces"]
     vf, fv = incidence_matrices(f, len(p))
     return {"positions": p, "face_centroids": face_centroids(p, f), "vertex_from_face": vf, "face_from_vertex": fv}
-
-
-def training_record(ck: dict) -> dict:
-    """What a bundle manifest records of the run that wrote a checkpoint."""
-    return {"steps": ck["step"], "seconds": round(ck["seconds"], 1), "hardware": ck.get("hardware"),
-            "seed": ck.get("seed"), "world": ck.get("world"), "target_steps": ck["config"]["train"]["steps"],
-            "config": ck["config"]}
 
 
 def export_bundle(autoencoder_ckpt, out, denoiser_ckpt=None, data=None, name=None, seed: int = 0,

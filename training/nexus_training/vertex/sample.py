@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .geometry import cell_centres, child_cells, child_distances, node_centres
+from ..geometry import cell_centres, child_cells, child_distances, node_centres
 
 
 def euler_bits(denoiser, cond, level: int, parents: torch.Tensor, near: torch.Tensor, faces: float, steps: int,
@@ -82,7 +82,7 @@ def generate_cells(model, points: np.ndarray, queries: np.ndarray, faces: float,
                    near_cloud: np.ndarray | None = None):
     """Grows the octree from the root; returns (cells at depth D in Morton order (K,3), tokens per level).
 
-    `near` measures to `near_cloud` (K,3) when given (`vertex_data.near_cloud`), else to the condition points.
+    `near` measures to `near_cloud` (K,3) when given (`data.near_cloud`), else to the condition points.
 
     Stops early (returning the cells reached, scaled to depth D) if a level would exceed `max_tokens`.
     `on_level()` is called after each level (timing).

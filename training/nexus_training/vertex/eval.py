@@ -1,12 +1,12 @@
 """Evaluation of vertex checkpoints on val: full coarse-to-fine sampling, quality against steps per level,
 and the achieved-versus-asked face budget.
 
-    python -m nexus_training.vertex_eval --checkpoint runs/vertex-teacher/ckpt.pt --steps 1,2,4,8 \
+    python -m nexus_training.vertex.eval --checkpoint runs/vertex-teacher/ckpt.pt --steps 1,2,4,8 \
         --checkpoint runs/vertex-student/ckpt.pt --steps 1,2,4 --data SHARDS --meshes 48 \
         --budgets 0.25,0.5,1,2,4 --out eval.json
 
 Per mesh: P points (the first P surface samples of the shard) and the FPS queries, the face budget = the
-mesh's own face count (quantized), seed = the mesh's index. Metrics (`vertex_sample.vertex_metrics`):
+mesh's own face count (quantized), seed = the mesh's index. Metrics (`sample.vertex_metrics`):
 vertex Chamfer to the true vertices (core's definition, normalized frame), count ratio generated/true,
 shares of generated vertices on / within one cell (Chebyshev) of a true vertex, and the recall within one
 cell. `--budgets` asks the last checkpoint (at its first steps value) for factor x the own face count and
@@ -23,12 +23,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .data import MeshDataset
-from .geometry import child_distances, morton_encode, quantize_points
-from .train import bucket_of
-from .vertex_data import collate_samples, condition_inputs, near_cloud, validation_samples
-from .vertex_sample import SELECTIONS, generate_cells, vertex_metrics
-from .vertex_train import flow_loss, load_vertex
+from ..data import MeshDataset
+from ..geometry import child_distances, morton_encode, quantize_points
+from ..run import bucket_of
+from .data import collate_samples, condition_inputs, near_cloud, validation_samples
+from .sample import SELECTIONS, generate_cells, vertex_metrics
+from .train import flow_loss, load_vertex
 
 KEYS = ("vertex_cd", "count_ratio", "exact_share", "within_one_cell", "recall_within_one_cell")
 

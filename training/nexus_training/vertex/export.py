@@ -1,6 +1,6 @@
 """ONNX export of the vertex stage and the assembly of the generation bundle `models/nexus-tiny`.
 
-    python -m nexus_training.vertex_export --checkpoint runs/vertex-student/ckpt.pt --data SHARDS \
+    python -m nexus_training.vertex.export --checkpoint runs/vertex-student/ckpt.pt --data SHARDS \
         --topology /work/runs/topology-tiny --out ../models/nexus-tiny [--eval eval.json]
 
 Contract: `condition_encoder` points [P,6], queries [M,6] -> condition [M,C]; `vertex_denoiser`
@@ -29,13 +29,13 @@ import onnx
 import torch
 from torch import nn
 
-from . import contract
-from .data import MeshDataset
-from .export import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, sha256, to_onnx
-from .geometry import child_distances, level_tokens, node_centres
-from .vertex_data import bits_of, condition_inputs, near_cloud
-from .vertex_sample import SELECTIONS
-from .vertex_train import load_vertex
+from .. import contract
+from ..bundle import BUNDLE_FORMAT, IO_TARGET_VERTICES, ONNX_TOLERANCE, sha256, to_onnx
+from ..data import MeshDataset
+from ..geometry import child_distances, level_tokens, node_centres
+from .data import bits_of, condition_inputs, near_cloud
+from .sample import SELECTIONS
+from .train import load_vertex
 
 ENCODER = "condition_encoder"
 DENOISER = "vertex_denoiser"
@@ -273,7 +273,7 @@ def swap_topology(vertex_bundle, topology, out, note: str | None = None, name: s
 
 
 def merge_evaluations(evals: list[dict]) -> dict:
-    """Several `vertex_eval` results (same val meshes) -> one: the union of the models, all budget curves."""
+    """Several `vertex.eval` results (same val meshes) -> one: the union of the models, all budget curves."""
     out = {"meshes": evals[0]["meshes"], "models": {},
            "baselines": next((e["baselines"] for e in evals if e.get("baselines")), {})}
     for e in evals:
@@ -296,7 +296,7 @@ def main(argv=None):
                     help="bundle folder to take the topology models from (a topology export or a generation bundle)")
     ap.add_argument("--out", required=True)
     ap.add_argument("--eval", action="append", default=[],
-                    help="JSON written by `nexus_training.vertex_eval`, stored as metrics.vertex (repeat to merge)")
+                    help="JSON written by `nexus_training.vertex.eval`, stored as metrics.vertex (repeat to merge)")
     ap.add_argument("--note", help="free text stored in the manifest (e.g. how far training got)")
     ap.add_argument("--name")
     ap.add_argument("--steps", type=int, help="sampler.vertex.steps (default: the config's student / teacher steps)")

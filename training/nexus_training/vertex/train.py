@@ -1,9 +1,9 @@
 """Training of the vertex stage: the teacher (condition encoder + vertex denoiser, jointly) and the few-step student.
 
-    python -m nexus_training.vertex_train --stage teacher --config tiny --data SHARDS --out runs/vertex-teacher
-    python -m nexus_training.vertex_train --stage student --config tiny --data SHARDS --out runs/vertex-student \
+    python -m nexus_training.vertex.train --stage teacher --config tiny --data SHARDS --out runs/vertex-teacher
+    python -m nexus_training.vertex.train --stage student --config tiny --data SHARDS --out runs/vertex-student \
         --teacher runs/vertex-teacher/ckpt.pt
-    torchrun --nproc_per_node 8 -m nexus_training.vertex_train ...   # DDP (gloo on CPU, nccl on CUDA)
+    torchrun --nproc_per_node 8 -m nexus_training.vertex.train ...   # DDP (gloo on CPU, nccl on CUDA)
 
 Teacher: rectified flow on the analog child bits of one random level per mesh (x_t = (1-t) x0 + t e,
 v = e - x0, x0 = 2b - 1, uniform t), the parents taken from the true octree; the network predicts
@@ -11,21 +11,18 @@ x0 (loss: MSE to x0) and outputs the velocity (x_t - x0_hat) / t. Student: one r
 initialized from the teacher: pairs (e, x0') where x0' is the teacher's `teacher_steps`-step Euler
 sample from e at the same true parents and condition; the student learns the straight flow from e
 to x0' (x0-prediction of x0' on x_t = (1-t) x0' + t e), half of the t drawn on its own sampling grid. Plumbing (process
-group, JSONL log, checkpoints, `--resume`, SIGINT) is `train.Run`, as for the topology stages.
+group, JSONL log, checkpoints, `--resume`, SIGINT, the loop) is `run.py`'s, as for the topology stages.
 """
 
 from __future__ import annotations
 
-import time
-
 import torch
 
-from . import config as C
-from .data import MeshDataset, dataset_info, to_device
-from .models.vertex import VertexModel
-from .train import (hardware, load_checkpoint, lr_at, make_loader, make_optimizer, optimizer_step, run_arguments,
-                    start_run)
-from .vertex_data import VertexCollate, collate_samples, validation_samples
+from .. import config as C
+from ..data import MeshDataset, to_device
+from ..models.vertex import VertexModel
+from ..run import checkpoint_state, fit, hardware, load_checkpoint, make_optimizer, run_arguments, start_run
+from .data import VertexCollate, collate_samples, validation_samples
 
 
 def load_vertex(path, device="cpu") -> tuple[VertexModel, dict]:
@@ -110,95 +107,75 @@ def validate(model: VertexModel, samples: list[dict], steps: int, device, seed: 
             "byte_error_by_level": {str(k): round(v[0] / v[1], 4) for k, v in sorted(per_level.items())}}
 
 
-def train(args) -> dict:
-    run, resume, cfg = start_run(args, C.vertex_from_dict, C.get_vertex_config)
-    t = cfg.train
-
-    teacher, teacher_ck = None, None
-    if args.stage == "student":
-        if not args.teacher:
-            raise SystemExit("--stage student needs --teacher CKPT")
-        teacher, teacher_ck = load_vertex(args.teacher, run.device)
-        for p in teacher.parameters():
-            p.requires_grad_(False)
-        cfg.vertex = teacher.cfg
-    v = cfg.vertex
+def fit_vertex(args, run, resume, cfg, stage: str, targets, val_steps: int, init: VertexModel | None = None,
+               extra: dict | None = None) -> dict:
+    """The vertex model of `cfg` (from `init`'s weights when given and not resuming) trained on
+    `flow_loss` at `targets(batch) -> (x0, e, t)`, validated with `val_steps` Euler steps."""
+    t, v = cfg.train, cfg.vertex
     train_ds = MeshDataset(args.data, "train", limit=args.limit, points=True)
     val_ds = MeshDataset(args.data, args.val_split, limit=t.val_meshes, points=True)
-    run.log({"event": "start", "stage": args.stage, "config": C.to_dict(cfg), "train_meshes": len(train_ds),
+    run.log({"event": "start", "stage": stage, "config": C.to_dict(cfg), "train_meshes": len(train_ds),
              "val_meshes": len(val_ds), "world": run.world, "hardware": hardware(), "resume": resume is not None})
-
     model = VertexModel(v).to(run.device)
-    if teacher is not None and resume is None:
-        model.load_state_dict(teacher.state_dict())
+    if init is not None and resume is None:
+        model.load_state_dict(init.state_dict())
     opt, net, step, seconds = make_optimizer(model, t, run, resume)
-
     collate = VertexCollate(v, t, seed=t.seed * 7919 + run.rank + step)
     val_samples = validation_samples(val_ds.meshes, v, t.max_tokens, seed=t.seed)
-    val_steps = t.student_steps if args.stage == "student" else t.teacher_steps
-    info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
-    last_val = resume.get("val") if resume else None
+    info = run.info(args.data, t) | (extra or {})
 
-    def checkpoint():
-        state = {"stage": args.stage, "config": C.to_dict(cfg), "model": model.state_dict(),
-                 "optimizer": opt.state_dict(), "step": step, "seconds": seconds, "val": last_val} | info
-        if teacher_ck is not None:
-            state |= {"teacher_path": str(args.teacher), "teacher_step": teacher_ck["step"],
-                      "teacher_seconds": teacher_ck["seconds"], "teacher_val": teacher_ck.get("val")}
-        run.save(state)
+    def loss_fn(batch):
+        x0, e, tt = targets(batch)
+        loss = flow_loss(net, batch, x0, e, tt)
+        return loss, {"loss": loss.item(), "tokens": int(batch["token_mask"].sum())}
 
-    epoch = step // max(1, len(train_ds) // (t.batch_size * run.world))
-    t0 = time.time()
-    model.train()
-    interrupted = timed_out = False
-    try:  # SIGINT (e.g. `timeout --signal=INT`) stops cleanly with a checkpoint
-        while step < t.steps:
-            for batch in make_loader(train_ds, t, run, collate, epoch):
-                if step >= t.steps:
-                    break
-                for group in opt.param_groups:
-                    group["lr"] = lr_at(step, t)
-                batch = to_device(batch, run.device)
-                B = batch["bits"].shape[0]
-                if teacher is None:
-                    x0, e = batch["bits"], torch.randn_like(batch["bits"])
-                    tt = sample_t(B, run.device)
-                else:
-                    e, x0 = teacher_pairs(teacher, batch, t.teacher_steps)
-                    tt = sample_t(B, run.device, grid=t.student_steps)
-                loss = flow_loss(net, batch, x0, e, tt)
-                gn = optimizer_step(opt, model, loss, t.grad_clip)
-                step += 1
-                now = time.time()
-                seconds += now - t0
-                t0 = now
-                if step % t.log_every == 0 or step == 1:
-                    run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": float(gn),
-                             "loss": loss.item(), "tokens": int(batch["token_mask"].sum())})
-                if run.main and (step % t.val_every == 0 or step == t.steps):
-                    last_val = validate(model, val_samples, val_steps, run.device, t.seed)
-                    run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
-                    t0 = time.time()  # validation time is not training time
-                if step % t.ckpt_every == 0 or step == t.steps:
-                    checkpoint()
-                if t.max_minutes > 0 and seconds >= 60 * t.max_minutes:
-                    raise TimeoutError
-            epoch += 1
-    except KeyboardInterrupt:
-        interrupted = True
-    except TimeoutError:
-        timed_out = True
-    checkpoint()
-    run.log({"event": "interrupted" if interrupted else "time_limit" if timed_out else "done", "step": step, "seconds": round(seconds, 1),
-             "val": last_val})
-    run.close()
-    return {"step": step, "seconds": seconds, "val": last_val}
+    def save(step, seconds, val):
+        run.save(checkpoint_state(stage, cfg, model, opt, step, seconds, val, info))
+
+    return fit(run, t, model, opt, train_ds, collate, loss_fn,
+               lambda: validate(model, val_samples, val_steps, run.device, t.seed), save, step, seconds,
+               resume.get("val") if resume else None, max_minutes=t.max_minutes)
+
+
+def train_teacher(args) -> dict:
+    """The teacher: x0 = the true child bits, uniform t."""
+    run, resume, cfg = start_run(args, C.vertex_from_dict, C.get_vertex_config)
+
+    def targets(batch):
+        x0 = batch["bits"]
+        return x0, torch.randn_like(x0), sample_t(x0.shape[0], run.device)
+
+    return fit_vertex(args, run, resume, cfg, "teacher", targets, cfg.train.teacher_steps)
+
+
+def train_student(args) -> dict:
+    """The student: initialized from the frozen teacher, x0 = the teacher's `teacher_steps`-step sample from e,
+    half of the t on the student's own sampling grid."""
+    run, resume, cfg = start_run(args, C.vertex_from_dict, C.get_vertex_config)
+    t = cfg.train
+    if not args.teacher:
+        raise SystemExit("--stage student needs --teacher CKPT")
+    teacher, teacher_ck = load_vertex(args.teacher, run.device)
+    teacher.requires_grad_(False)
+    cfg.vertex = teacher.cfg
+
+    def targets(batch):
+        e, x0 = teacher_pairs(teacher, batch, t.teacher_steps)
+        return x0, e, sample_t(x0.shape[0], run.device, grid=t.student_steps)
+
+    extra = {"teacher_path": str(args.teacher), "teacher_step": teacher_ck["step"],
+             "teacher_seconds": teacher_ck["seconds"], "teacher_val": teacher_ck.get("val")}
+    return fit_vertex(args, run, resume, cfg, "student", targets, t.student_steps, teacher, extra)
+
+
+STAGES = {"teacher": train_teacher, "student": train_student}
 
 
 def main(argv=None):
-    ap = run_arguments(__doc__, ["teacher", "student"], C.VERTEX_SIZES, "train.batch_size=4")
+    ap = run_arguments(__doc__, list(STAGES), C.VERTEX_SIZES, "train.batch_size=4")
     ap.add_argument("--teacher", help="trained teacher checkpoint (student stage)")
-    train(ap.parse_args(argv))
+    args = ap.parse_args(argv)
+    STAGES[args.stage](args)
 
 
 if __name__ == "__main__":
