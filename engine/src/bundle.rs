@@ -34,16 +34,24 @@ pub const MAX_FILE_BYTES: u64 = 256 << 20;
 /// `manifest.json` (the fields the engine uses; the rest is kept as JSON).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct Manifest {
+    /// The bundle format; [`Manifest::parse`] accepts only [`BUNDLE_FORMAT`].
     pub format: String,
+    /// The bundle's name (`nexus-tiny`), for display.
     pub name: String,
+    /// The dimensions the models were exported with.
     pub dims: Dims,
+    /// The models by name ([`crate::ModelKind`] names the ones the engine runs).
     pub models: BTreeMap<String, ModelEntry>,
+    /// Default sampling settings; absent: the engine's defaults.
     #[serde(default)]
     pub sampler: Option<SamplerEntry>,
+    /// Provenance of the training data (hashes, mesh count); not read here.
     #[serde(default)]
     pub dataset: serde_json::Value,
+    /// The training runs' settings and times; not read here.
     #[serde(default)]
     pub training: serde_json::Value,
+    /// The scores measured at export; not read here.
     #[serde(default)]
     pub metrics: serde_json::Value,
 }
@@ -104,10 +112,14 @@ pub struct Dims {
 /// One model of the bundle.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct ModelEntry {
+    /// The ONNX file's name inside the bundle, a plain relative path.
     pub file: String,
+    /// The file's sha256 in hex, checked when the bundle is loaded.
     pub sha256: String,
+    /// The graph's inputs, in order; empty: taken from the graph, unchecked.
     #[serde(default)]
     pub inputs: Vec<TensorSpec>,
+    /// The graph's outputs, in order; empty: taken from the graph, unchecked.
     #[serde(default)]
     pub outputs: Vec<TensorSpec>,
 }
@@ -116,7 +128,9 @@ pub struct ModelEntry {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(from = "TensorSpecRepr")]
 pub struct TensorSpec {
+    /// The graph's name for the tensor.
     pub name: String,
+    /// Its shape; `None`: not checked (the manifest gave only the name).
     pub shape: Option<Vec<Dim>>,
 }
 
@@ -125,7 +139,9 @@ pub struct TensorSpec {
 #[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
 #[serde(untagged)]
 pub enum Dim {
+    /// A size every call must have.
     Fixed(usize),
+    /// A name bound to the size it first meets in a call.
     Symbol(String),
 }
 
@@ -152,7 +168,9 @@ impl From<TensorSpecRepr> for TensorSpec {
 /// The default sampling settings of the bundle.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct SamplerEntry {
+    /// Flow steps of the topology denoiser.
     pub steps: usize,
+    /// The topology denoiser's flow sampler (`euler`, `heun`, `dpm-solver-2`).
     pub sampler: String,
     /// Topology samples pooled into one decoding (1 when absent).
     #[serde(default = "one_sample")]
@@ -169,7 +187,9 @@ fn one_sample() -> usize {
 /// Sampling settings of one stage.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct StageSampler {
+    /// Flow steps per octree level.
     pub steps: usize,
+    /// The flow sampler, named as in [`SamplerEntry::sampler`].
     pub sampler: String,
     /// How the vertex stage reads child bits (`"threshold"` when absent).
     #[serde(default)]
@@ -412,6 +432,7 @@ impl Bundle {
         Ok(Bundle { manifest, files })
     }
 
+    /// The parsed and checked manifest.
     pub fn manifest(&self) -> &Manifest {
         &self.manifest
     }

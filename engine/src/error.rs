@@ -11,59 +11,122 @@ use nexus_core::mesh::MeshError;
 #[non_exhaustive]
 pub enum EngineError {
     /// A file could not be read (other than not existing).
-    Io { path: String, message: String },
+    Io {
+        /// The file, as displayed.
+        path: String,
+        /// The `std::io::Error`'s text.
+        message: String,
+    },
     /// A file the bundle needs is absent.
-    MissingFile { file: String },
+    MissingFile {
+        /// Its path, or its name in the bundle when read from memory.
+        file: String,
+    },
     /// A file is larger than [`crate::bundle::MAX_FILE_BYTES`].
-    FileTooLarge { file: String, limit: u64 },
+    FileTooLarge {
+        /// Its path, or its name in the bundle when read from memory.
+        file: String,
+        /// The limit in bytes.
+        limit: u64,
+    },
     /// A model file's bytes do not hash to the manifest's sha256.
     HashMismatch {
+        /// The model file's name in the manifest.
         file: String,
+        /// The manifest's sha256, as written there.
         expected: String,
+        /// The sha256 of the bytes read, lower-case hex.
         actual: String,
     },
     /// `manifest.json` is not valid JSON of the expected shape.
-    InvalidManifest { message: String },
+    InvalidManifest {
+        /// What is wrong, in words.
+        message: String,
+    },
     /// The manifest's `format` is not the one this engine reads.
-    FormatVersion { found: String, expected: String },
+    FormatVersion {
+        /// The manifest's `format`.
+        found: String,
+        /// The `format` this engine reads.
+        expected: String,
+    },
     /// The manifest's `dims` are inconsistent or out of range.
-    InvalidDims { message: String },
+    InvalidDims {
+        /// Which dim is wrong and why, in words.
+        message: String,
+    },
     /// The manifest lists no model under this name.
-    MissingModel { model: String },
+    MissingModel {
+        /// The model's name in the manifest.
+        model: String,
+    },
     /// These options need a model that was not loaded: the bundle came
     /// without its file (`Bundle::from_available_files`), or has none.
-    ModelNotLoaded { model: String },
+    ModelNotLoaded {
+        /// The model's name in the manifest.
+        model: String,
+    },
     /// tract could not parse, analyse or optimize the ONNX file.
-    Onnx { model: String, message: String },
+    Onnx {
+        /// The model's name in the manifest.
+        model: String,
+        /// tract's error chain, on one line.
+        message: String,
+    },
     /// The ONNX graph's or the manifest's input/output names are not the
     /// expected ones.
     WrongNames {
+        /// The model's name in the manifest.
         model: String,
+        /// Which names, such as `"ONNX inputs"` or `"inputs given"`.
         kind: &'static str,
+        /// The names expected, in order: the manifest's, the contract's or the
+        /// model's.
         expected: Vec<String>,
+        /// The names found, in order: the graph's, the manifest's or the caller's.
         found: Vec<String>,
     },
     /// A manifest tensor shape does not fit the contract or the dims.
     WrongSpec {
+        /// The model's name in the manifest.
         model: String,
+        /// The tensor's name.
         tensor: String,
+        /// The two shapes that disagree, in words.
         message: String,
     },
     /// A tensor passed to (or returned by) a model has the wrong shape.
     ShapeMismatch {
+        /// The model's name in the manifest.
         model: String,
+        /// The tensor's name.
         tensor: String,
+        /// The manifest's shape, each symbol bound so far shown as `name=value`.
         expected: String,
+        /// The tensor's actual shape.
         found: Vec<usize>,
     },
     /// tract failed while running the model.
-    Run { model: String, message: String },
+    Run {
+        /// The model's name in the manifest.
+        model: String,
+        /// tract's error chain, on one line.
+        message: String,
+    },
     /// A model output is not f32.
-    OutputType { model: String, tensor: String },
+    OutputType {
+        /// The model's name in the manifest.
+        model: String,
+        /// The output's name.
+        tensor: String,
+    },
     /// An input is larger than the documented limit.
     TooLarge {
+        /// What was measured, such as `"the point count"`.
         what: &'static str,
+        /// Its size.
         size: usize,
+        /// The largest size allowed.
         limit: usize,
     },
     /// The mesh given to the encoder has no faces.
@@ -72,20 +135,34 @@ pub enum EngineError {
     Mesh(MeshError),
     /// A flat buffer does not have the length its shape needs.
     Length {
+        /// Which buffer, such as `"the normals"`.
         what: &'static str,
+        /// The length its shape needs.
         expected: usize,
+        /// Its actual length.
         found: usize,
     },
     /// The sampler name in the manifest is unknown.
-    UnknownSampler { name: String },
+    UnknownSampler {
+        /// The name as given.
+        name: String,
+    },
     /// The child selection name is unknown.
-    UnknownSelection { name: String },
+    UnknownSelection {
+        /// The name as given.
+        name: String,
+    },
     /// The flow sampler failed (zero steps, non-finite noise or velocity).
     Flow(FlowError),
     /// The progress callback asked to stop.
     Cancelled,
     /// Fewer input points than the pipeline needs.
-    TooFewPoints { found: usize, min: usize },
+    TooFewPoints {
+        /// How many points were given.
+        found: usize,
+        /// How many are needed.
+        min: usize,
+    },
     /// The input points cannot be used (all at one position, ...).
     Points(nexus_core::sample::SampleError),
     /// A k-d tree of points could not be built (none, or not finite).
@@ -93,23 +170,55 @@ pub enum EngineError {
     /// All input points are at one position.
     NoExtent,
     /// An octree depth outside `1..=max`.
-    Depth { depth: u8, max: u8 },
+    Depth {
+        /// The depth asked for.
+        depth: u8,
+        /// The vertex models' octree depth, the deepest they can grow.
+        max: u8,
+    },
     /// A face budget outside `1..=max`.
-    FaceBudget { faces: u64, max: u32 },
+    FaceBudget {
+        /// The budget asked for.
+        faces: u64,
+        /// The largest budget allowed.
+        max: u32,
+    },
     /// A topology sample count outside `1..=max`.
-    TopologySamples { samples: usize, max: usize },
-    /// A count of yaw symmetries outside `1..=YAW_SYMMETRIES`.
-    Symmetries { symmetries: usize, max: usize },
+    TopologySamples {
+        /// The count asked for.
+        samples: usize,
+        /// The largest count allowed.
+        max: usize,
+    },
+    /// A count of yaw symmetries outside `1..=max`.
+    Symmetries {
+        /// The count asked for.
+        symmetries: usize,
+        /// [`nexus_core::symmetry::YAW_SYMMETRIES`].
+        max: usize,
+    },
     /// A minimum face probability outside `(0, 1)`.
-    FaceProbability { probability: f64 },
+    FaceProbability {
+        /// The probability asked for.
+        probability: f64,
+    },
     /// A cover factor that is not a positive finite number.
-    Cover { factor: f32 },
+    Cover {
+        /// The factor asked for, in median vertex spacings.
+        factor: f32,
+    },
     /// A cover asked of vertices that no model generated.
     CoverWithoutModels,
     /// A vertex source other than `farthest` and `learned`.
-    UnknownVertexSource { name: String },
+    UnknownVertexSource {
+        /// The name as given.
+        name: String,
+    },
     /// A topology source other than `predictor` and `latent`.
-    UnknownTopologySource { name: String },
+    UnknownTopologySource {
+        /// The name as given.
+        name: String,
+    },
     /// The topology predictor's features cannot be computed from these
     /// vertices and points.
     Features(nexus_core::topology::features::FeatureError),
@@ -119,7 +228,10 @@ pub enum EngineError {
     /// A surface decoding option out of its range, or its evidence unusable.
     Surface(nexus_core::surface::SurfaceError),
     /// The models generated too few vertices or no face.
-    NothingGenerated { vertices: usize },
+    NothingGenerated {
+        /// How many vertices the models generated.
+        vertices: usize,
+    },
     /// Decoding or orienting the generated topology failed (a cap was hit).
     Decode(nexus_core::topology::TopologyError),
     /// Orienting the decoded faces failed.

@@ -181,14 +181,17 @@ impl OnnxModel {
         self.table_rows.get(input).copied()
     }
 
+    /// The model's name in the manifest, which every error message names.
     pub fn name(&self) -> &str {
         &self.name
     }
 
+    /// The inputs in graph order, with the shapes each run checks.
     pub fn inputs(&self) -> &[TensorSpec] {
         &self.inputs
     }
 
+    /// The outputs in graph order, with the shapes each run checks.
     pub fn outputs(&self) -> &[TensorSpec] {
         &self.outputs
     }

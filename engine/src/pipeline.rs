@@ -66,8 +66,7 @@ pub fn face_cap(budget: u32) -> usize {
 /// budget, the budget is decoded as it is. On the 96 val meshes: CD 0.0172
 /// and HD 0.112, against 0.0170 and 0.117 without; better on 100-499 faces
 /// (HD 0.137 -> 0.122), worse on 0-99 (CD 0.036 -> 0.047), where the denser
-/// surface's holes survive the collapses
-/// (`training/experiments/0006-vertex-source.md`).
+/// surface's holes survive the collapses.
 pub const MIN_DECODED_FACES: u32 = 300;
 
 /// Salt of the topology noise's random stream (the vertex noise takes the
@@ -97,6 +96,7 @@ impl TopologySource {
         }
     }
 
+    /// The name [`TopologySource::from_name`] reads.
     pub fn name(self) -> &'static str {
         match self {
             TopologySource::Predictor => "predictor",
@@ -124,6 +124,8 @@ fn not_loaded(source: TopologySource) -> EngineError {
 pub struct GenerateOptions {
     /// Target face count, `1..=MAX_FACE_BUDGET` (default [`DEFAULT_FACE_BUDGET`]).
     pub faces: Option<u32>,
+    /// Seeds every random draw (point subset, vertex and topology noise):
+    /// one seed, one mesh.
     pub seed: u64,
     /// Flow steps per octree level.
     pub vertex_steps: Option<usize>,
@@ -217,6 +219,8 @@ pub struct Generated {
 /// Every model of a generation bundle, loaded and checked.
 #[derive(Debug, Clone)]
 pub struct Pipeline {
+    /// The vertex models, whose depth and point counts every generation
+    /// uses, whatever its vertex source.
     pub vertex: VertexModels,
     /// The topology predictor, where the bundle has one.
     pub predictor: Option<TopologyPredictor>,

@@ -24,7 +24,9 @@ pub const POINT_STREAM: u64 = 0x706f_696e_7473;
 pub struct PreparedPoints {
     /// Maps the input frame to the normalized one.
     pub normalization: Normalization,
+    /// The kept points, normalized; the condition encoder's come first.
     pub points: Vec<[f32; 3]>,
+    /// Their normals, unit length.
     pub normals: Vec<[f32; 3]>,
 }
 

@@ -44,9 +44,13 @@ impl Stage {
 /// octree `level` for the vertex stage).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Progress {
+    /// The stage at work.
     pub stage: Stage,
+    /// The octree level being grown, in [`Stage::Vertices`] only.
     pub level: Option<u8>,
+    /// The evaluation about to run, 0-based.
     pub step: usize,
+    /// The evaluations of this stage (of this level for the vertex stage).
     pub steps: usize,
     /// A check within a step, not a step: long work without model
     /// evaluations (the surface decoding) asks about every

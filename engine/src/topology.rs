@@ -40,8 +40,11 @@ pub const MAX_TOPOLOGY_SAMPLES: usize = 64;
 pub struct TopologyModels {
     /// Absent in a generation-only bundle.
     pub encoder: Option<OnnxModel>,
+    /// Maps latents `[V, L]` and positions to edge and face embeddings.
     pub decoder: OnnxModel,
+    /// Predicts the flow velocity of latents at fixed vertices.
     pub denoiser: OnnxModel,
+    /// The bundle's dims, which size every tensor the models take.
     pub dims: Dims,
     /// The bundle's sampling defaults (Euler, 20 steps without a `sampler`).
     pub flow: FlowOptions,
@@ -53,9 +56,13 @@ pub struct TopologyModels {
 /// Edge and face embeddings (vertex-major) and their widths.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Embeddings {
+    /// `[V, edge_width]`, row-major.
     pub edge: Vec<f32>,
+    /// Even (`[s, t]` halves); K times the model's for K pooled samples.
     pub edge_width: usize,
+    /// `[V, face_width]`, row-major.
     pub face: Vec<f32>,
+    /// Even (`[s, t]` halves); K times the model's for K pooled samples.
     pub face_width: usize,
 }
 
@@ -330,8 +337,7 @@ impl TopologyModels {
     /// [`nexus_core::symmetry`]), pooled by [`pool_embeddings`]. The copies
     /// are as exact as the mesh and the autoencoder errs on each
     /// differently, so the mean edge interval of 8 misses far fewer faces
-    /// (ours, not the paper's:
-    /// `training/experiments/0023-symmetric-ensembles.md`).
+    /// (ours, not the paper's).
     pub fn roundtrip_embeddings(
         &self,
         positions: &[[f32; 3]],

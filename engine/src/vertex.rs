@@ -51,6 +51,7 @@ pub struct VertexModels {
     /// `None` when the bundle came without the file (`Bundle::from_available_files`):
     /// generation from farthest point vertices does not need it.
     pub encoder: Option<OnnxModel>,
+    /// The vertex denoiser; `None` as for `encoder`.
     pub denoiser: Option<OnnxModel>,
     /// The octree depth D the denoiser was trained to.
     pub depth: u8,
@@ -96,13 +97,17 @@ pub enum VertexSource {
     /// [`budget_vertices`]`(faces)` of them, on the grid of the final level:
     /// no model runs. The default, since it gives the closer mesh: on the
     /// 96 val meshes CD 0.017 and HD 0.117, against the shipped vertex
-    /// models' 0.039 and 0.266 (`training/experiments/0006-vertex-source.md`).
+    /// models' 0.039 and 0.266.
     #[default]
     Farthest,
     /// The bundle's vertex models grow the octree ([`VertexModels::grow`]);
     /// with `cover`, [`Grown::cover`] gives the parts of the surface they
     /// left bare vertices, `cover` median vertex spacings apart.
-    Learned { cover: Option<f32> },
+    Learned {
+        /// Spacing of the cover's vertices, in median vertex spacings;
+        /// `None`: no cover.
+        cover: Option<f32>,
+    },
 }
 
 impl VertexSource {
@@ -118,6 +123,7 @@ impl VertexSource {
         }
     }
 
+    /// The name [`VertexSource::from_name`] reads, `farthest` or `learned`.
     pub fn name(self) -> &'static str {
         match self {
             VertexSource::Farthest => "farthest",
@@ -149,8 +155,11 @@ pub struct GrowOptions {
     pub faces: f32,
     /// Stop at this level (at most the model's depth).
     pub level: u8,
+    /// Flow steps and sampler of each level.
     pub flow: FlowOptions,
+    /// How each level's child bits are read.
     pub selection: Selection,
+    /// Seeds the noise of every level, so a seed fixes the vertex set.
     pub seed: u64,
 }
 

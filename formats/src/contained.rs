@@ -15,17 +15,39 @@ use std::path::{Component, Path, PathBuf};
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ContainedError {
     /// Empty, absolute, with a `..` component, a drive, a backslash or a NUL.
-    NotRelative { name: String },
+    NotRelative {
+        /// The name as given.
+        name: String,
+    },
     /// The name resolves (through links) to a place outside the folder.
-    Outside { name: String },
+    Outside {
+        /// The name as given.
+        name: String,
+    },
     /// It exists but is not a regular file (a folder, a device, a FIFO).
-    NotAFile { path: PathBuf },
+    NotAFile {
+        /// `dir/name`, unresolved, so the message shows what the file named.
+        path: PathBuf,
+    },
     /// There is no such file.
-    NotFound { path: PathBuf },
+    NotFound {
+        /// `dir/name`, unresolved.
+        path: PathBuf,
+    },
     /// Longer than the limit.
-    TooLarge { path: PathBuf, limit: u64 },
+    TooLarge {
+        /// `dir/name`, unresolved.
+        path: PathBuf,
+        /// The limit in bytes that the caller set.
+        limit: u64,
+    },
     /// The file system refused.
-    Io { path: PathBuf, message: String },
+    Io {
+        /// `dir/name`, unresolved.
+        path: PathBuf,
+        /// The `std::io::Error`'s text.
+        message: String,
+    },
 }
 
 impl fmt::Display for ContainedError {

@@ -33,34 +33,66 @@ impl fmt::Display for Location {
 #[non_exhaustive]
 pub enum FormatError {
     /// The file system refused a read or a write.
-    Io { path: PathBuf, message: String },
+    Io {
+        /// The mesh file, or the external glTF buffer, that failed.
+        path: PathBuf,
+        /// The `std::io::Error`'s text.
+        message: String,
+    },
     /// Neither the extension nor the content says which format this is.
-    UnknownFormat { name: String },
+    UnknownFormat {
+        /// The path as displayed.
+        name: String,
+    },
     /// The content breaks the format's grammar.
     Malformed {
+        /// The format being read or written.
         format: Format,
+        /// Where in the file, when the reader knows.
         at: Option<Location>,
+        /// What is wrong, in words.
         message: String,
     },
     /// The content ends before the data it announces.
     Truncated {
+        /// The format being read.
         format: Format,
+        /// Where the data ran out, when the reader knows.
         at: Option<Location>,
+        /// What is cut short, in words.
         message: String,
     },
     /// Valid in the format, but not supported here (an extension, a feature, writing).
-    Unsupported { format: Format, what: String },
-    /// More elements than [`crate::MAX_ELEMENTS`].
-    TooLarge {
+    Unsupported {
+        /// The format being read or written.
         format: Format,
+        /// The unsupported feature, in words.
+        what: String,
+    },
+    /// More elements than [`crate::MAX_ELEMENTS`], or a GLB larger than its
+    /// 32-bit length field can state.
+    TooLarge {
+        /// The format being read or written.
+        format: Format,
+        /// What was counted, plural (`"vertices"`, `"bytes"`).
         what: &'static str,
+        /// How many the file has or would need.
         count: u64,
+        /// How many are allowed.
         limit: u64,
     },
     /// Per-vertex normals whose count differs from the vertex count.
-    NormalCount { normals: usize, vertices: usize },
+    NormalCount {
+        /// How many normals there are.
+        normals: usize,
+        /// How many vertices there are.
+        vertices: usize,
+    },
     /// A normal with a NaN or infinite component.
-    NonFiniteNormal { vertex: usize },
+    NonFiniteNormal {
+        /// The 0-based index of the first such vertex.
+        vertex: usize,
+    },
     /// The decoded mesh fails [`nexus_core::Mesh::validate`].
     InvalidMesh(MeshError),
 }

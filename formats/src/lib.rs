@@ -67,6 +67,7 @@
 //! positions are distinct (and its normals only when no vertex was split). A
 //! point cloud without normals gets none. STL and glTF (JSON) writing is
 //! not supported.
+#![warn(missing_docs)]
 
 mod contained;
 mod error;
@@ -105,9 +106,12 @@ pub const CREASE_ANGLE_DEGREES: f64 = 40.0;
 /// A decoded mesh or point cloud (a point cloud has no faces).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct MeshData {
+    /// Vertex positions in the file's own frame (glTF: after the node
+    /// transforms); not normalized.
     pub positions: Vec<[f32; 3]>,
     /// Per-vertex normals, one per position, when the file has them.
     pub normals: Option<Vec<[f32; 3]>>,
+    /// Triangles as indices into `positions`; empty for a point cloud.
     pub faces: Vec<[u32; 3]>,
 }
 
@@ -170,8 +174,11 @@ impl From<Mesh> for MeshData {
 /// A mesh file format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Format {
+    /// Stanford PLY (`.ply`), ascii or binary.
     Ply,
+    /// Wavefront OBJ (`.obj`).
     Obj,
+    /// STL (`.stl`), ascii or binary.
     Stl,
     /// glTF 2.0 JSON (`.gltf`).
     Gltf,

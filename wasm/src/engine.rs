@@ -100,6 +100,8 @@ pub struct TopologyModels {
 
 #[wasm_bindgen]
 impl TopologyModels {
+    /// Loads the decoder and denoiser of a bundle (and the encoder, when it
+    /// has one) and checks them against the contract.
     #[wasm_bindgen(js_name = fromBundle)]
     pub fn from_bundle(bundle: &ModelBundle) -> Result<TopologyModels, JsError> {
         Ok(TopologyModels {

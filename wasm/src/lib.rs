@@ -20,6 +20,7 @@
 //!
 //! Build with `-C target-feature=+simd128` (`.cargo/config.toml` sets it):
 //! tract's matrix kernels are about twice as fast with it.
+#![warn(missing_docs)]
 
 mod convert;
 mod engine;
