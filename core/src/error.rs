@@ -12,13 +12,21 @@ use crate::{
 #[derive(Debug, Clone, PartialEq)]
 #[non_exhaustive]
 pub enum Error {
+    /// Mesh validation, normalization or quantization ([`crate::mesh`]).
     Mesh(MeshError),
+    /// The octree codec or container ([`crate::octree`]).
     Octree(OctreeError),
+    /// Topology decoding ([`crate::topology`]).
     Topology(TopologyError),
+    /// Face orientation ([`crate::orient`]).
     Orient(OrientError),
+    /// Surface, edge or farthest point sampling ([`crate::sample`]).
     Sample(SampleError),
+    /// The metrics ([`crate::metrics`]).
     Metrics(MetricsError),
+    /// The flow samplers' own checks ([`crate::flow`]).
     Flow(FlowError),
+    /// The topology predictor's features ([`crate::topology::features`]).
     Features(FeatureError),
 }
 

@@ -21,6 +21,7 @@ use core::fmt;
 /// A velocity field `v(x, t)` over a flat state (for example `[N, 8]` child
 /// bits or `[V, L]` latents, row-major).
 pub trait VelocityField {
+    /// What a failed evaluation returns; [`sample_flow`] passes it through.
     type Error;
 
     /// Writes `v(x, t)` into `out` (`out.len() == x.len()`).
@@ -58,6 +59,7 @@ impl Sampler {
 pub struct FlowOptions {
     /// Integration steps from `t = 1` to `t = 0` (the paper: 20 per level).
     pub steps: usize,
+    /// The integrator (default [`Sampler::Euler`]).
     pub sampler: Sampler,
 }
 
@@ -95,11 +97,24 @@ pub enum FlowError {
     /// `FlowOptions::steps` is zero.
     ZeroSteps,
     /// `FlowOptions::steps` is above [`MAX_STEPS`].
-    TooManySteps { steps: usize, max: usize },
+    TooManySteps {
+        /// The steps asked for.
+        steps: usize,
+        /// [`MAX_STEPS`].
+        max: usize,
+    },
     /// The initial noise has a NaN or infinite value.
-    NonFiniteNoise { index: usize },
+    NonFiniteNoise {
+        /// The first such value's index in the flat state.
+        index: usize,
+    },
     /// The field returned a NaN or infinite velocity.
-    NonFiniteVelocity { step: usize, index: usize },
+    NonFiniteVelocity {
+        /// The 0-based integration step.
+        step: usize,
+        /// The first such value's index in the flat state.
+        index: usize,
+    },
 }
 
 impl fmt::Display for FlowError {
@@ -125,7 +140,9 @@ impl core::error::Error for FlowError {}
 /// An error of [`sample_flow`]: the sampler's own, or the field's, passed through.
 #[derive(Debug, Clone, PartialEq)]
 pub enum FlowSampleError<E> {
+    /// The options, the noise or a velocity failed the sampler's checks.
     Flow(FlowError),
+    /// The velocity field failed, with its own error.
     Field(E),
 }
 

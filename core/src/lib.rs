@@ -42,6 +42,7 @@
 //! safe wrapper has already checked) are `debug_assert!`s.
 #![no_std]
 #![forbid(unsafe_code)]
+#![warn(missing_docs)]
 
 extern crate alloc;
 #[cfg(any(test, feature = "std"))]

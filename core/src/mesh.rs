@@ -22,11 +22,17 @@ pub enum MeshError {
     /// The mesh or point set has no vertices.
     Empty,
     /// A coordinate is NaN or infinite.
-    NonFinite { vertex: usize },
+    NonFinite {
+        /// The first such vertex.
+        vertex: usize,
+    },
     /// A face refers to a vertex that does not exist.
     IndexOutOfRange {
+        /// The first such face.
         face: usize,
+        /// The index past the vertices it holds.
         index: u32,
+        /// How many vertices there are.
         vertex_count: usize,
     },
     /// The quantization depth is outside `1..=16`.
@@ -65,14 +71,19 @@ impl core::error::Error for MeshError {}
 /// A triangle mesh. A point cloud is a mesh without faces.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Mesh {
+    /// Vertex positions, in any frame ([`normalize_positions`] maps them
+    /// into `[-1, 1]^3`).
     pub positions: Vec<[f32; 3]>,
+    /// Triangles as indices into `positions`.
     pub faces: Vec<[u32; 3]>,
 }
 
 /// An axis-aligned bounding box.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bounds {
+    /// The least coordinate on each axis.
     pub min: [f32; 3],
+    /// The greatest coordinate on each axis.
     pub max: [f32; 3],
 }
 
@@ -99,6 +110,7 @@ impl Bounds {
             .fold(0.0, f32::max)
     }
 
+    /// The midpoint of `min` and `max`, the normalization's origin.
     pub fn centre(&self) -> [f32; 3] {
         core::array::from_fn(|a| 0.5 * (self.min[a] + self.max[a]))
     }
@@ -107,7 +119,9 @@ impl Bounds {
 /// The similarity that maps a shape into `[-1, 1]^3`: `x' = (x - centre) * scale`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Normalization {
+    /// Moved to the origin: the bounding-box centre.
     pub centre: [f32; 3],
+    /// `2 / longest side`, or 1 for a shape of zero extent.
     pub scale: f32,
 }
 
@@ -130,10 +144,12 @@ impl Normalization {
         })
     }
 
+    /// Maps a point into the normalized frame.
     pub fn apply(&self, p: [f32; 3]) -> [f32; 3] {
         core::array::from_fn(|a| (p[a] - self.centre[a]) * self.scale)
     }
 
+    /// Maps a normalized point back to the input frame.
     pub fn invert(&self, p: [f32; 3]) -> [f32; 3] {
         core::array::from_fn(|a| p[a] / self.scale + self.centre[a])
     }
@@ -189,6 +205,7 @@ pub fn dequantize_point(q: [u32; 3], depth: u8) -> [f32; 3] {
 /// A mesh on the quantization grid, its vertices in canonical Morton order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct QuantizedMesh {
+    /// The quantization depth D: the grid is `2^D` cells per axis.
     pub depth: u8,
     /// Unique occupied cells, in Morton order.
     pub cells: Vec<[u32; 3]>,
@@ -334,7 +351,9 @@ pub fn weld_by_position(mesh: &Mesh) -> Mesh {
 /// What `nexus info` reports about a mesh.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MeshInfo {
+    /// All vertices, isolated ones included.
     pub vertices: usize,
+    /// All faces, as stored (degenerate and repeated ones included).
     pub faces: usize,
     /// Unique undirected edges of the faces.
     pub edges: usize,
@@ -352,6 +371,7 @@ pub struct MeshInfo {
     pub watertight: bool,
     /// Every two-face edge is used once in each direction.
     pub consistently_oriented: bool,
+    /// The box of all positions; `None` without vertices.
     pub bounds: Option<Bounds>,
 }
 

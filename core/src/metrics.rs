@@ -25,19 +25,31 @@ use crate::spatial::KdTree;
 #[non_exhaustive]
 pub enum MetricsError {
     /// A point set is empty (`which` names it: "first", "second", "input").
-    EmptyPoints { which: &'static str },
+    EmptyPoints {
+        /// Which point set.
+        which: &'static str,
+    },
     /// A point has a NaN or infinite coordinate.
-    NonFinite { which: &'static str, index: usize },
+    NonFinite {
+        /// Which point set, named as for `EmptyPoints`.
+        which: &'static str,
+        /// The first such point.
+        index: usize,
+    },
     /// More points than a `u32` index can address.
     TooManyPoints(usize),
     /// A mesh failed validation or normalization.
     Mesh {
+        /// Which mesh: `"predicted"`, `"ground-truth"` or `"input"`.
         which: &'static str,
+        /// Why it failed.
         error: MeshError,
     },
     /// Sampling a mesh's surface or edges failed (no faces, zero area, ...).
     Sample {
+        /// Which mesh: `"predicted"` or `"ground-truth"`.
         which: &'static str,
+        /// Why it failed.
         error: SampleError,
     },
     /// No two positive-area faces share an edge, so normal consistency (a
@@ -46,7 +58,12 @@ pub enum MetricsError {
     /// `EvalOptions::samples` is zero.
     ZeroSamples,
     /// `EvalOptions::samples` is above [`MAX_EVAL_SAMPLES`].
-    TooManySamples { samples: usize, limit: usize },
+    TooManySamples {
+        /// The samples asked for.
+        samples: usize,
+        /// [`MAX_EVAL_SAMPLES`].
+        limit: usize,
+    },
 }
 
 /// Most points [`evaluate_meshes`] samples per surface: 200 times the
@@ -318,22 +335,29 @@ pub fn evaluate_meshes(
 /// with `i < j < k` (no winding yet: see [`crate::orient`]).
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Topology {
+    /// Canonical edges `[i, j]`, `i < j`, sorted.
     pub edges: Vec<[u32; 2]>,
+    /// Faces, sorted; a decoded face also has `i < j < k`.
     pub faces: Vec<[u32; 3]>,
 }
 
 /// Precision, recall and F1 of one predicted set against the truth.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scores {
+    /// The share of predicted elements that are in the truth.
     pub precision: f64,
+    /// The share of true elements that were predicted.
     pub recall: f64,
+    /// The harmonic mean of precision and recall (0 when both are).
     pub f1: f64,
 }
 
 /// Edge and face [`Scores`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TopologyScores {
+    /// Of the canonical edges.
     pub edge: Scores,
+    /// Of the faces, winding ignored.
     pub face: Scores,
 }
 

@@ -121,6 +121,7 @@ impl Selection {
     /// The manifest name of each selection.
     pub const NAMES: [&'static str; 2] = ["threshold", "budget"];
 
+    /// The selection of a manifest name; `None` for an unknown one.
     pub fn from_name(name: &str) -> Option<Selection> {
         match name {
             "threshold" => Some(Selection::Threshold),
@@ -129,6 +130,7 @@ impl Selection {
         }
     }
 
+    /// The manifest name, one of [`Selection::NAMES`].
     pub fn name(self) -> &'static str {
         match self {
             Selection::Threshold => "threshold",

@@ -45,7 +45,12 @@ pub enum OctreeError {
     /// The depth is outside `1..=16`.
     InvalidDepth(u8),
     /// A cell coordinate does not fit the grid of this depth.
-    CellOutOfRange { cell: usize, depth: u8 },
+    CellOutOfRange {
+        /// The first such cell's index in the input.
+        cell: usize,
+        /// The depth encoded at.
+        depth: u8,
+    },
     /// There are no cells to encode.
     Empty,
     /// The container does not start with `NXOT`.
@@ -55,21 +60,44 @@ pub enum OctreeError {
     /// The reserved header field is not zero.
     BadReserved,
     /// The input ends before the `needed` bytes it announces.
-    Truncated { needed: u64, available: usize },
+    Truncated {
+        /// The bytes needed, as far as the header and level table say.
+        needed: u64,
+        /// The input's length.
+        available: usize,
+    },
     /// Bytes follow the last level.
     TrailingBytes(usize),
     /// The number of levels does not match the depth.
-    LevelCount { levels: usize, depth: u8 },
+    LevelCount {
+        /// The levels present, or the level asked of [`Octree::level_tokens`].
+        levels: usize,
+        /// The octree's depth.
+        depth: u8,
+    },
     /// A level's byte count differs from its parent level's child count.
     InconsistentLevel {
+        /// The level, 0 the root.
         level: usize,
+        /// Its byte count.
         bytes: usize,
+        /// The children its parent level marks.
         expected: u64,
     },
     /// An occupied node has no occupied child.
-    EmptyNode { level: usize, node: usize },
+    EmptyNode {
+        /// The level, 0 the root.
+        level: usize,
+        /// The node's index in the level, Morton order.
+        node: usize,
+    },
     /// The stated vertex count differs from the leaves the levels describe.
-    VertexCount { stated: u64, actual: u64 },
+    VertexCount {
+        /// The header's count.
+        stated: u64,
+        /// The leaves of the last level.
+        actual: u64,
+    },
 }
 
 impl fmt::Display for OctreeError {
@@ -138,6 +166,7 @@ pub fn child_index(q: [u32; 3]) -> u8 {
 /// A vertex octree: the occupancy bytes of each level, in Morton order.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Octree {
+    /// The quantization depth D, which is also the number of levels.
     pub depth: u8,
     /// `levels[d]` for `d = 0..depth`: one byte per occupied node of level `d`.
     pub levels: Vec<Vec<u8>>,
@@ -412,6 +441,7 @@ pub fn expand_children(codes: &[u64], bytes: &[u8]) -> Vec<u64> {
 pub struct LevelTokens {
     /// The level whose occupancy the tokens carry (`1..=depth`).
     pub level: u8,
+    /// The octree's depth D.
     pub depth: u8,
     /// Integer coordinates of the parents at level `level - 1`, Morton order.
     pub parents: Vec<[u32; 3]>,

@@ -41,12 +41,18 @@ use core::fmt;
 pub enum OrientError {
     /// A face refers to a vertex that does not exist.
     IndexOutOfRange {
+        /// The first such face.
         face: usize,
+        /// The index past the vertices it holds.
         index: u32,
+        /// How many vertices there are.
         vertex_count: usize,
     },
     /// A position is NaN or infinite.
-    NonFinite { vertex: usize },
+    NonFinite {
+        /// The first such vertex.
+        vertex: usize,
+    },
 }
 
 impl fmt::Display for OrientError {

@@ -25,21 +25,35 @@ pub enum SampleError {
     /// The mesh has no faces to sample.
     NoFaces,
     /// Every face has zero area, so no surface point can be drawn.
-    ZeroArea { faces: usize },
+    ZeroArea {
+        /// How many faces there are.
+        faces: usize,
+    },
     /// There are no edges to sample.
     NoEdges,
     /// Every edge has zero length.
-    ZeroLength { edges: usize },
+    ZeroLength {
+        /// How many edges there are.
+        edges: usize,
+    },
     /// An edge refers to a vertex that does not exist.
     EdgeIndexOutOfRange {
+        /// The first such edge.
         edge: usize,
+        /// The index past the vertices it holds.
         index: u32,
+        /// How many vertices there are.
         vertex_count: usize,
     },
     /// Farthest point sampling was given no points.
     NoPoints,
     /// The farthest point sampling start index is not a point.
-    StartOutOfRange { start: usize, len: usize },
+    StartOutOfRange {
+        /// The start index given.
+        start: usize,
+        /// How many points there are.
+        len: usize,
+    },
     /// More points than a `u32` index can address.
     TooManyPoints(usize),
     /// The requested number of samples cannot be allocated.
@@ -95,6 +109,7 @@ impl From<MeshError> for SampleError {
 /// Points on a surface with the unit normal of the face each was drawn from.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SurfaceSamples {
+    /// Points drawn uniformly by area.
     pub points: Vec<[f32; 3]>,
     /// Unit face normals, right-handed with respect to the stored winding.
     pub normals: Vec<[f32; 3]>,

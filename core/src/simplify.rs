@@ -35,6 +35,7 @@ const MIN_NORMAL_COSINE: f64 = 0.2;
 /// Why [`simplify`] refused its input.
 #[derive(Debug, Clone, PartialEq)]
 pub enum SimplifyError {
+    /// The mesh failed validation (empty, NaN, bad index).
     Mesh(MeshError),
 }
 

@@ -64,7 +64,7 @@ pub struct SurfaceOptions {
     pub neighbour_edges: usize,
     /// With [`Evidence`]: distances from a face to the input points are
     /// measured in this share of the vertex spacing (the median distance of
-    /// a vertex to its nearest one); see [`Evidence::log_likelihood`].
+    /// a vertex to its nearest one); see [`Evidence::face_scorer`].
     pub evidence_scale: f64,
     /// With [`Evidence`]: the learned probability of a face counts as at
     /// least this much, so that weak embeddings cannot veto a face the
@@ -259,17 +259,40 @@ pub fn nearest_vertices(positions: &[[f32; 3]], k: usize) -> (Vec<[u32; 2]>, f64
 #[non_exhaustive]
 pub enum SurfaceError {
     /// `scores` (or the first-pass flags) and `candidates` differ in length.
-    ScoreCountMismatch { candidates: usize, scores: usize },
+    ScoreCountMismatch {
+        /// How many candidates there are.
+        candidates: usize,
+        /// How many scores (or flags) there are.
+        scores: usize,
+    },
     /// A candidate refers to a vertex that does not exist.
-    IndexOutOfRange { face: usize, index: u32 },
+    IndexOutOfRange {
+        /// The candidate, by its index in `candidates`.
+        face: usize,
+        /// The vertex index it refers to, at least the vertex count.
+        index: u32,
+    },
     /// A position is NaN or infinite.
-    NonFinite { vertex: usize },
+    NonFinite {
+        /// The first vertex with a NaN or infinite coordinate.
+        vertex: usize,
+    },
     /// The evidence has no points, or a NaN or infinite one.
     EvidencePoints,
     /// The evidence has not one normal per point.
-    EvidenceNormals { points: usize, normals: usize },
+    EvidenceNormals {
+        /// How many points there are.
+        points: usize,
+        /// How many normals there are.
+        normals: usize,
+    },
     /// An option out of its range ([`SurfaceOptions::check`]).
-    InvalidOption { name: &'static str, value: f64 },
+    InvalidOption {
+        /// The field of [`SurfaceOptions`] that is out of range.
+        name: &'static str,
+        /// Its value (a count converted to `f64`).
+        value: f64,
+    },
     /// The caller's `keep_going` answered `false`.
     Cancelled,
 }
@@ -637,8 +660,6 @@ const FILL_PASSES: usize = 3;
 /// far; a hole of n edges closes in about n / 2).
 const EAR_PASSES: usize = 16;
 
-/// What makes a triangle not among the candidates an ear worth offering:
-/// its score, or `None` to never offer it.
 /// How many candidates the selection works through between two
 /// `keep_going` checks: a few milliseconds in a browser, so that a cancel
 /// takes effect within about 100 ms.
@@ -657,6 +678,8 @@ pub(crate) fn check_every(
     }
 }
 
+/// What makes a triangle not among the candidates an ear worth offering:
+/// its score, or `None` to never offer it.
 pub type EarScore<'a> = &'a dyn Fn(&[u32; 3]) -> Option<f64>;
 
 /// The candidates (`[i, j, k]` into `positions`) that form a surface, in

@@ -19,7 +19,7 @@ use super::{cross, dot, edge_key, norm, scale, sub, P3};
 /// cost of its two faces (`-log_likelihood`, in squared distances of one
 /// evidence scale). On 32 val meshes, flipping the surface decoding's faces
 /// at 1: CD 0.0121 -> 0.0118, HD 0.0943 -> 0.0924, NC 0.237 -> 0.234; at 4 it
-/// gains less (`training/experiments/0027-predictor-in-the-pipeline.md`).
+/// gains less.
 pub const FLIP_BEND: f64 = 1.0;
 
 /// Most passes over the edges (each pass flips every edge that gains, on

@@ -15,8 +15,7 @@ use super::{check_finite, vertex_count, TopologyError};
 /// joined space instead (not the mean of the samples' faces). `K` identical
 /// samples pool to the intervals of one. Averaging the decoded intervals of a
 /// few generated latents suppresses the edges that only some samples put
-/// there (ours, not the paper's:
-/// `training/experiments/0019-topology-samples.md`).
+/// there (ours, not the paper's).
 pub fn ensemble_embeddings(samples: &[&[f32]], width: usize) -> Result<Vec<f32>, TopologyError> {
     let first = samples.first().ok_or(TopologyError::NoSamples)?;
     let v = vertex_count(first.len(), width)?;

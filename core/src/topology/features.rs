@@ -125,20 +125,38 @@ pub enum FeatureError {
     /// No surface sample.
     NoPoints,
     /// Samples and normals differ in number.
-    NormalCountMismatch { points: usize, normals: usize },
+    NormalCountMismatch {
+        /// How many samples there are.
+        points: usize,
+        /// How many normals there are.
+        normals: usize,
+    },
     /// A coordinate of `which` (`"positions"`, `"points"` or `"normals"`)
     /// is NaN or infinite.
-    NonFinite { which: &'static str, index: usize },
+    NonFinite {
+        /// The input at fault: `"positions"`, `"points"` or `"normals"`.
+        which: &'static str,
+        /// The first item of it with a NaN or infinite coordinate.
+        index: usize,
+    },
     /// `K` is 0 (a row holds at least the vertex itself).
     ZeroNeighbours,
     /// `M` is 0.
     ZeroSurface,
     /// More vertices or points than a `u32` index can address.
-    TooManyPoints { which: &'static str, count: usize },
+    TooManyPoints {
+        /// The input at fault: `"positions"` or `"points"`.
+        which: &'static str,
+        /// How many items it has.
+        count: usize,
+    },
     /// An output array would have more than [`MAX_FEATURE_VALUES`] values.
     TooLarge {
+        /// `V`, the vertex count.
         vertices: usize,
+        /// `K`, the neighbours per vertex.
         neighbours: usize,
+        /// `M`, the surface samples per vertex.
         surface: usize,
     },
 }

@@ -87,33 +87,67 @@ pub enum TopologyError {
     /// The embedding width is zero or odd (it must split into `[s, t]`).
     InvalidWidth(usize),
     /// The data length is not a multiple of the width.
-    LengthNotMultiple { len: usize, width: usize },
+    LengthNotMultiple {
+        /// The data length, in `f32`s.
+        len: usize,
+        /// The embedding width it should be a multiple of.
+        width: usize,
+    },
     /// Edge and face embeddings describe different numbers of vertices.
-    VertexCountMismatch { edge: usize, face: usize },
+    VertexCountMismatch {
+        /// The vertex count of the edge embeddings.
+        edge: usize,
+        /// The vertex count of the face embeddings (of `positions` in
+        /// [`decode_surface`]).
+        face: usize,
+    },
     /// A value is NaN or infinite.
-    NonFinite { vertex: usize, channel: usize },
+    NonFinite {
+        /// The vertex (row) of the first such value.
+        vertex: usize,
+        /// Its channel within the row.
+        channel: usize,
+    },
     /// An edge embedding is so large that its squared norm overflows.
-    EmbeddingTooLarge { vertex: usize },
+    EmbeddingTooLarge {
+        /// The first vertex whose squared norm overflows.
+        vertex: usize,
+    },
     /// More vertices than a `u32` index can address.
     TooManyVertices(usize),
     /// An edge refers to a vertex that does not exist.
     EdgeIndexOutOfRange {
+        /// The edge, by its index in `edges`.
         edge: usize,
+        /// The vertex index it refers to.
         index: u32,
+        /// How many vertices the embeddings have.
         vertex_count: usize,
     },
     /// More edges than [`DecodeOptions::max_edges`].
-    TooManyEdges { limit: usize },
+    TooManyEdges {
+        /// The cap that was passed.
+        limit: usize,
+    },
     /// More faces than [`DecodeOptions::max_faces`].
-    TooManyFaces { limit: usize },
+    TooManyFaces {
+        /// The cap that was passed.
+        limit: usize,
+    },
     /// The triangle search took more than [`DecodeOptions::max_triangle_steps`].
-    TooManyTriangleSteps { limit: u64 },
+    TooManyTriangleSteps {
+        /// The cap that was passed.
+        limit: u64,
+    },
     /// [`ensemble_embeddings`] was given no sample.
     NoSamples,
     /// A sample of [`ensemble_embeddings`] differs in length from the first.
     SampleLengthMismatch {
+        /// The sample, by its index in `samples`.
         sample: usize,
+        /// Its length.
         len: usize,
+        /// The length of the first sample.
         expected: usize,
     },
     /// [`DecodeOptions::min_face_probability`] is not in `(0, 1)`.
@@ -217,9 +251,8 @@ pub struct DecodeOptions {
     /// pair with `σ(d) >` this, and an edge of negative interval is returned
     /// when a kept face uses it. All four positive means a probability above
     /// `1/16`, so `Some(1.0 / 16.0)` keeps every face the default keeps and
-    /// recovers faces that one missed edge would lose (ours, not the paper's:
-    /// `training/experiments/0022-face-probability.md`). `None`: the paper's
-    /// rule.
+    /// recovers faces that one missed edge would lose (ours, not the paper's).
+    /// `None`: the paper's rule.
     pub min_face_probability: Option<f64>,
 }
 

@@ -18,7 +18,8 @@ use crate::surface::{
 
 /// Edges and faces that form a surface: the candidate faces (triangles of
 /// the pairs with `σ(d) > fill_probability` whose probability `σ(face) Π
-/// σ(edge)` exceeds it) go through [`select_surface`], scored by their
+/// σ(edge)` exceeds it) go through
+/// [`select_surface`](crate::surface::select_surface), scored by their
 /// log-probability, the first pass taking those above
 /// `surface.min_probability`. `opts` gives the caps and the face budget; its
 /// `faces_per_edge` and `min_face_probability` are not used (the surface
