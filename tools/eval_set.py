@@ -313,12 +313,16 @@ def method_reports(args: argparse.Namespace, method: str) -> list[dict[str, Any]
 
 
 def topology_scores(args: argparse.Namespace) -> dict[str, Any]:
-    """Mean face F1 and share of non-manifold edges of the `topology` method."""
+    """Means over the meshes of the `topology` method's scores: F1, the shares of non-manifold and boundary
+    edges, and #F over the true #F."""
     reports = method_reports(args, "topology")
-    keys = ("edge_f1", "face_precision", "face_recall", "face_f1", "non_manifold_share")
+    keys = ("edge_f1", "face_precision", "face_recall", "face_f1", "non_manifold_share", "boundary_share")
+    mean = lambda values: float(np.mean(values)) if reports else None  # noqa: E731
     return {
         "meshes": len(reports),
-        **{k: float(np.mean([r[k] for r in reports])) if reports else None for k in keys},
+        **{k: mean([r[k] for r in reports]) for k in keys},
+        "faces_over_true": mean([r["faces"] / r["true_faces"] for r in reports]),
+        "source": reports[0].get("topology_source") if reports else None,
     }
 
 

@@ -20,10 +20,10 @@ use nexus_core::{
     Mesh, Rng,
 };
 use nexus_engine::{
-    pipeline::{GenerateOptions, TopologySource},
+    pipeline::{generation_models, GenerateOptions, TopologySource},
     topology::parse_sampler,
     vertex::{parse_selection, GrowOptions, VertexSource},
-    Bundle, Pipeline, Progress, VertexModels,
+    Bundle, Manifest, ModelKind, Pipeline, Progress, VertexModels,
 };
 use nexus_formats::MeshData;
 use serde_json::{json, Map, Value};
@@ -78,9 +78,14 @@ fn read_input(input: Option<&Path>, count: usize, seed: u64) -> Result<Input> {
     })
 }
 
-fn load_bundle(bundle: Option<&Path>) -> Result<(PathBuf, Bundle)> {
+/// The bundle with the files of the models that `models` names from its
+/// manifest: a model that will not run is neither read nor optimized.
+fn load_bundle(
+    bundle: Option<&Path>,
+    models: impl FnOnce(&Manifest) -> Vec<ModelKind>,
+) -> Result<(PathBuf, Bundle)> {
     let dir = bundle_dir(bundle)?;
-    let loaded = Bundle::from_dir(&dir)
+    let loaded = Bundle::from_dir_models(&dir, models)
         .with_context(|| format!("loading the model bundle {}", dir.display()))?;
     Ok((dir, loaded))
 }
@@ -220,11 +225,13 @@ impl GenerateArgs {
 pub fn generate(args: &GenerateArgs) -> Result<()> {
     files::check_output(&args.output)?; // before seconds of generation, not after
     let start = Instant::now();
-    let (dir, bundle) = load_bundle(args.stage.bundle.as_deref())?;
+    let options = args.options()?;
+    let (dir, bundle) = load_bundle(args.stage.bundle.as_deref(), |m| {
+        generation_models(m, &options)
+    })?;
     let pipeline = Pipeline::from_bundle(&bundle)
         .with_context(|| format!("loading the model bundle {}", dir.display()))?;
     let load_s = start.elapsed().as_secs_f64();
-    let options = args.options()?;
     let total = pipeline.progress_total(&options)?; // checks the options before the input is read
     let count = args.stage.points.unwrap_or(pipeline.vertex.near_points);
     let input = read_input(args.input.as_deref(), count, args.stage.seed)?;
@@ -314,7 +321,9 @@ pub fn vertices(args: &VerticesArgs) -> Result<()> {
         files::check_output(out)?;
     }
     let stage = &args.stage;
-    let (dir, bundle) = load_bundle(stage.bundle.as_deref())?;
+    let (dir, bundle) = load_bundle(stage.bundle.as_deref(), |_| {
+        vec![ModelKind::ConditionEncoder, ModelKind::VertexDenoiser]
+    })?;
     let models = VertexModels::from_bundle(&bundle)
         .with_context(|| format!("loading the vertex models of {}", dir.display()))?;
     let count = stage.points.unwrap_or(models.near_points);

@@ -177,11 +177,16 @@ enum TopologyCommand {
         #[arg(long)]
         bundle: Option<PathBuf>,
     },
-    /// Generate faces for a mesh's quantized vertices with the denoiser;
-    /// face F1 against its faces, CD and HD against the mesh.
+    /// Generate faces for a mesh's quantized vertices with the topology
+    /// stage of `nexus generate`; face F1 against its faces, CD and HD
+    /// against the mesh.
     Generate {
         mesh: PathBuf,
-        /// Flow steps (default: the bundle's).
+        /// Which models give the topology: predictor or latent (default:
+        /// the predictor where the bundle has one).
+        #[arg(long, value_name = "SOURCE")]
+        topology: Option<String>,
+        /// Flow steps of the latent topology (default: the bundle's).
         #[arg(long)]
         steps: Option<usize>,
         #[arg(long, default_value_t = 0)]
@@ -247,6 +252,7 @@ fn run(cli: Cli) -> Result<()> {
         ),
         Command::Topology(TopologyCommand::Generate {
             mesh,
+            topology,
             steps,
             seed,
             samples,
@@ -257,6 +263,10 @@ fn run(cli: Cli) -> Result<()> {
             bundle,
         }) => topology_models::generate(&topology_models::GenerateArgs {
             input: &mesh,
+            topology: topology
+                .as_deref()
+                .map(nexus_engine::TopologySource::from_name)
+                .transpose()?,
             steps,
             seed,
             samples,

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use nexus_core::{
     flow::FlowOptions,
-    mesh::quantize_mesh,
+    mesh::{mesh_info, quantize_mesh},
     metrics::{
         compare_topology, evaluate_meshes, mesh_topology, EvalOptions, Topology, TopologyScores,
     },
@@ -21,8 +21,8 @@ use nexus_core::{
     Mesh, Rng,
 };
 use nexus_engine::{
-    topology::{check_symmetries, Embeddings},
-    Bundle, TopologyModels,
+    topology::{check_symmetries, check_topology_samples, Embeddings},
+    Bundle, TopologyModels, TopologyPredictor, TopologySource,
 };
 use serde_json::{json, Map, Value};
 
@@ -119,6 +119,9 @@ pub fn roundtrip(
 
 pub struct GenerateArgs<'a> {
     pub input: &'a Path,
+    /// Which models give the embeddings (default: the predictor where the
+    /// bundle has one, as `nexus generate`).
+    pub topology: Option<TopologySource>,
     pub steps: Option<usize>,
     pub seed: u64,
     /// Surface samples for CD and HD.
@@ -134,29 +137,60 @@ pub struct GenerateArgs<'a> {
     pub bundle: Option<&'a Path>,
 }
 
-/// Points sampled on the mesh for the surface decoding's evidence: the
-/// shipped bundle's `dims.near_points`, what `nexus generate` gives it.
+/// Points sampled on the mesh for the predictor and the surface decoding's
+/// evidence: the shipped bundle's `dims.near_points`, what `nexus generate`
+/// gives them.
 const EVIDENCE_POINTS: usize = 8192;
 
+/// The topology stage of `nexus generate` on a mesh's own quantized
+/// vertices (the predictor, or the latent denoiser and decoder), then the
+/// decoding, scored against the mesh.
 pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
-    let models = load_models(args.bundle)?;
-    let (mesh, q) = quantized_input(args.input, models.dims.depth)?;
-    let steps = args.steps.unwrap_or(models.flow.steps);
-    let samples = args.topology_samples.unwrap_or(models.samples);
-    let flow = FlowOptions {
-        steps,
-        sampler: models.flow.sampler,
+    let dir = bundle_dir(args.bundle)?;
+    let context = || format!("loading the model bundle {}", dir.display());
+    let bundle = Bundle::from_dir(&dir).with_context(context)?;
+    let predictor = TopologyPredictor::from_bundle(&bundle).with_context(context)?;
+    let source = args.topology.unwrap_or(if predictor.is_some() {
+        TopologySource::Predictor
+    } else {
+        TopologySource::Latent
+    });
+    if let Some(k) = args.topology_samples {
+        check_topology_samples(k)?; // as `nexus generate`, whichever source runs
+    }
+    let (mesh, q) = quantized_input(args.input, bundle.manifest().dims.depth)?;
+    // the points a user would give: as `nexus generate` samples them
+    let points = sample_surface(&mesh, EVIDENCE_POINTS, &mut Rng::new(args.seed))
+        .context("sampling points on the mesh")?;
+    let (embeddings, how) = match source {
+        TopologySource::Predictor => {
+            let predictor = predictor
+                .with_context(|| format!("{} has no topology predictor", dir.display()))?;
+            let e = predictor.embeddings(&q.positions, &points.points, &points.normals)?;
+            (e, "the predictor".to_string())
+        }
+        TopologySource::Latent => {
+            let models = TopologyModels::from_bundle(&bundle).with_context(context)?;
+            let flow = FlowOptions {
+                steps: args.steps.unwrap_or(models.flow.steps),
+                sampler: models.flow.sampler,
+            };
+            let samples = args.topology_samples.unwrap_or(models.samples);
+            let latents =
+                models.sample_latents(&q.positions, flow, args.seed, samples, &mut |_| true)?;
+            let e = models.decode_samples(&latents, &q.positions)?;
+            let how = format!(
+                "{samples} latent samples of {} steps ({:?})",
+                flow.steps, flow.sampler
+            );
+            (e, how)
+        }
     };
-    let latents = models.sample_latents(&q.positions, flow, args.seed, samples, &mut |_| true)?;
-    let embeddings = models.decode_samples(&latents, &q.positions)?;
     let decoded = match &args.surface {
         None => decode(&embeddings, &args.decode)?,
         Some(surface) => {
-            // the points a user would give: as `nexus generate` samples them
             let evidence = if surface.evidence_scale > 0.0 {
-                let s = sample_surface(&mesh, EVIDENCE_POINTS, &mut Rng::new(args.seed))
-                    .context("sampling points on the mesh")?;
-                Some(Evidence::new(&s.points, &s.normals)?)
+                Some(Evidence::new(&points.points, &points.normals)?)
             } else {
                 None
             };
@@ -201,17 +235,21 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     report.insert("cd".into(), cd);
     report.insert("hd".into(), hd);
     report.insert("faces".into(), json!(generated.faces.len()));
-    // Edges with more than two faces, as a share of the generated edges.
+    report.insert("true_faces".into(), json!(q.faces.len()));
+    report.insert("topology_source".into(), json!(source.name()));
+    // Edges with more than two faces, and edges with one (the holes' rims),
+    // as shares of the generated edges.
     report.insert(
         "non_manifold_share".into(),
         json!(stats.non_manifold_edges as f64 / edges.max(1) as f64),
     );
+    report.insert(
+        "boundary_share".into(),
+        json!(mesh_info(&generated).boundary_edges as f64 / edges.max(1) as f64),
+    );
     eprintln!(
-        "{} vertices, {} samples of {} steps ({:?}): {} faces generated",
+        "{} vertices, {how}: {} faces generated",
         generated.positions.len(),
-        samples,
-        steps,
-        models.flow.sampler,
         generated.faces.len()
     );
     if let Some(out) = args.output {

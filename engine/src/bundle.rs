@@ -17,7 +17,7 @@ use nexus_formats::{read_contained, ContainedError};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
-use crate::contract::Io;
+use crate::contract::{Io, ModelKind};
 use crate::error::EngineError;
 use crate::model::OnnxModel;
 
@@ -362,14 +362,39 @@ impl Dims {
 impl Bundle {
     /// Loads `dir/manifest.json` and the files it lists.
     pub fn from_dir(dir: &Path) -> Result<Bundle, EngineError> {
+        Bundle::read_dir(dir, None::<fn(&Manifest) -> Vec<ModelKind>>)
+    }
+
+    /// Loads `dir/manifest.json` and the files of the models that `models`
+    /// names from it (those the manifest lists), as
+    /// [`Bundle::from_available_files`]: for a client that runs only some
+    /// models, such as [`generation_models`](crate::pipeline::generation_models)
+    /// gives, since reading and optimizing a model takes a large share of a
+    /// generation.
+    pub fn from_dir_models(
+        dir: &Path,
+        models: impl FnOnce(&Manifest) -> Vec<ModelKind>,
+    ) -> Result<Bundle, EngineError> {
+        Bundle::read_dir(dir, Some(models))
+    }
+
+    fn read_dir(
+        dir: &Path,
+        only: Option<impl FnOnce(&Manifest) -> Vec<ModelKind>>,
+    ) -> Result<Bundle, EngineError> {
         let manifest = Manifest::parse(&read_limited(dir, MANIFEST_FILE)?)?;
+        let only = only.map(|f| f(&manifest));
+        let wanted = |name: &str| {
+            only.as_ref()
+                .is_none_or(|m| m.iter().any(|k| k.name() == name))
+        };
         let mut files = BTreeMap::new();
-        for entry in manifest.models.values() {
-            if !files.contains_key(&entry.file) {
+        for (name, entry) in &manifest.models {
+            if wanted(name) && !files.contains_key(&entry.file) {
                 files.insert(entry.file.clone(), read_limited(dir, &entry.file)?);
             }
         }
-        Bundle::check(manifest, files, true)
+        Bundle::check(manifest, files, only.is_none())
     }
 
     /// A bundle from file name -> bytes; `manifest.json` must be among them.
@@ -379,8 +404,8 @@ impl Bundle {
     }
 
     /// As [`Bundle::from_files`], but files the manifest lists may be absent:
-    /// for a client that fetched only the models it uses (generation with
-    /// farthest point vertices needs the topology denoiser and decoder). An
+    /// for a client that fetched only the models it uses
+    /// ([`generation_models`](crate::pipeline::generation_models)). An
     /// absent model is no [`Bundle::has_model`], and loading it is a
     /// [`EngineError::MissingFile`]; every present file is checked.
     pub fn from_available_files(files: BTreeMap<String, Vec<u8>>) -> Result<Bundle, EngineError> {

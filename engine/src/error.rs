@@ -133,6 +133,13 @@ pub enum EngineError {
     NoFaces,
     /// The mesh data is invalid (non-finite positions, face index out of range).
     Mesh(MeshError),
+    /// Not one normal per point.
+    NormalCount {
+        /// How many points were given.
+        points: usize,
+        /// How many normals were given.
+        normals: usize,
+    },
     /// A flat buffer does not have the length its shape needs.
     Length {
         /// Which buffer, such as `"the normals"`.
@@ -308,6 +315,10 @@ impl fmt::Display for EngineError {
             }
             EngineError::NoFaces => f.write_str("the mesh has no faces to encode"),
             EngineError::Mesh(e) => write!(f, "invalid mesh: {e}"),
+            EngineError::NormalCount { points, normals } => write!(
+                f,
+                "{normals} normals for {points} points: give one normal per point"
+            ),
             EngineError::Length {
                 what,
                 expected,

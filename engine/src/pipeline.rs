@@ -36,7 +36,7 @@ use nexus_core::topology::{decode_surface, decode_topology, DecodeOptions, Topol
 use nexus_core::Mesh;
 use web_time::Instant;
 
-use crate::bundle::Bundle;
+use crate::bundle::{Bundle, Manifest};
 use crate::contract::ModelKind;
 use crate::error::EngineError;
 use crate::predictor::TopologyPredictor;
@@ -111,6 +111,31 @@ impl TopologySource {
             TopologySource::Latent => ModelKind::TopologyDenoiser,
         }
     }
+}
+
+/// The models a generation with `options` runs from a bundle of this
+/// manifest: the topology source's (the predictor where the manifest has
+/// one, unless `options.topology` says otherwise), and the vertex models
+/// for learned vertices. [`Bundle::from_dir_models`] and the web loader
+/// read only these: on the shipped bundle the predictor alone loads in
+/// about a tenth of the time of every model.
+pub fn generation_models(manifest: &Manifest, options: &GenerateOptions) -> Vec<ModelKind> {
+    let predictor = ModelKind::TopologyPredictor;
+    let source = options
+        .topology
+        .unwrap_or(if manifest.models.contains_key(predictor.name()) {
+            TopologySource::Predictor
+        } else {
+            TopologySource::Latent
+        });
+    let mut models = match source {
+        TopologySource::Predictor => vec![predictor],
+        TopologySource::Latent => vec![ModelKind::TopologyDenoiser, ModelKind::TopologyDecoder],
+    };
+    if let VertexSource::Learned { .. } = options.vertices {
+        models.extend([ModelKind::ConditionEncoder, ModelKind::VertexDenoiser]);
+    }
+    models
 }
 
 fn not_loaded(source: TopologySource) -> EngineError {

@@ -30,6 +30,22 @@ pub struct PreparedPoints {
     pub normals: Vec<[f32; 3]>,
 }
 
+/// One normal per point, and every coordinate of both finite.
+pub fn check_points_and_normals(
+    points: &[[f32; 3]],
+    normals: &[[f32; 3]],
+) -> Result<(), EngineError> {
+    if points.len() != normals.len() {
+        return Err(EngineError::NormalCount {
+            points: points.len(),
+            normals: normals.len(),
+        });
+    }
+    check_finite(points)?;
+    check_finite(normals)?;
+    Ok(())
+}
+
 /// `MIN_POINTS..=MAX_POINTS` points: checked before points are sampled
 /// (so a huge `--points` allocates nothing) and again when they are given.
 pub fn check_point_count(count: usize) -> Result<(), EngineError> {
@@ -60,16 +76,8 @@ pub fn prepare_points(
     lead: usize,
     seed: u64,
 ) -> Result<PreparedPoints, EngineError> {
-    if points.len() != normals.len() {
-        return Err(EngineError::Length {
-            what: "the normals",
-            expected: points.len(),
-            found: normals.len(),
-        });
-    }
+    check_points_and_normals(points, normals)?;
     check_point_count(points.len())?;
-    check_finite(points)?;
-    check_finite(normals)?;
     let normalization = Normalization::of(points)?;
     let side = Bounds::of(points).map_or(0.0, |b| b.longest_side());
     if !(side > 0.0 && (2.0 / side).is_finite()) {

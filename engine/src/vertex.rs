@@ -19,7 +19,7 @@
 //! (attention memory grows as N^2), so a run-away octree is an `Err`.
 
 use nexus_core::flow::{sample_flow, FlowOptions, FlowSampleError, VelocityField};
-use nexus_core::mesh::{check_finite, dequantize_point, quantize_point};
+use nexus_core::mesh::{dequantize_point, quantize_point};
 use nexus_core::morton::{morton_decode, morton_encode};
 use nexus_core::occupancy::{child_distances, Selection};
 use nexus_core::octree::{child_cells, node_centre};
@@ -35,7 +35,7 @@ use crate::contract::ModelKind;
 use crate::error::EngineError;
 use crate::model::{matrix, values, OnnxModel};
 use crate::pipeline::MAX_FACE_BUDGET;
-use crate::points::{prepare_points, PreparedPoints};
+use crate::points::{check_points_and_normals, prepare_points, PreparedPoints};
 use crate::progress::{ProgressFn, Stage, Watched};
 use crate::topology::parse_sampler;
 
@@ -275,15 +275,7 @@ impl VertexModels {
         points: &[[f32; 3]],
         normals: &[[f32; 3]],
     ) -> Result<Condition, EngineError> {
-        if points.len() != normals.len() {
-            return Err(EngineError::Length {
-                what: "the normals",
-                expected: points.len(),
-                found: normals.len(),
-            });
-        }
-        check_finite(points)?;
-        check_finite(normals)?;
+        check_points_and_normals(points, normals)?;
         if points.is_empty() {
             return Err(EngineError::TooFewPoints { found: 0, min: 1 });
         }

@@ -14,10 +14,12 @@ use nexus_core::metrics::{evaluate_meshes, EvalOptions};
 use nexus_core::occupancy::Selection;
 use nexus_core::sample::sample_surface;
 use nexus_core::{Mesh, Rng};
-use nexus_engine::pipeline::{GenerateOptions, TopologySource, MAX_FACE_BUDGET, MIN_DECODED_FACES};
+use nexus_engine::pipeline::{
+    generation_models, GenerateOptions, TopologySource, MAX_FACE_BUDGET, MIN_DECODED_FACES,
+};
 use nexus_engine::points::MIN_POINTS;
 use nexus_engine::vertex::{budget_vertices, GrowOptions, VertexSource};
-use nexus_engine::{Bundle, EngineError, Pipeline, Progress, Stage};
+use nexus_engine::{Bundle, EngineError, Manifest, ModelKind, Pipeline, Progress, Stage};
 
 /// CD (normalized frame, DESIGN.md protocol) the rock must come within. The
 /// tiny CPU-trained bundle scores about 0.13 at 3x the rock's face count
@@ -513,10 +515,18 @@ fn bad_points_get_clear_errors() {
         run(&p[..tiny], &n[..tiny], &o),
         Err(EngineError::TooFewPoints { .. })
     ));
-    assert!(matches!(
-        run(&p, &n[..50], &o),
-        Err(EngineError::Length { .. })
-    ));
+    let err = run(&p, &n[..50], &o).unwrap_err();
+    assert!(
+        matches!(err, EngineError::NormalCount { points, normals: 50 } if points == p.len()),
+        "{err:?}"
+    );
+    assert_eq!(
+        err.to_string(),
+        format!(
+            "50 normals for {} points: give one normal per point",
+            p.len()
+        )
+    );
     let mut nan = p.clone();
     nan[7][1] = f32::NAN;
     assert!(matches!(run(&nan, &n, &o), Err(EngineError::Mesh(_))));
@@ -683,6 +693,62 @@ fn the_default_generation_needs_only_the_predictor() {
         .generate(&p, &n, &latent(300), &mut |_| panic!("no work"))
         .unwrap_err();
     assert!(err.to_string().contains("topology_denoiser"), "{err}");
+}
+
+#[test]
+fn a_generation_reads_only_the_models_it_runs() {
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models/nexus-tiny");
+    let files = shipped_files();
+    let mut manifest = Manifest::parse(&files["manifest.json"]).unwrap();
+    let latent_pair = vec![ModelKind::TopologyDenoiser, ModelKind::TopologyDecoder];
+    assert_eq!(
+        generation_models(&manifest, &GenerateOptions::default()),
+        vec![ModelKind::TopologyPredictor]
+    );
+    assert_eq!(generation_models(&manifest, &latent(300)), latent_pair);
+    assert_eq!(
+        generation_models(&manifest, &learned(300, None)),
+        vec![
+            ModelKind::TopologyPredictor,
+            ModelKind::ConditionEncoder,
+            ModelKind::VertexDenoiser
+        ]
+    );
+    manifest.models.remove("topology_predictor");
+    assert_eq!(generation_models(&manifest, &quick(300)), latent_pair);
+
+    // a copy whose unused files are damaged: the full load refuses it, the
+    // default generation's load never reads them
+    let dir = std::env::temp_dir().join(format!("nexus-only-models-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, bytes) in &files {
+        let damaged = name == "topology_denoiser.onnx" || name == "vertex_denoiser.onnx";
+        std::fs::write(
+            dir.join(name),
+            if damaged { b"no model" } else { &bytes[..] },
+        )
+        .unwrap();
+    }
+    assert!(matches!(
+        Bundle::from_dir(&dir),
+        Err(EngineError::HashMismatch { .. })
+    ));
+    let default = |m: &Manifest| generation_models(m, &GenerateOptions::default());
+    let bundle = Bundle::from_dir_models(&dir, default).unwrap();
+    assert!(bundle.has_model("topology_predictor"));
+    assert!(!bundle.has_model("topology_denoiser") && !bundle.has_model("condition_encoder"));
+    let (p, n) = cloud(&rock(), 1000);
+    let mesh = Pipeline::from_bundle(&bundle)
+        .unwrap()
+        .generate(&p, &n, &quick(300), &mut |_| true)
+        .unwrap()
+        .mesh;
+    assert_eq!(mesh.faces, run(&p, &n, &quick(300)).unwrap().faces);
+    // what the generation runs is still checked
+    let err = Bundle::from_dir_models(&dir, |m| generation_models(m, &latent(300))).unwrap_err();
+    assert!(matches!(err, EngineError::HashMismatch { .. }), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(Bundle::from_dir_models(&shipped, default).is_ok());
 }
 
 #[test]

@@ -99,11 +99,21 @@ fn generate_writes_the_mesh_it_reports() {
     ];
     let v = ok_json(&args);
     let mut want = SCORE_KEYS.to_vec();
-    want.extend(["cd", "hd", "faces", "non_manifold_share"]);
+    want.extend([
+        "cd",
+        "hd",
+        "faces",
+        "true_faces",
+        "topology_source",
+        "non_manifold_share",
+        "boundary_share",
+    ]);
     assert_eq!(keys(&v), sorted(&want));
     check_scores(&v);
-    let share = v["non_manifold_share"].as_f64().unwrap();
-    assert!((0.0..=1.0).contains(&share), "{v}");
+    for share in ["non_manifold_share", "boundary_share"] {
+        let share = v[share].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&share), "{v}");
+    }
     let faces = v["faces"].as_u64().unwrap();
     if faces > 0 {
         let (cd, hd) = (v["cd"].as_f64().unwrap(), v["hd"].as_f64().unwrap());
@@ -122,7 +132,20 @@ fn generate_writes_the_mesh_it_reports() {
         Some(19),
         "rock.ply keeps its 19 cells"
     );
+    if faces > 0 {
+        let edges = info["edges"].as_f64().unwrap();
+        let boundary = info["boundary_edges"].as_f64().unwrap();
+        assert_eq!(v["boundary_share"].as_f64(), Some(boundary / edges), "{v}");
+    }
+    assert_eq!(v["true_faces"].as_u64(), Some(34), "rock.ply's 34 faces");
     assert_eq!(ok_json(&args), v, "same seed, same report");
+    // the test bundle has the latent pair alone
+    assert_eq!(v["topology_source"], "latent", "{v}");
+    fails_with(
+        &[&args[..], &["--topology", "predictor"]].concat(),
+        "has no topology predictor",
+    );
+    fails_with(&[&args[..], &["--topology", "guess"]].concat(), "guess");
 }
 
 #[test]
@@ -146,6 +169,10 @@ fn a_cap_of_two_faces_per_edge_writes_an_edge_manifold_mesh() {
     };
     let capped = generate(&["--faces-per-edge", "2", "-o", out.to_str().unwrap()]);
     let free = generate(&[]);
+    // the shipped bundle's default is its predictor, as in `nexus generate`
+    assert_eq!(free["topology_source"], "predictor", "{free}");
+    let latent = generate(&["--topology", "latent"]);
+    assert_eq!(latent["topology_source"], "latent", "{latent}");
     check_scores(&capped);
     assert_eq!(capped["non_manifold_share"].as_f64(), Some(0.0), "{capped}");
     let faces = capped["faces"].as_u64().unwrap();
@@ -246,6 +273,8 @@ fn pooled_topology_samples_report_scores_and_refuse_zero() {
             "--json",
             "--bundle",
             shipped,
+            "--topology",
+            "latent",
             "--topology-samples",
             k,
         ]
