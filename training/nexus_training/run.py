@@ -84,6 +84,8 @@ def run_arguments(doc: str, stages: list[str], sizes, set_example: str) -> argpa
     ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
     ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
     ap.add_argument("--steps", type=int, help="override train.steps")
+    ap.add_argument("--stop-at", type=int, default=0, metavar="STEP",
+                    help="stop with a checkpoint at this step (the schedule stays train.steps long)")
     ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
     ap.add_argument("--set", action="append", help=f"override, e.g. --set {set_example}")
     ap.add_argument("--limit", type=int, help="use only the first N train meshes (debugging, overfitting)")
@@ -186,50 +188,59 @@ def make_loader(ds, t, run: Run, collate, epoch: int):
                       drop_last=len(ds) >= t.batch_size * run.world)
 
 
-def fit(run: Run, t, model, opt, ds, collate, loss_fn, validate, save, step: int = 0, seconds: float = 0.0,
-        val=None, max_minutes: float = 0.0) -> dict:
-    """The training loop: epochs of `make_loader(ds, ..., collate)` batches until `t.steps`, each step
-    `loss_fn(batch) -> (loss, parts)` and `optimizer_step` at `lr_at`; a log row of `parts` every `t.log_every`
-    steps; on rank 0 `validate()` every `t.val_every` steps (its time is not training time); `save(step, seconds,
-    val)` every `t.ckpt_every` steps and at the end. SIGINT (e.g. `timeout --signal=INT`) and, with `max_minutes`
-    > 0, that much training time stop cleanly with a checkpoint. Returns the step, seconds and last val."""
+def epochs(ds, t, run: Run, collate, step: int):
+    """`make_loader` batches of `ds`, epoch after epoch, from the epoch that `step` falls in."""
     epoch = step // max(1, len(ds) // (t.batch_size * run.world))
+    while True:
+        yield from make_loader(ds, t, run, collate, epoch)
+        epoch += 1
+
+
+def fit(run: Run, t, model, opt, batches, loss_fn, validate, save, step: int = 0, seconds: float = 0.0,
+        val=None, max_minutes: float = 0.0, stop_at: int = 0, on_val=None) -> dict:
+    """The training loop: batches from `batches` until `t.steps`, each step `loss_fn(batch) -> (loss, parts)` and
+    `optimizer_step` at `lr_at`; a log row of `parts` every `t.log_every` steps; on rank 0 `validate()` every
+    `t.val_every` steps (its time is not training time); `save(step, seconds, val)` every `t.ckpt_every` steps and
+    at the end. SIGINT (e.g. `timeout --signal=INT`), with `max_minutes` > 0 that much training time, and with
+    `stop_at` > 0 that step stop cleanly with a checkpoint (the schedule stays `t.steps` long, so a resumed run
+    goes on as one that never stopped). `on_val(step, seconds, val)`, when given, sees each validation (to keep
+    a best checkpoint). Returns the step, seconds and last val."""
     t0 = time.time()
     model.train()
-    interrupted = timed_out = False
+    ended = "done"
     try:
-        while step < t.steps:
-            for batch in make_loader(ds, t, run, collate, epoch):
-                if step >= t.steps:
-                    break
-                for group in opt.param_groups:
-                    group["lr"] = lr_at(step, t)
-                batch = to_device(batch, run.device)
-                loss, parts = loss_fn(batch)
-                gn = optimizer_step(opt, model, loss, t.grad_clip)
-                step += 1
-                now = time.time()
-                seconds += now - t0
-                t0 = now
-                if step % t.log_every == 0 or step == 1:
-                    run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": gn}
-                            | parts)
-                if run.main and (step % t.val_every == 0 or step == t.steps):
-                    val = validate()
-                    run.log({"step": step, "seconds": round(seconds, 1), "val": val})
-                    t0 = time.time()  # validation time is not training time
-                if step % t.ckpt_every == 0 or step == t.steps:
-                    save(step, seconds, val)
-                if max_minutes > 0 and seconds >= 60 * max_minutes:
-                    raise TimeoutError
-            epoch += 1
+        for batch in batches:
+            if step >= t.steps:
+                break
+            if 0 < stop_at <= step:
+                ended = "stopped"
+                break
+            for group in opt.param_groups:
+                group["lr"] = lr_at(step, t)
+            batch = to_device(batch, run.device)
+            loss, parts = loss_fn(batch)
+            gn = optimizer_step(opt, model, loss, t.grad_clip)
+            step += 1
+            now = time.time()
+            seconds += now - t0
+            t0 = now
+            if step % t.log_every == 0 or step == 1:
+                run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": gn} | parts)
+            if run.main and (step % t.val_every == 0 or step == t.steps):
+                val = validate()
+                run.log({"step": step, "seconds": round(seconds, 1), "val": val})
+                if on_val is not None:
+                    on_val(step, seconds, val)
+                t0 = time.time()  # validation time is not training time
+            if step % t.ckpt_every == 0 or step == t.steps:
+                save(step, seconds, val)
+            if max_minutes > 0 and seconds >= 60 * max_minutes:
+                ended = "time_limit"
+                break
     except KeyboardInterrupt:
-        interrupted = True
-    except TimeoutError:
-        timed_out = True
+        ended = "interrupted"
     save(step, seconds, val)
-    run.log({"event": "interrupted" if interrupted else "time_limit" if timed_out else "done", "step": step,
-             "seconds": round(seconds, 1), "val": val})
+    run.log({"event": ended, "step": step, "seconds": round(seconds, 1), "val": val})
     run.close()
     return {"step": step, "seconds": seconds, "val": val}
 

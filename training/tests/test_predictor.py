@@ -11,6 +11,7 @@ import torch.nn.functional as F
 from nexus_training.predictor import features as feat
 from nexus_training.predictor.model import PredictorConfig, TopologyPredictor
 from nexus_training.losses import edge_interval
+from nexus_training.run import lr_at
 from nexus_training.predictor.train import (PredictorCollate, PredictorTrainConfig, embeddings, main, predictor_loss,
                                             validate)
 from shardwriter import icosphere
@@ -125,10 +126,17 @@ def test_the_predictor_learns_the_faces_of_a_sphere():
 def test_a_run_writes_its_learning_curve_and_resumes(shards, tmp_path):
     out = tmp_path / "run"
     small = ["--set", "model.width=32", "--set", "model.layers=1", "--set", "model.edge_width=72",
-             "--set", "model.face_width=72", "--set", "train.val_every=3", "--set", "train.threads=1"]
-    main(["--data", str(shards), "--out", str(out), "--steps", "3"] + small)
-    main(["--data", str(shards), "--out", str(out), "--steps", "5", "--resume"])
+             "--set", "model.face_width=72", "--set", "train.val_every=3", "--set", "train.threads=1",
+             "--set", "train.log_every=1"]
+    # a 5-step schedule stopped at step 3, then resumed: its rates are those of one run
+    main(["--data", str(shards), "--out", str(out), "--steps", "5", "--stop-at", "3"] + small)
+    assert torch.load(out / "ckpt.pt", weights_only=False)["step"] == 3
+    main(["--data", str(shards), "--out", str(out), "--resume"])
     rows = [json.loads(line) for line in (out / "log.jsonl").read_text().splitlines()]
+    assert [r["event"] for r in rows if r.get("event") in ("stopped", "done")] == ["stopped", "done"]
+    t = PredictorTrainConfig(**torch.load(out / "ckpt.pt", weights_only=False)["config"]["train"])
+    lrs = {r["step"]: r["lr"] for r in rows if "lr" in r}
+    assert lrs == {s: pytest.approx(lr_at(s, t)) for s in lrs} and max(lrs) == 5
     starts = [r for r in rows if r.get("event") == "start"]
     assert [s["resume"] for s in starts] == [False, True]
     assert starts[1]["config"]["model"]["width"] == 32  # the checkpoint's config, not the defaults

@@ -23,7 +23,7 @@ from ..data import MeshCollate, MeshDataset, symmetry_matrices, to_device
 from ..losses import autoencoder_loss, ensemble_embeddings, topology_counts, topology_loss
 from ..models.autoencoder import TopologyAutoencoder
 from ..models.denoiser import TopologyDenoiser
-from ..run import (checkpoint_state, fit, hardware, load_checkpoint, make_optimizer, run_arguments, start_run,
+from ..run import (checkpoint_state, epochs, fit, hardware, load_checkpoint, make_optimizer, run_arguments, start_run,
                    summarize)
 from ..vertex.data import condition_inputs
 from ..vertex.train import load_vertex
@@ -162,10 +162,10 @@ def train_autoencoder(args) -> dict:
     def save(step, seconds, val):
         run.save(checkpoint_state("autoencoder", cfg, model, opt, step, seconds, val, info))
 
-    return fit(run, t, model, opt, train_ds, collate,
+    return fit(run, t, model, opt, epochs(train_ds, t, run, collate, step),
                lambda batch: autoencoder_loss(net, batch, t.kl_weight, t.face_weight, balance=t.balance),
                lambda: validate_autoencoder(model, val_ds, run.device), save, step, seconds,
-               resume.get("val") if resume else None)
+               resume.get("val") if resume else None, stop_at=args.stop_at)
 
 
 def train_denoiser(args) -> dict:
@@ -220,9 +220,10 @@ def train_denoiser(args) -> dict:
         model.train()
         return res
 
-    return fit(run, t, model, opt, train_ds, functools.partial(_stack_x0, topology=topology),
+    batches = epochs(train_ds, t, run, functools.partial(_stack_x0, topology=topology), step)
+    return fit(run, t, model, opt, batches,
                lambda batch: flow_loss(net, batch, latent_scale, autoencoder, t), validate, save, step, seconds,
-               resume.get("val") if resume else None)
+               resume.get("val") if resume else None, stop_at=args.stop_at)
 
 
 STAGES = {"autoencoder": train_autoencoder, "denoiser": train_denoiser}

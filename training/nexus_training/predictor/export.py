@@ -84,7 +84,8 @@ def export_predictor(model, cases: list[dict], out: Path) -> tuple[dict, dict]:
     return entry, {"onnx_reference_max_abs": worst}
 
 
-def add_to_bundle(checkpoint, data, bundle, out=None, evaluation: dict | None = None, note: str | None = None) -> dict:
+def add_to_bundle(checkpoint, data, bundle, out=None, evaluation: dict | None = None, note: str | None = None,
+                  recipe: str | None = None) -> dict:
     bundle = Path(bundle)
     out = Path(out) if out else bundle
     if out != bundle:
@@ -115,6 +116,8 @@ def add_to_bundle(checkpoint, data, bundle, out=None, evaluation: dict | None = 
         manifest.setdefault("metrics", {})[NAME] = evaluation
     if note:  # after the notes of the bundle's other models
         manifest["note"] = "; ".join(n for n in (manifest.get("note"), note) if n)
+    if recipe:  # the script that builds the whole bundle, this export its last step
+        manifest["recipe"] = recipe
     manifest["exported_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     (out / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
     return manifest
@@ -128,10 +131,11 @@ def main(argv=None):
     ap.add_argument("--out", help="write the bundle here instead of updating --bundle in place")
     ap.add_argument("--eval", help="summary.json of scripts/predictor_eval.py, stored as metrics.topology_predictor")
     ap.add_argument("--note", help="free text appended to the manifest's note")
+    ap.add_argument("--recipe", help="the script that built the whole bundle, recorded as the manifest's recipe")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     ev = json.loads(Path(a.eval).read_text()) if a.eval else None
-    m = add_to_bundle(a.checkpoint, a.data, a.bundle, a.out, ev, a.note)
+    m = add_to_bundle(a.checkpoint, a.data, a.bundle, a.out, ev, a.note, a.recipe)
     print(json.dumps({"out": a.out or a.bundle, "model": m["models"][NAME]["bytes"], "checks": m["checks"][NAME]}))
 
 

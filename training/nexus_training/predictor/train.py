@@ -15,18 +15,17 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
-from ..data import MeshDataset, dataset_info
+from ..data import MeshDataset
 from ..losses import (_keys, balanced_bce, edge_interval, face_interval, flips, graph_triangles, topology_counts,
                       unique_edges, wedges)
-from ..run import Run, hardware, lr_at, optimizer_step, summarize
+from ..run import Run, apply_overrides, fit, hardware, summarize
 from . import features as feat
 from .remesh import remeshed
 from .model import PredictorConfig, TopologyPredictor, batch_inputs
@@ -202,30 +201,21 @@ def load_predictor(path, device="cpu") -> tuple[TopologyPredictor, dict]:
     return model.to(device).eval(), ck
 
 
-def override(obj, pairs: list[str]) -> None:
-    """`section.field=value` pairs (sections `model` and `train`) set on the dataclasses of `obj`."""
-    for pair in pairs:
-        key, value = pair.split("=", 1)
-        section, name = key.split(".", 1)
-        target = obj[section]
-        old = getattr(target, name)
-        setattr(target, name, type(old)(value) if not isinstance(old, bool) else value.lower() in ("1", "true"))
-
-
 def train_predictor(args) -> dict:
     run = Run(Path(args.out))
     ckpt_path = Path(args.out) / "ckpt.pt"
     resume = torch.load(ckpt_path, map_location="cpu", weights_only=False) if args.resume and ckpt_path.exists() \
         else None
     if resume:
-        cfg = {"model": PredictorConfig(**resume["config"]["model"]),
-               "train": PredictorTrainConfig(**resume["config"]["train"])}
+        cfg = SimpleNamespace(model=PredictorConfig(**resume["config"]["model"]),
+                              train=PredictorTrainConfig(**resume["config"]["train"]))
     else:
-        cfg = {"model": PredictorConfig(), "train": PredictorTrainConfig()}
-    override(cfg, args.set or [])
+        cfg = SimpleNamespace(model=PredictorConfig(), train=PredictorTrainConfig())
+    apply_overrides(cfg, args.set or [])
     if args.steps is not None:
-        cfg["train"].steps = args.steps
-    t, mc = cfg["train"], cfg["model"]
+        cfg.train.steps = args.steps
+    t, mc = cfg.train, cfg.model
+    config = {k: dataclasses.asdict(v) for k, v in vars(cfg).items()}
     torch.manual_seed(t.seed + run.rank)
     if run.device.type == "cpu":
         torch.set_num_threads(t.threads)
@@ -237,70 +227,53 @@ def train_predictor(args) -> dict:
     if t.min_points > 0:
         thin_points(train_ds.meshes + twins, t.min_points, t.seed)
     attach_features(train_ds.meshes + twins + val_ds.meshes, mc)
-    run.log({"event": "start", "config": {k: dataclasses.asdict(v) for k, v in cfg.items()},
-             "train_meshes": len(train_ds), "remeshed_meshes": sum(len(m["faces"]) > 0 for m in twins), "train_skipped": train_ds.skipped, "val_meshes": len(val_ds),
-             "features_s": round(time.time() - t0, 1), "hardware": hardware(), "resume": resume is not None})
+    run.log({"event": "start", "config": config, "train_meshes": len(train_ds),
+             "remeshed_meshes": sum(len(m["faces"]) > 0 for m in twins), "train_skipped": train_ds.skipped,
+             "val_meshes": len(val_ds), "features_s": round(time.time() - t0, 1), "hardware": hardware(),
+             "resume": resume is not None})
     model = TopologyPredictor(mc).to(run.device)
     opt = torch.optim.AdamW(model.parameters(), lr=t.lr, weight_decay=t.weight_decay, betas=(0.9, 0.99))
-    step, seconds, last_val, best = 0, 0.0, None, -1.0
+    step, seconds, val, best = 0, 0.0, None, -1.0
     if resume:
         model.load_state_dict(resume["model"])
         opt.load_state_dict(resume["optimizer"])
-        step, seconds, last_val = resume["step"], resume["seconds"], resume.get("val")
+        step, seconds, val = resume["step"], resume["seconds"], resume.get("val")
         best = resume.get("best_face_f1", -1.0)
     net = model
     if run.distributed:
         net = torch.nn.parallel.DistributedDataParallel(model)
-    collate = PredictorCollate(t, t.seed * 7919 + run.rank + step)
-    rng = np.random.default_rng(t.seed * 104729 + run.rank + step)
-    info = {"dataset": dataset_info(args.data), "hardware": hardware(), "seed": t.seed, "world": run.world}
+    info = run.info(args.data, t)
 
-    def checkpoint(name="ckpt.pt"):
-        run.save({"stage": "predictor", "config": {k: dataclasses.asdict(v) for k, v in cfg.items()},
-                  "model": model.state_dict(), "optimizer": opt.state_dict(), "step": step, "seconds": seconds,
-                  "val": last_val, "best_face_f1": best} | info, name)
+    def checkpoint(step, seconds, val, name="ckpt.pt"):
+        run.save({"stage": "predictor", "config": config, "model": model.state_dict(), "optimizer": opt.state_dict(),
+                  "step": step, "seconds": seconds, "val": val, "best_face_f1": best} | info, name)
 
-    n = len(train_ds)
-    shard = np.arange(run.rank, n, run.world)  # each process its own meshes
-    model.train()
-    tick = time.time()
-    interrupted = False
-    try:
-        while step < t.steps:
-            for group in opt.param_groups:
-                group["lr"] = lr_at(step, t)
+    def batches():
+        """Batches of random train meshes, each its twin with probability `remeshed_share`; each process draws
+        from its own meshes."""
+        collate = PredictorCollate(t, t.seed * 7919 + run.rank + step)
+        rng = np.random.default_rng(t.seed * 104729 + run.rank + step)
+        shard = np.arange(run.rank, len(train_ds), run.world)
+        while True:
             picks = rng.choice(shard, size=t.batch_size)
             twin = rng.random(t.batch_size) < t.remeshed_share
-            batch = collate([twins[i] if tw and twins and len(twins[i]["faces"]) else train_ds.meshes[i]
-                             for i, tw in zip(picks, twin)])
-            batch = {k: v.to(run.device) for k, v in batch.items()}
-            loss, parts = predictor_loss(net, batch, t.face_weight, t.logit_clip)
-            gn = optimizer_step(opt, model, loss, t.grad_clip)
-            step += 1
-            now = time.time()
-            seconds += now - tick
-            tick = now
-            if step % t.log_every == 0 or step == 1:
-                run.log({"step": step, "seconds": round(seconds, 1), "lr": lr_at(step, t), "grad_norm": gn,
-                         "gain": float(model.log_gain.detach().exp()),
-                         "face_gain": float(model.log_face_gain.detach().exp()),
-                         "colour_gain": model.log_colour.detach().exp().tolist()} | parts)
-            if run.main and (step % t.val_every == 0 or step == t.steps):
-                last_val = validate(model, val_ds.meshes)
-                run.log({"step": step, "seconds": round(seconds, 1), "val": last_val})
-                if last_val["cap2"]["face_f1"] > best:  # the run keeps its best model by val, not its last
-                    best = last_val["cap2"]["face_f1"]
-                    checkpoint("best.pt")
-                tick = time.time()  # validation time is not training time
-            if step % t.ckpt_every == 0 or step == t.steps:
-                checkpoint()
-    except KeyboardInterrupt:
-        interrupted = True
-    checkpoint()
-    run.log({"event": "interrupted" if interrupted else "done", "step": step, "seconds": round(seconds, 1),
-             "val": last_val})
-    run.close()
-    return {"step": step, "seconds": seconds, "val": last_val}
+            yield collate([twins[i] if tw and twins and len(twins[i]["faces"]) else train_ds.meshes[i]
+                           for i, tw in zip(picks, twin)])
+
+    def loss_fn(batch):
+        loss, parts = predictor_loss(net, batch, t.face_weight, t.logit_clip)
+        return loss, {"gain": float(model.log_gain.detach().exp()),
+                      "face_gain": float(model.log_face_gain.detach().exp()),
+                      "colour_gain": model.log_colour.detach().exp().tolist()} | parts
+
+    def keep_best(step, seconds, v):
+        nonlocal best
+        if v["cap2"]["face_f1"] > best:  # the run keeps its best model by val, not its last
+            best = v["cap2"]["face_f1"]
+            checkpoint(step, seconds, v, "best.pt")
+
+    return fit(run, t, model, opt, batches(), loss_fn, lambda: validate(model, val_ds.meshes), checkpoint, step,
+               seconds, val, stop_at=args.stop_at, on_val=keep_best)
 
 
 def main(argv=None):
@@ -308,6 +281,8 @@ def main(argv=None):
     ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
     ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
     ap.add_argument("--steps", type=int, help="override train.steps")
+    ap.add_argument("--stop-at", type=int, default=0, metavar="STEP",
+                    help="stop with a checkpoint at this step (the schedule stays train.steps long)")
     ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
     ap.add_argument("--set", action="append", help="override, e.g. --set model.width=128 --set train.lr=5e-4")
     ap.add_argument("--limit", type=int, help="use only the first N train meshes")

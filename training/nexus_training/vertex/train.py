@@ -21,7 +21,7 @@ import torch
 from .. import config as C
 from ..data import MeshDataset, to_device
 from ..models.vertex import VertexModel
-from ..run import checkpoint_state, fit, hardware, load_checkpoint, make_optimizer, run_arguments, start_run
+from ..run import checkpoint_state, epochs, fit, hardware, load_checkpoint, make_optimizer, run_arguments, start_run
 from .data import VertexCollate, collate_samples, validation_samples
 
 
@@ -132,9 +132,9 @@ def fit_vertex(args, run, resume, cfg, stage: str, targets, val_steps: int, init
     def save(step, seconds, val):
         run.save(checkpoint_state(stage, cfg, model, opt, step, seconds, val, info))
 
-    return fit(run, t, model, opt, train_ds, collate, loss_fn,
+    return fit(run, t, model, opt, epochs(train_ds, t, run, collate, step), loss_fn,
                lambda: validate(model, val_samples, val_steps, run.device, t.seed), save, step, seconds,
-               resume.get("val") if resume else None, max_minutes=t.max_minutes)
+               resume.get("val") if resume else None, max_minutes=t.max_minutes, stop_at=args.stop_at)
 
 
 def train_teacher(args) -> dict:
