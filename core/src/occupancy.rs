@@ -65,7 +65,7 @@ pub fn occupancy_from_analog(values: &[f32]) -> Vec<u8> {
 /// is unsure, while the expected count overshoots as errors compound over
 /// the levels. A level never needs more nodes than the vertices asked for,
 /// so `max_nodes` (the face budget's vertices) caps it. Python:
-/// `vertex_sample.budget_mask`.
+/// `vertex/sample.py`'s `budget_mask`.
 pub fn occupancy_expected_count(values: &[f32], max_nodes: usize) -> Vec<u8> {
     debug_assert!(values.len() % 8 == 0);
     let parents = values.len() / 8;

@@ -1,5 +1,5 @@
 //! The vertex models of the shipped generation bundle (`models/nexus-tiny`,
-//! trained and exported by `training/nexus_training/vertex_export.py`) run
+//! trained and exported by `training/nexus_training/vertex/export.py`) run
 //! by real tract against their PyTorch reference files.
 //!
 //! Each model has two reference files at different sizes (`*.io.npz` and
