@@ -4,7 +4,7 @@ under the new modules with the same contents.
 `checkpoints/autoencoder.pt`, `denoiser.pt` and `teacher.pt` were written at commit 7b4792d (the last with
 `nexus_training/train.py` and `vertex_train.py`) by two steps of `train.main` / `vertex_train.main` on the test
 shards (`conftest.shards`), with `topology_runs.TINY` and test_vertex's sizes; `--autoencoder` named the
-autoencoder's checkpoint. The predictor's is the run committed under `../checkpoints/predictor-rd/`.
+autoencoder's checkpoint. The predictor's is the run committed under `../checkpoints/predictor-*/`.
 """
 
 import json
@@ -16,7 +16,8 @@ import torch
 
 HERE = Path(__file__).resolve().parent
 OLD = HERE / "checkpoints"
-PREDICTOR = HERE.parents[0] / "checkpoints" / "predictor-rd" / "ckpt.pt"
+# the predictor run in progress, committed between sessions (training/checkpoints/README.md)
+PREDICTOR = next(iter(sorted((HERE.parents[0] / "checkpoints").glob("predictor-*/ckpt.pt"))), HERE / "none")
 
 
 def resume(main, old: Path, out: Path, shards, args=()) -> tuple[dict, dict, list[dict]]:
