@@ -166,7 +166,9 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
         TopologySource::Predictor => {
             let predictor = predictor
                 .with_context(|| format!("{} has no topology predictor", dir.display()))?;
-            let e = predictor.embeddings(&q.positions, &points.points, &points.normals)?;
+            let e =
+                predictor
+                    .embeddings(&q.positions, &points.points, &points.normals, &mut || true)?;
             (e, "the predictor".to_string())
         }
         TopologySource::Latent => {

@@ -201,6 +201,17 @@ impl OnnxModel {
     /// the manifest specs, symbols (`V`, `F`) binding consistently across
     /// inputs and outputs.
     pub fn run(&self, inputs: Vec<(&str, Tensor)>) -> Result<Vec<Tensor>, EngineError> {
+        self.run_until(inputs, &mut || true)
+    }
+
+    /// [`OnnxModel::run`], asking `keep_going` before each node of the
+    /// graph: `false` stops the run with [`EngineError::Cancelled`], so that
+    /// a cancel need not wait for a long model run to end.
+    pub fn run_until(
+        &self,
+        inputs: Vec<(&str, Tensor)>,
+        keep_going: &mut dyn FnMut() -> bool,
+    ) -> Result<Vec<Tensor>, EngineError> {
         let mut given: BTreeMap<&str, Tensor> = BTreeMap::new();
         for (name, t) in inputs {
             if given.insert(name, t).is_some() || !self.inputs.iter().any(|s| s.name == name) {
@@ -219,10 +230,23 @@ impl OnnxModel {
             self.check_shape(spec, t.shape(), &mut symbols)?;
             ordered.push(t.into_tvalue());
         }
-        let out = self.plan.run(ordered).map_err(|e| EngineError::Run {
+        let failed = |e: TractError| EngineError::Run {
             model: self.name.clone(),
             message: tract_message(&e),
-        })?;
+        };
+        let mut cancelled = false;
+        let mut state = self.plan.spawn().map_err(failed)?;
+        let out = state.run_plan_with_eval(ordered, |ctx, op_state, node, input| {
+            if !keep_going() {
+                cancelled = true;
+                return Err(tract_onnx::tract_core::internal::format_err!("cancelled"));
+            }
+            tract_onnx::tract_core::plan::eval(ctx, op_state, node, input)
+        });
+        if cancelled {
+            return Err(EngineError::Cancelled);
+        }
+        let out = out.map_err(failed)?;
         let mut result = Vec::with_capacity(out.len());
         for (spec, v) in self.outputs.iter().zip(out) {
             let t = v.into_tensor();

@@ -600,7 +600,9 @@ impl Pipeline {
         match (r.topology, &self.predictor, &self.topology) {
             (TopologySource::Predictor, Some(predictor), _) => {
                 report(progress, one_step(Stage::Topology))?;
-                let e = predictor.embeddings(positions, pass.points, pass.normals)?;
+                let mut keep_going = heartbeat(progress, Stage::Topology);
+                let e =
+                    predictor.embeddings(positions, pass.points, pass.normals, &mut keep_going)?;
                 Ok((vec![(e.edge, e.face)], (e.edge_width, e.face_width)))
             }
             (TopologySource::Latent, _, Some(latent)) => {

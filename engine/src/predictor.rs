@@ -72,29 +72,34 @@ impl TopologyPredictor {
 
     /// The edge and face embeddings of `positions` (quantized cell centres
     /// in `[-1, 1]`) on the surface of `points` with unit `normals`, in the
-    /// same frame.
+    /// same frame. `keep_going` is asked before each node of the model
+    /// ([`OnnxModel::run_until`]).
     pub fn embeddings(
         &self,
         positions: &[[f32; 3]],
         points: &[[f32; 3]],
         normals: &[[f32; 3]],
+        keep_going: &mut dyn FnMut() -> bool,
     ) -> Result<Embeddings, EngineError> {
         let f = predictor_features(positions, points, normals, self.neighbours, self.surface)?;
         let (v, k, m) = (positions.len(), self.neighbours, self.surface);
         let neighbours: Vec<i64> = f.neighbours.iter().map(|&i| i64::from(i)).collect();
         let colour: Vec<i64> = f.colour.iter().map(|&c| i64::from(c)).collect();
-        let out = self.model.run(vec![
-            ("positions", tensor("positions", &[v, 3], &f.positions)?),
-            ("neighbours", tensor("neighbours", &[v, k], &neighbours)?),
-            (
-                "neighbour_mask",
-                tensor("neighbour_mask", &[v, k], &f.neighbour_mask)?,
-            ),
-            ("scale", tensor("scale", &[v], &f.scale)?),
-            ("pair", tensor("pair", &[v, k, PAIR_FEATURES], &f.pair)?),
-            ("surface", tensor("surface", &[v, m, 6], &f.surface)?),
-            ("colour", tensor("colour", &[v], &colour)?),
-        ])?;
+        let out = self.model.run_until(
+            vec![
+                ("positions", tensor("positions", &[v, 3], &f.positions)?),
+                ("neighbours", tensor("neighbours", &[v, k], &neighbours)?),
+                (
+                    "neighbour_mask",
+                    tensor("neighbour_mask", &[v, k], &f.neighbour_mask)?,
+                ),
+                ("scale", tensor("scale", &[v], &f.scale)?),
+                ("pair", tensor("pair", &[v, k, PAIR_FEATURES], &f.pair)?),
+                ("surface", tensor("surface", &[v, m, 6], &f.surface)?),
+                ("colour", tensor("colour", &[v], &colour)?),
+            ],
+            keep_going,
+        )?;
         // the output's shape [V, ce + cf] was checked by the run
         let emb = values(&self.model, "embeddings", &out[0])?;
         let (ce, cf) = (self.edge_width, self.face_width);

@@ -416,15 +416,32 @@ fn a_cancel_at_a_heartbeat_of_the_surface_decoding_stops_it() {
     let mut heartbeats = 0;
     let err = pipeline()
         .generate(&p, &n, &quick(1000), &mut |p| {
-            if p.heartbeat {
-                assert_eq!(p.stage, Stage::Decode);
-                heartbeats += 1;
-            }
-            !p.heartbeat
+            let decoding = p.heartbeat && p.stage == Stage::Decode;
+            heartbeats += usize::from(decoding);
+            !decoding
         })
         .unwrap_err();
     assert!(matches!(err, EngineError::Cancelled), "{err}");
     assert_eq!(heartbeats, 1, "the first heartbeat's answer stops the work");
+}
+
+#[test]
+fn a_cancel_during_the_predictors_run_stops_it_before_the_decoding() {
+    // the predictor's one model run asks between the graph's nodes
+    let (p, n) = cloud(&rock(), 2048);
+    let (mut topology, mut later) = (0, 0);
+    let err = pipeline()
+        .generate(&p, &n, &quick(1000), &mut |p| {
+            if p.stage == Stage::Topology && p.heartbeat {
+                topology += 1;
+                return false;
+            }
+            later += usize::from(matches!(p.stage, Stage::Decode | Stage::Orient));
+            true
+        })
+        .unwrap_err();
+    assert!(matches!(err, EngineError::Cancelled), "{err}");
+    assert_eq!((topology, later), (1, 0), "stopped inside the model run");
 }
 
 #[test]

@@ -79,7 +79,9 @@ fn features_and_embeddings_match_pytorch_on_both_reference_files() {
         ] {
             assert_close(&format!("{suffix} {name}"), got, io[name].f32s());
         }
-        let e = predictor.embeddings(&vertices, &points, &normals).unwrap();
+        let e = predictor
+            .embeddings(&vertices, &points, &normals, &mut || true)
+            .unwrap();
         let want = io["embeddings"].f32s();
         let width = e.edge_width + e.face_width;
         let got: Vec<f32> = e

@@ -299,7 +299,8 @@ impl Pipeline {
     /// is called before every model evaluation (`done / total`: the share of
     /// the whole generation finished, monotone), once more at the end
     /// with `done == total`, and in between as a heartbeat (`heartbeat:
-    /// true`, `done` unchanged) about every 20 ms of the surface decoding,
+    /// true`, `done` unchanged) about every 20 ms of the topology
+    /// predictor's run and of the surface decoding,
     /// so that a cancel takes effect soon; returning `false` cancels (the error
     /// is then named `AbortError`), and an exception it throws ends the
     /// generation with that exception.

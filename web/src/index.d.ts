@@ -181,8 +181,8 @@ export interface Progress {
   done: number;
   total: number;
   /**
-   * A check within the surface decoding (about every 20 ms), not a step: `done` is unchanged. Returning false
-   * cancels here as at any report.
+   * A check within the topology predictor's run and the surface decoding (about every 20 ms), not a step:
+   * `done` is unchanged. Returning false cancels here as at any report.
    */
   heartbeat: boolean;
 }
