@@ -193,7 +193,7 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   assert.deepEqual([...declared].sort(), [...nexus.generateOptionNames()].sort());
   assert.throws(() => pipeline.generate(input, { ...quick, vertices: 'octree' }), { message: /unknown vertex source/ });
   // one overall fraction: the same total throughout, done counting up to it over the steps; heartbeats are
-  // checks within the surface decoding (when it runs long enough to need one)
+  // checks within the predictor's run and the surface decoding (when they run long enough to need one)
   const total = seen[0].total;
   assert.ok(total > 5 && seen.every((p) => p.total === total));
   const steps = seen.filter((p) => !p.heartbeat);
@@ -202,7 +202,7 @@ test('the shipped generation bundle makes a mesh, reports progress and cancels',
   // a heartbeat counts nothing: it shows the count of the report after it
   seen.forEach((p, i) => {
     if (!p.heartbeat) return;
-    assert.equal(p.stage, 'decode');
+    assert.ok(['topology', 'decode'].includes(p.stage), p.stage);
     assert.equal(p.done, (seen.slice(i + 1).find((q) => !q.heartbeat) ?? { done: total }).done);
   });
   // In the frame of the input: inside the cube that normalization maps to
