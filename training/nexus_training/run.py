@@ -81,6 +81,13 @@ def run_arguments(doc: str, stages: list[str], sizes, set_example: str) -> argpa
     ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--stage", choices=stages, required=True)
     ap.add_argument("--config", default="tiny", choices=sorted(sizes))
+    run_folder_arguments(ap, set_example)
+    ap.add_argument("--val-split", default="val", help="split used for validation")
+    return ap
+
+
+def run_folder_arguments(ap: argparse.ArgumentParser, set_example: str) -> None:
+    """The data, the run folder, its length and resuming, `--set` and `--limit`: what every stage's command reads."""
     ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
     ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
     ap.add_argument("--steps", type=int, help="override train.steps")
@@ -89,8 +96,6 @@ def run_arguments(doc: str, stages: list[str], sizes, set_example: str) -> argpa
     ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
     ap.add_argument("--set", action="append", help=f"override, e.g. --set {set_example}")
     ap.add_argument("--limit", type=int, help="use only the first N train meshes (debugging, overfitting)")
-    ap.add_argument("--val-split", default="val", help="split used for validation")
-    return ap
 
 
 def apply_overrides(cfg, pairs: list[str]) -> None:

@@ -25,7 +25,7 @@ import torch
 from ..data import MeshDataset
 from ..losses import (_keys, balanced_bce, edge_interval, face_interval, flips, graph_triangles, topology_counts,
                       unique_edges, wedges)
-from ..run import Run, apply_overrides, fit, hardware, summarize
+from ..run import Run, apply_overrides, fit, hardware, run_folder_arguments, summarize
 from . import features as feat
 from .remesh import remeshed
 from .model import PredictorConfig, TopologyPredictor, batch_inputs
@@ -278,14 +278,7 @@ def train_predictor(args) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", required=True, help="folder of shards written by `nexus prepare`")
-    ap.add_argument("--out", required=True, help="run folder (ckpt.pt, log.jsonl)")
-    ap.add_argument("--steps", type=int, help="override train.steps")
-    ap.add_argument("--stop-at", type=int, default=0, metavar="STEP",
-                    help="stop with a checkpoint at this step (the schedule stays train.steps long)")
-    ap.add_argument("--resume", action="store_true", help="continue from OUT/ckpt.pt when it exists")
-    ap.add_argument("--set", action="append", help="override, e.g. --set model.width=128 --set train.lr=5e-4")
-    ap.add_argument("--limit", type=int, help="use only the first N train meshes")
+    run_folder_arguments(ap, "model.width=128 --set train.lr=5e-4")
     train_predictor(ap.parse_args(argv))
 
 
