@@ -657,7 +657,8 @@ fn the_default_topology_is_the_predictor_in_one_evaluation() {
     let mut topology = Vec::new();
     let generated = pipeline()
         .generate(&p, &n, &quick(600), &mut |p| {
-            if p.stage == Stage::Topology {
+            // heartbeats within the model run are checks, not reports of work
+            if p.stage == Stage::Topology && !p.heartbeat {
                 topology.push((p.step, p.steps));
             }
             true
