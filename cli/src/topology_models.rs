@@ -150,11 +150,7 @@ pub fn generate(args: &GenerateArgs<'_>) -> Result<()> {
     let context = || format!("loading the model bundle {}", dir.display());
     let bundle = Bundle::from_dir(&dir).with_context(context)?;
     let predictor = TopologyPredictor::from_bundle(&bundle).with_context(context)?;
-    let source = args.topology.unwrap_or(if predictor.is_some() {
-        TopologySource::Predictor
-    } else {
-        TopologySource::Latent
-    });
+    let source = TopologySource::or_default(args.topology, predictor.is_some());
     if let Some(k) = args.topology_samples {
         check_topology_samples(k)?; // as `nexus generate`, whichever source runs
     }

@@ -96,6 +96,16 @@ impl TopologySource {
         }
     }
 
+    /// The source `asked` for, or by default the predictor where there is
+    /// one, else the latent models.
+    pub fn or_default(asked: Option<TopologySource>, has_predictor: bool) -> TopologySource {
+        asked.unwrap_or(if has_predictor {
+            TopologySource::Predictor
+        } else {
+            TopologySource::Latent
+        })
+    }
+
     /// The name [`TopologySource::from_name`] reads.
     pub fn name(self) -> &'static str {
         match self {
@@ -121,13 +131,10 @@ impl TopologySource {
 /// about a tenth of the time of every model.
 pub fn generation_models(manifest: &Manifest, options: &GenerateOptions) -> Vec<ModelKind> {
     let predictor = ModelKind::TopologyPredictor;
-    let source = options
-        .topology
-        .unwrap_or(if manifest.models.contains_key(predictor.name()) {
-            TopologySource::Predictor
-        } else {
-            TopologySource::Latent
-        });
+    let source = TopologySource::or_default(
+        options.topology,
+        manifest.models.contains_key(predictor.name()),
+    );
     let mut models = match source {
         TopologySource::Predictor => vec![predictor],
         TopologySource::Latent => vec![ModelKind::TopologyDenoiser, ModelKind::TopologyDecoder],
@@ -287,11 +294,7 @@ impl Pipeline {
 
     /// The topology source of `options`, checked against the models loaded.
     fn topology_source(&self, options: &GenerateOptions) -> Result<TopologySource, EngineError> {
-        let source = options.topology.unwrap_or(if self.predictor.is_some() {
-            TopologySource::Predictor
-        } else {
-            TopologySource::Latent
-        });
+        let source = TopologySource::or_default(options.topology, self.predictor.is_some());
         let loaded = match source {
             TopologySource::Predictor => self.predictor.is_some(),
             TopologySource::Latent => self.topology.is_some(),
