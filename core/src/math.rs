@@ -17,6 +17,11 @@ pub(crate) fn floor64(x: f64) -> f64 {
 }
 
 #[inline]
+pub(crate) fn atan2_64(y: f64, x: f64) -> f64 {
+    libm::atan2(y, x)
+}
+
+#[inline]
 pub(crate) fn ln64(x: f64) -> f64 {
     libm::log(x)
 }

@@ -33,7 +33,7 @@ use crate::math::{cos64, floor64, sqrt64};
 
 mod flip;
 use crate::spatial::KdTree;
-pub use flip::{flip_edges, FLIP_BEND};
+pub use flip::{flip_edges, DELAUNAY, FLAT_ANGLE, FLIP_BEND};
 
 /// Options of [`select_surface`].
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -2,7 +2,8 @@
 //! other diagonal of their quad lies closer to the input points or folds
 //! less, that diagonal replaces it. The decoding picks faces one at a time,
 //! so a quad that two diagonals tile about equally well (58% of artist faces
-//! have a coplanar neighbour) often gets the folded one.
+//! have a coplanar neighbour) often gets the folded one. Where both tilings
+//! are flat, the Delaunay diagonal (the artists' choice) is preferred.
 //!
 //! A flip keeps the vertex set, the face count and the boundary, and keeps
 //! the surface edge-manifold: it is made only on an edge of exactly two
@@ -13,7 +14,10 @@
 use alloc::vec::Vec;
 use hashbrown::HashMap;
 
+use core::f64::consts::PI;
+
 use super::{cross, dot, edge_key, norm, scale, sub, P3};
+use crate::math::{atan2_64, cos64};
 
 /// The weight of the fold `1 - n1 . n2` of a face pair against the evidence
 /// cost of its two faces (`-log_likelihood`, in squared distances of one
@@ -29,10 +33,41 @@ const MAX_PASSES: usize = 8;
 /// A flip is made only when it lowers the cost by more than this.
 const MIN_GAIN: f64 = 1e-6;
 
+/// The weight of [`delaunay_violation`] in the cost of a face pair whose
+/// two tilings both fold less than [`FLAT_ANGLE`]. Where a quad is flat the
+/// evidence cannot tell its diagonals apart, and artists' are Delaunay: on
+/// 150 train meshes, 86% of the edges between faces within 10 degrees of
+/// coplanar (and 94% of those whose diagonals differ in length) are locally
+/// Delaunay. On 48 train meshes given the true vertices, face F1 0.297 ->
+/// 0.376 at 3, CD and HD unchanged; the pipeline unchanged within its noise
+/// (CD 0.0149 -> 0.0150, HD 0.1226 -> 0.1230). Without the gate F1 was 0.331
+/// at 0.1, 0.372 at 1, 0.386 at 3 and 0.354 at 100, but the pipeline's CD
+/// rose to 0.0158 at 3 (experiment 0029).
+pub const DELAUNAY: f64 = 3.0;
+
+/// Both tilings of a quad fold less than this (radians) for [`DELAUNAY`] to
+/// count.
+pub const FLAT_ANGLE: f64 = 10.0 * PI / 180.0;
+
 /// The cost of one face pair: its faces' evidence costs (`-score`) plus
-/// `bend` times `1 - n1 . n2`.
-fn pair_cost(score: [f64; 2], normals: [P3; 2], bend: f64) -> f64 {
-    -score[0] - score[1] + bend * (1.0 - dot(normals[0], normals[1]))
+/// `bend` times its fold `1 - n1 . n2`, plus [`DELAUNAY`] times how far its
+/// shared edge is from Delaunay where the quad is flat (`violation`, zero
+/// elsewhere).
+fn pair_cost(score: [f64; 2], normals: [P3; 2], bend: f64, violation: f64) -> f64 {
+    -score[0] - score[1] + bend * (1.0 - dot(normals[0], normals[1])) + DELAUNAY * violation
+}
+
+/// The angle at `p` between `q - p` and `r - p`.
+fn angle(p: P3, q: P3, r: P3) -> f64 {
+    let (u, v) = (sub(q, p), sub(r, p));
+    atan2_64(norm(cross(u, v)), dot(u, v))
+}
+
+/// `(γ + δ - π) / π` of the edge `a b` between the faces with third
+/// vertices `c` and `d`: `γ` and `δ` its opposite angles. Positive where the
+/// edge is not locally Delaunay.
+fn delaunay_violation(a: P3, b: P3, c: P3, d: P3) -> f64 {
+    (angle(c, a, b) + angle(d, a, b) - PI) / PI
 }
 
 fn unit_normal(p: [P3; 3]) -> Option<P3> {
@@ -116,8 +151,25 @@ pub fn flip_edges(
             if dot(m1, side) <= 0.0 || dot(m2, side) <= 0.0 {
                 continue;
             }
-            let old = pair_cost([score(&f1), score(&f2)], [n1, n2], bend);
-            let new = pair_cost([score(&g1), score(&g2)], [m1, m2], bend);
+            let (pa, pb, pc, pd) = (at(a), at(b), at(c), at(d));
+            let flat = cos64(FLAT_ANGLE);
+            let gate = if dot(n1, n2) >= flat && dot(m1, m2) >= flat {
+                1.0
+            } else {
+                0.0
+            };
+            let old = pair_cost(
+                [score(&f1), score(&f2)],
+                [n1, n2],
+                bend,
+                gate * delaunay_violation(pa, pb, pc, pd),
+            );
+            let new = pair_cost(
+                [score(&g1), score(&g2)],
+                [m1, m2],
+                bend,
+                gate * delaunay_violation(pc, pd, pa, pb),
+            );
             if new < old - MIN_GAIN {
                 faces[j1] = g1;
                 faces[j2] = g2;
@@ -203,5 +255,54 @@ mod tests {
         assert_eq!(taken, before);
         let mut bad = alloc::vec![[0, 1, 9], [0, 2, 3]];
         assert_eq!(flip_edges(&positions, &mut bad, &score, FLIP_BEND), 0);
+    }
+
+    /// A rhombus long along x, its corners on x (0 and 2) lifted by `lift`,
+    /// with points on the ridge 0-2 that makes: the short diagonal, 1-3, is
+    /// the Delaunay one.
+    fn rhombus(lift: f32) -> (Vec<[f32; 3]>, Evidence) {
+        let positions = alloc::vec![
+            [-2.0, 0.0, lift],
+            [0.0, -1.0, 0.0],
+            [2.0, 0.0, lift],
+            [0.0, 1.0, 0.0]
+        ];
+        let mut points = Vec::new();
+        let mut normals = Vec::new();
+        for i in -20..=20 {
+            for j in -10..=10 {
+                let (x, y) = (i as f32 / 10.0, j as f32 / 10.0);
+                if x.abs() / 2.0 + y.abs() <= 1.0 {
+                    points.push([x, y, lift * (1.0 - y.abs())]);
+                    normals.push([0.0, lift * y.signum(), 1.0]);
+                }
+            }
+        }
+        (positions, Evidence::new(&points, &normals).unwrap())
+    }
+
+    #[test]
+    fn a_flat_quad_takes_its_delaunay_diagonal() {
+        let (positions, evidence) = rhombus(0.0);
+        let (_, spacing) = nearest_vertices(&positions, 1);
+        let score = evidence.face_scorer(&positions, spacing, &SurfaceOptions::default());
+        let mut faces = alloc::vec![[0, 1, 2], [0, 2, 3]];
+        assert_eq!(flip_edges(&positions, &mut faces, &score, FLIP_BEND), 1);
+        let e = edges(&faces);
+        assert!(e.contains(&edge_key(1, 3)) && !e.contains(&edge_key(0, 2)));
+        assert_eq!(flip_edges(&positions, &mut faces, &score, FLIP_BEND), 0);
+    }
+
+    #[test]
+    fn a_folded_quad_keeps_the_diagonal_its_points_lie_on() {
+        // a ridge along 0-2 folds past the flatness gate, so that diagonal
+        // stays though 1-3 is the Delaunay one
+        let (positions, evidence) = rhombus(0.5);
+        let (_, spacing) = nearest_vertices(&positions, 1);
+        let score = evidence.face_scorer(&positions, spacing, &SurfaceOptions::default());
+        let mut faces = alloc::vec![[0, 1, 2], [0, 2, 3]];
+        let before = faces.clone();
+        assert_eq!(flip_edges(&positions, &mut faces, &score, FLIP_BEND), 0);
+        assert_eq!(faces, before);
     }
 }
