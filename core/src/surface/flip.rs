@@ -36,9 +36,10 @@ const MIN_GAIN: f64 = 1e-6;
 /// The weight of [`delaunay_violation`] in the cost of a face pair whose
 /// two tilings both fold less than [`FLAT_ANGLE`]. Where a quad is flat the
 /// evidence cannot tell its diagonals apart, and artists' are Delaunay: on
-/// 150 train meshes, 86% of the edges between faces within 10 degrees of
-/// coplanar (and 94% of those whose diagonals differ in length) are locally
-/// Delaunay. On 48 train meshes given the true vertices, face F1 0.297 ->
+/// 150 train meshes, 87% of the edges between faces within 10 degrees of
+/// coplanar are locally Delaunay, 84% the shorter diagonal
+/// (`tools/flat_edges.py`).
+/// On 48 train meshes given the true vertices, face F1 0.297 ->
 /// 0.376 at 3, CD and HD unchanged; the pipeline unchanged within its noise
 /// (CD 0.0149 -> 0.0150, HD 0.1226 -> 0.1230). Without the gate F1 was 0.331
 /// at 0.1, 0.372 at 1, 0.386 at 3 and 0.354 at 100, but the pipeline's CD
