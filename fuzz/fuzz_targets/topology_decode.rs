@@ -2,7 +2,8 @@
 //!
 //! Layout: byte 0 = edge half-width - 1 (mod 8; bit 7 set: a face budget of
 //! bits 3-6), byte 1 = face half-width - 1 (mod 8; bit 7 set: at most
-//! bits 3-6 faces per edge), byte 2 = vertex count (mod 64; bits 6-7: no
+//! bits 3-6 faces per edge), byte 2 = vertex count (mod 32, small enough for
+//! 10M executions in under an hour; bits 6-7: no
 //! minimum face probability, 1/16, 1/2, or 0, which must fail), byte 3 = flags (bit 0: values
 //! are raw little-endian f32, else one signed byte / 16 each; bit 1: pad the
 //! face data by one value to exercise length errors), then the values: edge
@@ -20,7 +21,7 @@ fuzz_target!(|data: &[u8]| {
     let (header, body) = data.split_at(4);
     let we = 2 * (header[0] as usize % 8 + 1);
     let wf = 2 * (header[1] as usize % 8 + 1);
-    let v = header[2] as usize % 64;
+    let v = header[2] as usize % 32;
     let raw = header[3] & 1 != 0;
     let values: Vec<f32> = if raw {
         body.chunks_exact(4)
@@ -37,8 +38,9 @@ fuzz_target!(|data: &[u8]| {
     }
     let (edge, face) = (&values[..ne], &values[ne..nf_end]);
     let opts = DecodeOptions {
-        max_edges: 512,
-        max_faces: 512,
+        // below the 496 pairs of 32 vertices, so the caps are met
+        max_edges: 128,
+        max_faces: 128,
         tile: header[3] as usize >> 2,
         budget: (header[0] & 0x80 != 0).then_some((header[0] as usize >> 3) & 0x0F),
         faces_per_edge: (header[1] & 0x80 != 0).then_some((header[1] as usize >> 3) & 0x0F),
