@@ -3,7 +3,7 @@
 // page only renders.
 import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
-import { createWorker } from 'nexus-web/worker';
+import { AbortError, createWorker } from 'nexus-web/worker';
 import { toBufferGeometry, toPointsGeometry } from 'nexus-web/three';
 
 const params = new URLSearchParams(location.search);
@@ -15,7 +15,7 @@ let samplePoints = Number(params.get('points') ?? 4096);
 const $ = (id) => document.getElementById(id);
 const ui = {
   file: document.querySelector('[data-testid=file-input]'),
-  sample: $('sample'),
+  samples: document.querySelectorAll('[data-sample]'),
   faces: $('faces'),
   facesValue: $('faces-value'),
   seed: $('seed'),
@@ -31,6 +31,7 @@ const ui = {
   error: $('error'),
   inputInfo: $('input-info'),
   result: $('result'),
+  summary: $('summary'),
   faceCount: $('face-count'),
   vertexCount: $('vertex-count'),
   timings: $('timings'),
@@ -39,33 +40,56 @@ const ui = {
   showPoints: $('show-points'),
   showWireframe: $('show-wireframe'),
   view: $('view'),
+  inputPane: $('input-pane'),
+  outputPane: $('output-pane'),
+  inputCaption: $('input-caption'),
+  outputCaption: $('output-caption'),
 };
 
-// --- the view ---------------------------------------------------------------
+// --- the views ----------------------------------------------------------------
 
-const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
-renderer.setPixelRatio(window.devicePixelRatio);
-ui.view.appendChild(renderer.domElement);
-const scene = new THREE.Scene();
-scene.background = new THREE.Color(0x1b1d21);
+// Two views side by side, the input (its mesh shaded, or its points) and the
+// output, each with its own canvas and scene but one camera: an OrbitControls
+// on each canvas moves that camera about one shared target, so dragging
+// either view turns both.
 const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 100);
 camera.position.set(2.2, 1.6, 2.8);
-const controls = new OrbitControls(camera, renderer.domElement);
-scene.add(new THREE.HemisphereLight(0xffffff, 0x404050, 1.6));
-const sun = new THREE.DirectionalLight(0xffffff, 1.8);
-sun.position.set(3, 5, 4);
-scene.add(sun);
 
-const group = new THREE.Group();
-scene.add(group);
-let pointsObject = null;
-let meshObject = null;
-let wireObject = null;
+function createView(pane, testid) {
+  const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+  renderer.setPixelRatio(window.devicePixelRatio);
+  renderer.domElement.dataset.testid = testid;
+  pane.appendChild(renderer.domElement);
+  const scene = new THREE.Scene();
+  scene.background = new THREE.Color(0x1b1d21);
+  scene.add(new THREE.HemisphereLight(0xffffff, 0x404050, 1.6));
+  const sun = new THREE.DirectionalLight(0xffffff, 1.8);
+  sun.position.set(3, 5, 4);
+  scene.add(sun);
+  const group = new THREE.Group();
+  scene.add(group);
+  const controls = new OrbitControls(camera, renderer.domElement);
+  return { pane, renderer, scene, group, controls };
+}
+
+const inputView = createView(ui.inputPane, 'input-canvas');
+const outputView = createView(ui.outputPane, 'output-canvas');
+const views = [inputView, outputView];
+// one target: a pan in either view moves both
+outputView.controls.target = inputView.controls.target;
+const target = inputView.controls.target;
+
+// the input view: the input mesh (shaded, with its wireframe) and the points sampled on it
+let inputPoints = null;
+let inputMesh = null;
+let inputWire = null;
+// the output view: the generated mesh and its wireframe
+let outputMesh = null;
+let outputWire = null;
 
 function resize() {
-  const { clientWidth: w, clientHeight: h } = ui.view;
-  renderer.setSize(w, h);
-  camera.aspect = w / Math.max(h, 1);
+  for (const { pane, renderer } of views) renderer.setSize(pane.clientWidth, pane.clientHeight);
+  camera.aspect = ui.inputPane.clientWidth / Math.max(ui.inputPane.clientHeight, 1);
   camera.updateProjectionMatrix();
 }
 // Frames are drawn on demand (a change of view or of the scene), so an idle
@@ -76,10 +100,10 @@ function render() {
   frameQueued = true;
   requestAnimationFrame(() => {
     frameQueued = false;
-    renderer.render(scene, camera);
+    for (const { renderer, scene } of views) renderer.render(scene, camera);
   });
 }
-controls.addEventListener('change', render);
+for (const { controls } of views) controls.addEventListener('change', render);
 window.addEventListener('resize', () => {
   resize();
   render();
@@ -87,43 +111,38 @@ window.addEventListener('resize', () => {
 resize();
 render();
 
+/** Points the camera at a geometry (the input's: the output is in the same frame). */
 function frame(geometry) {
   geometry.computeBoundingSphere();
   const { center, radius } = geometry.boundingSphere;
-  controls.target.copy(center);
-  const dir = camera.position.clone().sub(controls.target).normalize();
-  camera.position.copy(center).addScaledVector(dir, radius * 3.2);
+  target.copy(center);
+  const dir = camera.position.clone().sub(target).normalize();
+  // far enough that the sphere fits the narrower of the two fields of view (the views are often tall)
+  const halfFov = THREE.MathUtils.degToRad(camera.fov / 2);
+  const narrowest = Math.min(halfFov, Math.atan(Math.tan(halfFov) * camera.aspect));
+  camera.position.copy(center).addScaledVector(dir, (radius / Math.sin(narrowest)) * 1.1);
   camera.near = radius / 100;
   camera.far = radius * 100;
   camera.updateProjectionMatrix();
-  controls.update();
+  for (const { controls } of views) controls.update();
   render();
 }
 
 function dispose(object) {
-  if (!object) return;
-  group.remove(object);
+  if (!object) return null;
+  object.parent?.remove(object);
   object.geometry.dispose();
   object.material.dispose();
+  return null;
 }
 
-function showPoints(cloud) {
-  dispose(pointsObject);
-  const geometry = toPointsGeometry(cloud.points, cloud.normals);
-  pointsObject = new THREE.Points(geometry, new THREE.PointsMaterial({ color: 0x6aa0ff, size: 0.012 * 2 }));
-  pointsObject.visible = ui.showPoints.checked;
-  group.add(pointsObject);
-  frame(geometry);
-}
-
-function showMesh(mesh) {
-  dispose(meshObject);
-  dispose(wireObject);
+/** A flat-shaded mesh and its wireframe, for `view`. */
+function meshObjects(mesh, color) {
   const geometry = toBufferGeometry(mesh, { flat: true });
-  meshObject = new THREE.Mesh(
+  const shaded = new THREE.Mesh(
     geometry,
     new THREE.MeshStandardMaterial({
-      color: 0xd9c7a0,
+      color,
       flatShading: true,
       side: THREE.DoubleSide,
       polygonOffset: true,
@@ -131,25 +150,74 @@ function showMesh(mesh) {
       polygonOffsetUnits: 1,
     }),
   );
-  wireObject = new THREE.LineSegments(
-    new THREE.WireframeGeometry(geometry),
-    new THREE.LineBasicMaterial({ color: 0x202020 }),
-  );
-  wireObject.visible = ui.showWireframe.checked;
-  group.add(meshObject, wireObject);
-  if (pointsObject) pointsObject.visible = false;
-  ui.showPoints.checked = false;
-  frame(geometry);
+  const wire = new THREE.LineSegments(new THREE.WireframeGeometry(geometry), new THREE.LineBasicMaterial({ color: 0x202020 }));
+  wire.visible = ui.showWireframe.checked;
+  return [shaded, wire];
+}
+
+/** The input view: `mesh` shaded when it has faces, and the sampled points (`cloud`). */
+function showInput(mesh, cloud) {
+  inputPoints = dispose(inputPoints);
+  inputMesh = dispose(inputMesh);
+  inputWire = dispose(inputWire);
+  const points = toPointsGeometry(cloud.points, cloud.normals);
+  points.computeBoundingSphere();
+  const size = points.boundingSphere.radius * 0.018;
+  inputPoints = new THREE.Points(points, new THREE.PointsMaterial({ color: 0x6aa0ff, size }));
+  // a mesh is shown shaded, its points on request; a point cloud as its points
+  ui.showPoints.checked = mesh.indices.length === 0;
+  inputPoints.visible = ui.showPoints.checked;
+  inputView.group.add(inputPoints);
+  if (mesh.indices.length > 0) {
+    [inputMesh, inputWire] = meshObjects(mesh, 0x9db4cc);
+    inputView.group.add(inputMesh, inputWire);
+  }
+  frame(points);
+}
+
+function showOutput(mesh) {
+  clearOutput();
+  [outputMesh, outputWire] = meshObjects(mesh, 0xd9c7a0);
+  outputView.group.add(outputMesh, outputWire);
+  render();
+}
+
+function clearOutput() {
+  outputMesh = dispose(outputMesh);
+  outputWire = dispose(outputWire);
+  render();
 }
 
 ui.showPoints.addEventListener('change', () => {
-  if (pointsObject) pointsObject.visible = ui.showPoints.checked;
+  if (inputPoints) inputPoints.visible = ui.showPoints.checked;
   render();
 });
 ui.showWireframe.addEventListener('change', () => {
-  if (wireObject) wireObject.visible = ui.showWireframe.checked;
+  for (const wire of [inputWire, outputWire]) if (wire) wire.visible = ui.showWireframe.checked;
   render();
 });
+
+// --- statistics -----------------------------------------------------------------
+
+// The rows of the Result table: cells `input-<key>` and `output-<key>`, from meshInfo().
+const yesNo = (b) => (b ? 'yes' : 'no');
+const STATS = [
+  ['faces', 'faces', String],
+  ['vertices', 'vertices', String],
+  ['components', 'components', String],
+  ['boundary-edges', 'boundaryEdges', String],
+  ['non-manifold-edges', 'nonManifoldEdges', String],
+  ['manifold', 'manifold', yesNo],
+  ['watertight', 'watertight', yesNo],
+];
+
+/** Fills one column of the table; `info` may lack fields (a point cloud has only vertices), or be null. */
+function fillStats(side, info) {
+  for (const [key, field, format] of STATS) {
+    const value = info?.[field];
+    document.querySelector(`[data-testid=${side}-${key}]`).textContent = value === undefined || value === null ? '–' : format(value);
+  }
+}
 
 // --- state and messages -----------------------------------------------------
 
@@ -209,22 +277,38 @@ ui.faces.addEventListener('input', () => {
 
 async function openBytes(bytes, name) {
   clearError();
+  // A new input replaces the old one: a generation for the old one stops,
+  // first (the worker reads the file only once it is free).
+  running?.abort();
   const ext = name.split('.').pop().toLowerCase();
   const format = ['obj', 'ply', 'stl', 'glb', 'gltf'].includes(ext) ? ext : undefined;
   try {
     const mesh = await nexus.readMesh(bytes, format);
+    const faces = mesh.indices.length / 3;
+    const vertices = mesh.positions.length / 3;
     let cloud;
-    if (mesh.indices.length > 0) {
-      cloud = await nexus.sampleSurface(mesh, samplePoints, Number(ui.seed.value) || 0);
+    let info;
+    if (faces > 0) {
+      [cloud, info] = await Promise.all([
+        nexus.sampleSurface(mesh, samplePoints, Number(ui.seed.value) || 0),
+        nexus.meshInfo(mesh),
+      ]);
     } else if (mesh.normals) {
       cloud = { points: mesh.positions, normals: mesh.normals };
+      info = { vertices }; // a point cloud: no faces, so no edges to count
     } else {
       throw new Error(`${name} is a point cloud without normals; the generator needs normals`);
     }
     input = { ...cloud, name };
-    const faces = mesh.indices.length / 3;
-    ui.inputInfo.textContent = `${name}: ${mesh.positions.length / 3} vertices, ${faces} faces; ${cloud.points.length / 3} points`;
-    showPoints(cloud);
+    const points = cloud.points.length / 3;
+    ui.inputInfo.textContent = faces > 0
+      ? `${name}: ${vertices} vertices, ${faces} faces; ${points} points sampled`
+      : `${name}: a point cloud of ${points} points`;
+    ui.inputCaption.textContent = faces > 0 ? `${name}, ${faces} faces` : `${name}, ${points} points`;
+    showInput(mesh, cloud);
+    clearResult();
+    fillStats('input', info);
+    ui.result.hidden = false;
   } catch (e) {
     showError(new Error(`Could not open ${name}: ${e.message}`));
   }
@@ -236,15 +320,19 @@ ui.file.addEventListener('change', async () => {
   if (file) await openBytes(new Uint8Array(await file.arrayBuffer()), file.name);
 });
 
-ui.sample.addEventListener('click', async () => {
-  try {
-    const response = await fetch(new URL('samples/dolphin.ply', import.meta.url));
-    if (!response.ok) throw new Error(`HTTP ${response.status}`);
-    await openBytes(new Uint8Array(await response.arrayBuffer()), 'dolphin.ply');
-  } catch (e) {
-    showError(new Error(`Could not load the sample: ${e.message}`));
-  }
-});
+// The gallery (samples/README.md): each button names its file in data-sample.
+for (const button of ui.samples) {
+  button.addEventListener('click', async () => {
+    const name = button.dataset.sample;
+    try {
+      const response = await fetch(new URL(`samples/${name}`, import.meta.url));
+      if (!response.ok) throw new Error(`HTTP ${response.status}`);
+      await openBytes(new Uint8Array(await response.arrayBuffer()), name);
+    } catch (e) {
+      showError(new Error(`Could not load the sample ${name}: ${e.message}`));
+    }
+  });
+}
 
 ui.view.addEventListener('dragover', (e) => {
   e.preventDefault();
@@ -266,11 +354,30 @@ function onProgress(p) {
   ui.status.textContent = `${p.stage}${level}: ${p.step} / ${p.steps}`;
 }
 
-function showResult(r) {
+/** Forgets the output (a new input): its view, its column of the table, the downloads. */
+function clearResult() {
+  result = null;
+  clearOutput();
+  ui.faceCount.textContent = '';
+  ui.vertexCount.textContent = '';
+  ui.summary.hidden = true;
+  ui.timings.replaceChildren();
+  fillStats('output', null);
+  ui.outputCaption.textContent = 'not generated yet';
+  ui.downloadGlb.disabled = ui.downloadObj.disabled = true;
+}
+
+/** Shows a generated mesh and its statistics (`info`: meshInfo, or null when that failed). */
+function showResult(r, info) {
   result = r;
   const faces = r.indices.length / 3;
   ui.faceCount.textContent = String(faces);
   ui.vertexCount.textContent = String(r.positions.length / 3);
+  ui.summary.hidden = false;
+  fillStats('output', info);
+  ui.outputCaption.textContent = info
+    ? `${faces} faces, ${info.manifold ? 'manifold' : 'not manifold'}, ${info.watertight ? 'watertight' : `${info.boundaryEdges} boundary edges`}`
+    : `${faces} faces`;
   ui.timings.replaceChildren(
     ...Object.entries(r.stageSeconds).map(([stage, s]) => {
       const row = document.createElement('tr');
@@ -280,19 +387,22 @@ function showResult(r) {
       return row;
     }),
   );
+  ui.downloadGlb.disabled = ui.downloadObj.disabled = false;
   ui.result.hidden = false;
-  showMesh(r);
+  showOutput(r);
 }
 
 ui.generate.addEventListener('click', async () => {
   if (!input) return;
+  const source = input;
   clearError();
   running = new AbortController();
+  const { signal } = running;
   updateButtons();
   ui.progress.value = 0;
   const started = performance.now();
   try {
-    const r = await nexus.generate(input.points, input.normals, {
+    const r = await nexus.generate(source.points, source.normals, {
       faces: Number(ui.faces.value),
       seed: Number(ui.seed.value) || 0,
       depth: Number(ui.depth.value) || undefined,
@@ -302,11 +412,19 @@ ui.generate.addEventListener('click', async () => {
       decode: ui.decode.value === 'surface' ? 'surface' : 'threshold',
       facesPerEdge: ui.decode.value === 'manifold' ? 2 : undefined,
       onProgress,
-      signal: running.signal,
+      signal,
     });
+    let info = null;
+    try {
+      info = await nexus.meshInfo(r);
+    } catch (e) {
+      showError(new Error(`Could not compute the statistics of the result: ${e.message}`));
+    }
+    // another input came while this one was generating: its result is not shown
+    if (signal.aborted || input !== source) throw new AbortError();
     ui.progress.value = 1;
     ui.status.textContent = `Done in ${((performance.now() - started) / 1000).toFixed(1)} s`;
-    showResult(r);
+    showResult(r, info);
   } catch (e) {
     ui.progress.value = 0;
     if (e.name === 'AbortError') {
@@ -316,7 +434,7 @@ ui.generate.addEventListener('click', async () => {
       showError(e);
     }
   } finally {
-    running = null;
+    if (running?.signal === signal) running = null;
     updateButtons();
   }
 });
