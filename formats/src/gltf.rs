@@ -4,13 +4,18 @@
 //! Untrusted input: every index into the JSON arrays is checked, every
 //! accessor's last element must lie inside its bufferView and the view inside
 //! its buffer before anything is decoded (so decoded data is bounded by the
-//! input size), the node hierarchy is walked with an explicit stack and each
-//! node may be reached once (cycles and shared children are errors), and the
-//! output is capped at [`crate::MAX_ELEMENTS`] vertices and faces. The cap is
+//! input size), and so must a sparse accessor's indices and values, the
+//! indices strictly increasing below the accessor's count. An accessor
+//! without a bufferView is zeros (glTF 2.0, 3.6.2.3): no bytes back its
+//! count, which only the caps below bound. The node hierarchy is walked with
+//! an explicit stack and each node may be reached once (cycles and shared
+//! children are errors), every accessor is capped at [`crate::MAX_ELEMENTS`]
+//! elements and the output at as many vertices and faces. The output's cap is
 //! checked before anything is decoded, on the sum over all mesh instances
 //! (nodes that share a mesh, primitives that share accessors), so a small
-//! file that instances a mesh thousands of times is refused at once, and
-//! memory stays proportional to what the output holds.
+//! file that instances a mesh thousands of times, or whose accessors are
+//! zeros of a huge count, is refused at once, and memory stays proportional
+//! to what the output holds.
 
 use std::borrow::Cow;
 use std::path::Path;
@@ -20,6 +25,13 @@ use serde_json::Value;
 
 use crate::contained::{read_contained, ContainedError};
 use crate::{check_count, Format, FormatError, Location, MeshData};
+
+/// The most elements of an accessor without a bufferView (zeros, but for its
+/// sparse values): no input bytes back them, so a file of a few hundred
+/// bytes could otherwise ask for [`crate::MAX_ELEMENTS`] of them, about 1 GB.
+/// 2^20 is far above any real use (a morph target's base, or a few sparse
+/// replacements over zeros).
+const MAX_ZERO_ELEMENTS: usize = 1 << 20;
 
 /// The largest external buffer read (2 GiB, the most a 32-bit wasm heap could hold).
 const MAX_BUFFER_BYTES: u64 = 1 << 31;
@@ -210,8 +222,9 @@ impl Size {
     }
 }
 
-/// A decoded accessor's layout, checked against its buffer.
-struct Accessor {
+/// Where an accessor's elements, or a sparse accessor's indices or values,
+/// lie in a buffer.
+struct Span {
     buffer: usize,
     view: usize,
     /// Where the bufferView ends in the buffer.
@@ -219,10 +232,28 @@ struct Accessor {
     /// Absolute offset of element 0 in the buffer.
     start: usize,
     stride: usize,
+}
+
+/// A decoded accessor's layout, its spans checked to end inside their views.
+struct Accessor {
+    /// `None` without a bufferView: every element starts as zeros, and no
+    /// bytes back the count (only the element caps bound it).
+    data: Option<Span>,
     count: usize,
     components: usize,
     component_type: u64,
     normalized: bool,
+    sparse: Option<Sparse>,
+}
+
+/// The elements a sparse accessor replaces: `count` indices, which must
+/// strictly increase below the accessor's count, and as many values of the
+/// accessor's own type, both tightly packed.
+struct Sparse {
+    count: usize,
+    index_type: u64,
+    indices: Span,
+    values: Span,
 }
 
 struct Document<'a> {
@@ -457,17 +488,18 @@ impl<'a> Document<'a> {
 
     /// The vertices and faces one instance of mesh `m` adds. The accessors'
     /// bytes are checked to exist (their buffers loaded, as decoding needs
-    /// them anyway), so a count is never taken on trust: what is reserved is
-    /// at most the input times the number of instances.
+    /// them anyway), so a count is taken on trust only for the zeros of an
+    /// accessor without a bufferView: what is reserved is at most the input
+    /// times the number of instances, or the element cap for such zeros.
     fn mesh_size(&mut self, m: usize) -> Result<Size, FormatError> {
         let mut size = Size::EMPTY;
         for (p, prim) in self.primitives(m)?.iter().enumerate() {
             let Some(layout) = self.layout(prim, m, p)? else {
                 continue;
             };
-            let positions = self.accessor_bytes(layout.position)?.0.count as u64;
+            let positions = self.checked_accessor(layout.position)?.count as u64;
             let indices = match layout.indices {
-                Some(i) => Some(self.accessor_bytes(i)?.0.count as u64),
+                Some(i) => Some(self.checked_accessor(i)?.count as u64),
                 None => None,
             };
             let corners = indices.unwrap_or(positions);
@@ -709,18 +741,6 @@ impl<'a> Document<'a> {
     fn accessor(&self, i: usize) -> Result<Accessor, FormatError> {
         let a = self.object("accessors", "accessor", i)?;
         let at = || item("accessor", i);
-        if a.get("sparse").is_some() {
-            return Err(FormatError::unsupported(
-                self.f,
-                format!("sparse accessors (accessor {i})"),
-            ));
-        }
-        let Some(view_index) = self.index(a, "bufferView", at)? else {
-            return Err(FormatError::unsupported(
-                self.f,
-                format!("accessors without a bufferView (accessor {i})"),
-            ));
-        };
         let component_type = self
             .uint(a, "componentType", at)?
             .ok_or_else(|| self.malformed(at(), "no componentType"))?;
@@ -741,14 +761,113 @@ impl<'a> Document<'a> {
             .uint(a, "count", at)?
             .ok_or_else(|| self.malformed(at(), "no count"))?;
         let count = check_count(self.f, "accessor elements", count)?;
-        let offset = self.uint(a, "byteOffset", at)?.unwrap_or(0);
         let normalized = a
             .get("normalized")
             .and_then(Value::as_bool)
             .unwrap_or(false);
+        let element = (components * size) as u64;
+        let data = match self.index(a, "bufferView", at)? {
+            Some(view) => {
+                let offset = self.uint(a, "byteOffset", at)?.unwrap_or(0);
+                Some(self.span(view, offset, count, element, false, at)?)
+            }
+            None if count > MAX_ZERO_ELEMENTS => {
+                return Err(FormatError::TooLarge {
+                    format: self.f,
+                    what: "accessor elements without a bufferView",
+                    count: count as u64,
+                    limit: MAX_ZERO_ELEMENTS as u64,
+                })
+            }
+            None => None,
+        };
+        let sparse = match a.get("sparse") {
+            Some(sparse) => Some(self.sparse(sparse, i, count, element)?),
+            None => None,
+        };
+        Ok(Accessor {
+            data,
+            count,
+            components,
+            component_type,
+            normalized,
+            sparse,
+        })
+    }
 
-        let view = self.object("bufferViews", "bufferView", view_index)?;
-        let vat = || item("bufferView", view_index);
+    /// The `sparse` object of accessor `i`, whose `count` elements are `element` bytes each.
+    fn sparse(
+        &self,
+        sparse: &Value,
+        i: usize,
+        count: usize,
+        element: u64,
+    ) -> Result<Sparse, FormatError> {
+        let at = || Some(Location::Item(format!("accessor {i} sparse")));
+        if !sparse.is_object() {
+            return Err(self.malformed(at(), "is not an object"));
+        }
+        let replaced = self
+            .uint(sparse, "count", at)?
+            .ok_or_else(|| self.malformed(at(), "no count"))?;
+        if replaced > count as u64 {
+            return Err(self.malformed(
+                at(),
+                format!("count {replaced} is more than the accessor's {count} elements"),
+            ));
+        }
+        // At most `count`, a usize.
+        let replaced = replaced as usize;
+        // "indices" or "values": the object, its view and offset, and its name in errors.
+        let part = |key: &'static str| {
+            let at = move || Some(Location::Item(format!("accessor {i} sparse {key}")));
+            let part = sparse
+                .get(key)
+                .filter(|p| p.is_object())
+                .ok_or_else(|| self.malformed(at(), "is missing or not an object"))?;
+            let view = self
+                .index(part, "bufferView", at)?
+                .ok_or_else(|| self.malformed(at(), "no bufferView"))?;
+            let offset = self.uint(part, "byteOffset", at)?.unwrap_or(0);
+            Ok::<_, FormatError>((part, view, offset, at))
+        };
+        let (indices, view, offset, iat) = part("indices")?;
+        let index_type = self
+            .uint(indices, "componentType", iat)?
+            .ok_or_else(|| self.malformed(iat(), "no componentType"))?;
+        if !matches!(index_type, 5121 | 5123 | 5125) {
+            return Err(self.malformed(
+                iat(),
+                format!("componentType {index_type} is not unsigned byte, short or int"),
+            ));
+        }
+        let index_size = component_size(index_type).unwrap_or(4) as u64;
+        let indices = self.span(view, offset, replaced, index_size, true, iat)?;
+        let (_, view, offset, vat) = part("values")?;
+        let values = self.span(view, offset, replaced, element, true, vat)?;
+        Ok(Sparse {
+            count: replaced,
+            index_type,
+            indices,
+            values,
+        })
+    }
+
+    /// Where `count` elements of `element` bytes lie from `offset` in
+    /// bufferView `v`, checked to end inside the view (`at` names what they
+    /// are in errors). `packed` elements are those of sparse indices and
+    /// values, whose views the spec forbids a byteStride.
+    fn span(
+        &self,
+        v: usize,
+        offset: u64,
+        count: usize,
+        element: u64,
+        packed: bool,
+        at: impl Fn() -> Option<Location>,
+    ) -> Result<Span, FormatError> {
+        let view = self.object("bufferViews", "bufferView", v)?;
+        let vat = || item("bufferView", v);
         if let Some(ext) = view.get("extensions").and_then(Value::as_object) {
             if let Some(name) = UNSUPPORTED_EXTENSIONS
                 .iter()
@@ -764,8 +883,14 @@ impl<'a> Document<'a> {
         let view_length = self
             .uint(view, "byteLength", vat)?
             .ok_or_else(|| self.malformed(vat(), "no byteLength"))?;
-        let element = (components * size) as u64;
-        let stride = self.uint(view, "byteStride", vat)?.unwrap_or(element);
+        let stride = self.uint(view, "byteStride", vat)?;
+        if packed && stride.is_some() {
+            return Err(self.malformed(
+                vat(),
+                "has a byteStride, which views of sparse indices or values must not have",
+            ));
+        }
+        let stride = stride.unwrap_or(element);
         if stride < element {
             return Err(self.malformed(
                 vat(),
@@ -784,7 +909,7 @@ impl<'a> Document<'a> {
             return Err(FormatError::truncated(
                 self.f,
                 at(),
-                format!("{count} elements of stride {stride} from offset {offset} overrun bufferView {view_index} ({view_length} bytes)"),
+                format!("{count} elements of stride {stride} from offset {offset} overrun bufferView {v} ({view_length} bytes)"),
             ));
         }
         let (Some(start), Some(stride)) = (
@@ -798,41 +923,109 @@ impl<'a> Document<'a> {
         let view_end = view_offset
             .checked_add(view_length)
             .ok_or_else(|| self.malformed(vat(), "byteOffset + byteLength overflows"))?;
-        Ok(Accessor {
+        Ok(Span {
             buffer,
-            view: view_index,
+            view: v,
             view_end,
             start,
             stride,
-            count,
-            components,
-            component_type,
-            normalized,
         })
     }
 
-    /// The bytes of accessor `i` (from element 0 to the end of the last) and its layout.
-    fn accessor_bytes(&mut self, i: usize) -> Result<(Accessor, &[u8]), FormatError> {
+    /// Accessor `i`'s layout, with the buffers of all its spans loaded and
+    /// each span's view checked to end inside its buffer.
+    fn checked_accessor(&mut self, i: usize) -> Result<Accessor, FormatError> {
         let acc = self.accessor(i)?;
-        let f = self.f;
-        let data = self.buffer(acc.buffer)?;
-        if acc.view_end > data.len() as u64 {
-            return Err(FormatError::truncated(
-                f,
-                item("bufferView", acc.view),
-                format!(
-                    "ends at byte {}, but buffer {} has {} bytes",
-                    acc.view_end,
-                    acc.buffer,
-                    data.len()
-                ),
-            ));
+        let sparse = acc.sparse.iter().flat_map(|s| [&s.indices, &s.values]);
+        for span in acc.data.iter().chain(sparse) {
+            let f = self.f;
+            let data = self.buffer(span.buffer)?;
+            if span.view_end > data.len() as u64 {
+                return Err(FormatError::truncated(
+                    f,
+                    item("bufferView", span.view),
+                    format!(
+                        "ends at byte {}, but buffer {} has {} bytes",
+                        span.view_end,
+                        span.buffer,
+                        data.len()
+                    ),
+                ));
+            }
         }
-        Ok((acc, data))
+        Ok(acc)
+    }
+
+    /// The bytes of element `e` of `span`, in a buffer [`Self::checked_accessor`] loaded.
+    fn element(&self, span: &Span, e: usize, size: usize) -> &[u8] {
+        let data = self.buffers[span.buffer].as_deref().unwrap_or(&[]);
+        let base = span.start + e * span.stride;
+        &data[base..base + size]
+    }
+
+    /// The elements of a checked accessor, each decoded by `value` from its
+    /// bytes: zeros without a bufferView, then the sparse values at their
+    /// indices. The indices are checked before the elements are allocated.
+    fn elements<T: Clone>(
+        &self,
+        i: usize,
+        acc: &Accessor,
+        zero: T,
+        value: impl Fn(&[u8]) -> T,
+    ) -> Result<Vec<T>, FormatError> {
+        let size = acc.components * component_size(acc.component_type).unwrap_or(4);
+        let replaced = match &acc.sparse {
+            Some(sparse) => self.sparse_indices(i, acc.count, sparse)?,
+            None => Vec::new(),
+        };
+        let mut out = match &acc.data {
+            Some(span) => (0..acc.count)
+                .map(|e| value(self.element(span, e, size)))
+                .collect(),
+            None => vec![zero; acc.count],
+        };
+        if let Some(sparse) = &acc.sparse {
+            for (k, &e) in replaced.iter().enumerate() {
+                out[e] = value(self.element(&sparse.values, k, size));
+            }
+        }
+        Ok(out)
+    }
+
+    /// The indices of the elements a sparse accessor replaces, each checked
+    /// to be below the accessor's `count` and above the one before.
+    fn sparse_indices(
+        &self,
+        i: usize,
+        count: usize,
+        sparse: &Sparse,
+    ) -> Result<Vec<usize>, FormatError> {
+        let at = || Some(Location::Item(format!("accessor {i} sparse indices")));
+        let size = component_size(sparse.index_type).unwrap_or(4);
+        let mut indices: Vec<usize> = Vec::with_capacity(sparse.count);
+        for k in 0..sparse.count {
+            let b = self.element(&sparse.indices, k, size);
+            // An unsigned integer of at most 32 bits.
+            let index = component(b, sparse.index_type, false) as usize;
+            if index >= count {
+                return Err(self.malformed(
+                    at(),
+                    format!("index {index} is out of range for {count} elements"),
+                ));
+            }
+            if let Some(&last) = indices.last().filter(|&&last| index <= last) {
+                return Err(self.malformed(
+                    at(),
+                    format!("index {index} after {last}: the indices must strictly increase"),
+                ));
+            }
+            indices.push(index);
+        }
+        Ok(indices)
     }
 
     fn read_vec3(&mut self, i: usize) -> Result<Vec<[f32; 3]>, FormatError> {
-        let (acc, data) = self.accessor_bytes(i)?;
+        let acc = self.checked_accessor(i)?;
         if acc.components != 3 {
             return Err(FormatError::malformed(
                 self.f,
@@ -841,19 +1034,15 @@ impl<'a> Document<'a> {
             ));
         }
         let size = component_size(acc.component_type).unwrap_or(4);
-        Ok((0..acc.count)
-            .map(|e| {
-                let base = acc.start + e * acc.stride;
-                core::array::from_fn(|c| {
-                    let b = &data[base + c * size..base + (c + 1) * size];
-                    component(b, acc.component_type, acc.normalized) as f32
-                })
+        self.elements(i, &acc, [0.0; 3], |b| {
+            core::array::from_fn(|c| {
+                component(&b[c * size..], acc.component_type, acc.normalized) as f32
             })
-            .collect())
+        })
     }
 
     fn read_indices(&mut self, i: usize) -> Result<Vec<u32>, FormatError> {
-        let (acc, data) = self.accessor_bytes(i)?;
+        let acc = self.checked_accessor(i)?;
         if acc.components != 1 || !matches!(acc.component_type, 5121 | 5123 | 5125) {
             return Err(FormatError::malformed(
                 self.f,
@@ -861,13 +1050,9 @@ impl<'a> Document<'a> {
                 "indices must be SCALAR of unsigned byte, short or int",
             ));
         }
-        let size = component_size(acc.component_type).unwrap_or(4);
-        Ok((0..acc.count)
-            .map(|e| {
-                let base = acc.start + e * acc.stride;
-                component(&data[base..base + size], acc.component_type, false) as u32
-            })
-            .collect())
+        self.elements(i, &acc, 0, |b| {
+            component(b, acc.component_type, false) as u32
+        })
     }
 
     /// Buffer `i`, loaded on first use.

@@ -1118,6 +1118,225 @@ fn gltf_instanced_strips_and_index_lists_are_budgeted() {
     );
 }
 
+/// Issue 30 item 11: a unit quad (indexed, u16) whose positions accessor is
+/// sparse, vertices 1 and 3 replaced by (2, -1, 0.5) and (0, 3, 0.25). The
+/// sparse indices (u16) lie 2 bytes into their view and the values 12 bytes
+/// into theirs, after filler that would show if an offset were ignored (an
+/// index 0xFFFF, NaNs).
+fn sparse_quad() -> (serde_json::Value, Vec<u8>) {
+    let mut bin = f32s(&[0., 0., 0., 1., 0., 0., 1., 1., 0., 0., 1., 0.]);
+    for i in [0u16, 1, 2, 0, 2, 3, 0xffff, 1, 3, 0] {
+        bin.extend(i.to_le_bytes());
+    }
+    bin.extend(f32s(&[f32::NAN; 3]));
+    bin.extend(f32s(&[2., -1., 0.5, 0., 3., 0.25]));
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3", "sparse": {
+                "count": 2,
+                "indices": {"bufferView": 2, "byteOffset": 2, "componentType": 5123},
+                "values": {"bufferView": 3, "byteOffset": 12}
+            }},
+            {"bufferView": 1, "componentType": 5123, "count": 6, "type": "SCALAR"}
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 48},
+            {"buffer": 0, "byteOffset": 48, "byteLength": 12},
+            {"buffer": 0, "byteOffset": 60, "byteLength": 6},
+            {"buffer": 0, "byteOffset": 68, "byteLength": 36}
+        ],
+        "buffers": [{"byteLength": 104}]
+    });
+    (doc, bin)
+}
+
+#[test]
+fn gltf_sparse_values_replace_the_elements_at_their_indices() {
+    let (doc, bin) = sparse_quad();
+    let m = read_mesh(&glb(&doc, &bin), Format::Glb).unwrap();
+    assert_eq!(
+        m,
+        mesh(
+            &[[0., 0., 0.], [2., -1., 0.5], [1., 1., 0.], [0., 3., 0.25]],
+            &[[0, 1, 2], [0, 2, 3]]
+        )
+    );
+}
+
+/// The shape of Khronos' SimpleSparseAccessor sample, as a .gltf with a
+/// `data:` buffer, and with no bufferView at all for either accessor: the
+/// positions are zeros but for vertices 1, 2 and 3 (u8 sparse indices), the
+/// triangle indices zeros but for entries 1 to 5 (u32 sparse indices).
+#[test]
+fn gltf_sparse_accessors_without_a_buffer_view_replace_zeros() {
+    let mut bin = vec![1u8, 2, 3, 0];
+    bin.extend(f32s(&[1., 0., 0., 1., 1., 0., 0., 1., 0.]));
+    for i in 1u32..=5 {
+        bin.extend(i.to_le_bytes());
+    }
+    bin.extend([1u8, 2, 0, 2, 3]);
+    let sparse = |count: usize, index_type: u32, indices: usize, values: usize| {
+        json!({
+            "count": count,
+            "indices": {"bufferView": indices, "componentType": index_type},
+            "values": {"bufferView": values}
+        })
+    };
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+        "accessors": [
+            {"componentType": 5126, "count": 4, "type": "VEC3", "sparse": sparse(3, 5121, 0, 1)},
+            {"componentType": 5121, "count": 6, "type": "SCALAR", "sparse": sparse(5, 5125, 2, 3)}
+        ],
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 3},
+            {"buffer": 0, "byteOffset": 4, "byteLength": 36},
+            {"buffer": 0, "byteOffset": 40, "byteLength": 20},
+            {"buffer": 0, "byteOffset": 60, "byteLength": 5}
+        ],
+        "buffers": [{
+            "byteLength": bin.len(),
+            "uri": format!("data:application/gltf-buffer;base64,{}", base64(&bin))
+        }]
+    });
+    let m = read_mesh(&serde_json::to_vec(&doc).unwrap(), Format::Gltf).unwrap();
+    assert_eq!(m, unit_quad());
+}
+
+/// Without a bufferView or sparse values an accessor is all zeros: a
+/// triangle with its three corners at the origin, which the weld makes one
+/// vertex and no face (the face it collapses is dropped), a valid point.
+#[test]
+fn gltf_accessor_without_a_buffer_view_is_zeros() {
+    let doc = json!({
+        "asset": {"version": "2.0"},
+        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}],
+        "accessors": [{"componentType": 5126, "count": 3, "type": "VEC3"}]
+    });
+    let m = read_mesh(&serde_json::to_vec(&doc).unwrap(), Format::Gltf).unwrap();
+    assert_eq!(m, mesh(&[[0., 0., 0.]], &[]));
+}
+
+#[test]
+fn gltf_sparse_rejects() {
+    let (good, bin) = sparse_quad();
+    let read = |doc: &serde_json::Value, bin: &[u8]| {
+        read_mesh(&glb(doc, bin), Format::Glb)
+            .unwrap_err()
+            .to_string()
+    };
+    // The sparse indices are the u16 at bytes 62 and 64.
+    let with_indices = |first: u16, second: u16| {
+        let mut b = bin.clone();
+        b[62..64].copy_from_slice(&first.to_le_bytes());
+        b[64..66].copy_from_slice(&second.to_le_bytes());
+        b
+    };
+    assert_eq!(
+        read(&good, &with_indices(1, 4)),
+        "GLB: accessor 0 sparse indices: index 4 is out of range for 4 elements"
+    );
+    assert_eq!(
+        read(&good, &with_indices(3, 1)),
+        "GLB: accessor 0 sparse indices: index 1 after 3: the indices must strictly increase"
+    );
+    assert!(read(&good, &with_indices(3, 3)).contains("index 3 after 3"));
+    let mut doc = good.clone();
+    doc["accessors"][0]["sparse"]["count"] = json!(5);
+    assert_eq!(
+        read(&doc, &bin),
+        "GLB: accessor 0 sparse: count 5 is more than the accessor's 4 elements"
+    );
+    for t in [5126, 5122, 5120] {
+        let mut doc = good.clone();
+        doc["accessors"][0]["sparse"]["indices"]["componentType"] = json!(t);
+        assert_eq!(
+            read(&doc, &bin),
+            format!("GLB: accessor 0 sparse indices: componentType {t} is not unsigned byte, short or int")
+        );
+    }
+    // Three indices (or values) do not fit where two do.
+    let mut doc = good.clone();
+    doc["accessors"][0]["sparse"]["count"] = json!(3);
+    let e = read_mesh(&glb(&doc, &bin), Format::Glb).unwrap_err();
+    assert!(is_truncated(&e), "{e}");
+    assert_eq!(
+        e.to_string(),
+        "GLB: accessor 0 sparse indices: truncated: 3 elements of stride 2 from offset 2 overrun bufferView 2 (6 bytes)"
+    );
+    let mut doc = good.clone();
+    doc["bufferViews"][3]["byteLength"] = json!(35);
+    let e = read_mesh(&glb(&doc, &bin), Format::Glb).unwrap_err();
+    assert!(is_truncated(&e), "{e}");
+    assert_eq!(
+        e.to_string(),
+        "GLB: accessor 0 sparse values: truncated: 2 elements of stride 12 from offset 12 overrun bufferView 3 (35 bytes)"
+    );
+    // A view past the end of the buffer.
+    let e = read_mesh(&glb(&good, &bin[..100]), Format::Glb).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "GLB: bufferView 3: truncated: ends at byte 104, but buffer 0 has 100 bytes"
+    );
+    let mut doc = good.clone();
+    doc["bufferViews"][2]["byteStride"] = json!(2);
+    assert_eq!(
+        read(&doc, &bin),
+        "GLB: bufferView 2: has a byteStride, which views of sparse indices or values must not have"
+    );
+    let mut doc = good.clone();
+    doc["accessors"][0]["sparse"]["values"]
+        .as_object_mut()
+        .unwrap()
+        .remove("bufferView");
+    assert_eq!(
+        read(&doc, &bin),
+        "GLB: accessor 0 sparse values: no bufferView"
+    );
+    // A huge count without a bufferView is refused before anything is
+    // allocated, by itself or once instanced.
+    let mut zeros = good.clone();
+    zeros["accessors"][0]
+        .as_object_mut()
+        .unwrap()
+        .remove("bufferView");
+    let mut doc = zeros.clone();
+    doc["accessors"][0]["count"] = json!(1_000_000_000u64);
+    assert_eq!(
+        read_mesh(&glb(&doc, &bin), Format::Glb).unwrap_err(),
+        too_large("accessor elements", 1_000_000_000)
+    );
+    // zeros that no input bytes back: at most 2^20, though under the 2^26 of
+    // every accessor
+    let mut doc = zeros.clone();
+    doc["accessors"][0]["count"] = json!((1 << 20) + 1);
+    assert_eq!(
+        read_mesh(&glb(&doc, &bin), Format::Glb).unwrap_err(),
+        FormatError::TooLarge {
+            format: Format::Glb,
+            what: "accessor elements without a bufferView",
+            count: (1 << 20) + 1,
+            limit: 1 << 20,
+        }
+    );
+    let mut doc = zeros.clone();
+    doc["accessors"][0]["count"] = json!(1 << 20);
+    doc["nodes"] = json!(vec![json!({"mesh": 0}); 65]);
+    assert_eq!(
+        read_mesh(&glb(&doc, &bin), Format::Glb).unwrap_err(),
+        too_large("vertices after instancing", 65 << 20)
+    );
+    // The same zeros once: the two replaced vertices, and the origin.
+    let m = read_mesh(&glb(&zeros, &bin), Format::Glb).unwrap();
+    assert_eq!(
+        m.positions,
+        vec![[0., 0., 0.], [2., -1., 0.5], [0., 3., 0.25]]
+    );
+}
+
 #[test]
 fn gltf_rejects() {
     let buf = triangle_buffer();
@@ -1185,13 +1404,10 @@ fn gltf_rejects() {
         .contains("reached twice"));
     let mut doc = good.clone();
     doc["accessors"][0]["sparse"] = json!({});
-    assert!(read(&doc).unwrap_err().to_string().contains("sparse"));
-    let mut doc = good.clone();
-    doc["accessors"][0]
-        .as_object_mut()
-        .unwrap()
-        .remove("bufferView");
-    assert!(matches!(read(&doc), Err(FormatError::Unsupported { .. })));
+    assert_eq!(
+        read(&doc).unwrap_err().to_string(),
+        "GLB: accessor 0 sparse: no count"
+    );
     let mut doc = good.clone();
     doc["meshes"][0]["primitives"][0]["indices"] = json!(9);
     assert_eq!(
