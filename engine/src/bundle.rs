@@ -269,6 +269,7 @@ impl Manifest {
                 })
             }
         }
+        check_count_limits(value.get("dims"))?;
         let manifest: Manifest =
             serde_json::from_value(value).map_err(|e| EngineError::InvalidManifest {
                 message: e.to_string(),
@@ -283,6 +284,52 @@ impl Manifest {
 
 /// The largest width or token count a manifest may declare.
 pub const MAX_DIM: usize = 1 << 16;
+
+/// The counts of `dims` and the largest value of each: sizes a model of this
+/// engine can have, the point counts as many as a generation takes, the rest
+/// far above any trained model.
+const COUNT_LIMITS: [(&str, usize); 11] = [
+    ("points", crate::points::MAX_POINTS),
+    ("near_points", crate::points::MAX_POINTS),
+    ("condition_tokens", MAX_DIM),
+    ("condition_width", MAX_DIM),
+    ("latent", MAX_DIM),
+    ("edge_width", MAX_DIM),
+    ("face_width", MAX_DIM),
+    ("predictor_edge_width", MAX_DIM),
+    ("predictor_face_width", MAX_DIM),
+    ("predictor_neighbours", crate::predictor::MAX_NEIGHBOURS),
+    ("predictor_surface", crate::predictor::MAX_SURFACE),
+];
+
+fn count_limit(name: &str) -> usize {
+    COUNT_LIMITS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map_or(usize::MAX, |&(_, limit)| limit)
+}
+
+/// The upper limits of [`COUNT_LIMITS`], checked on the manifest's JSON
+/// numbers before they are read as `usize`: on a 32-bit target (the wasm) a
+/// count such as 10^12 does not fit one, and serde's error (`invalid value:
+/// integer ..., expected usize`) would not name the field (issue 28). The
+/// message is [`Dims::check`]'s; anything that is no non-negative integer is
+/// left to serde.
+fn check_count_limits(dims: Option<&serde_json::Value>) -> Result<(), EngineError> {
+    let Some(dims) = dims.and_then(serde_json::Value::as_object) else {
+        return Ok(());
+    };
+    for (name, limit) in COUNT_LIMITS {
+        if let Some(n) = dims.get(name).and_then(serde_json::Value::as_u64) {
+            if n > limit as u64 {
+                return Err(EngineError::InvalidDims {
+                    message: format!("{name} {n} is above {limit}"),
+                });
+            }
+        }
+    }
+    Ok(())
+}
 
 impl Dims {
     fn check(&self) -> Result<(), EngineError> {
@@ -318,30 +365,21 @@ impl Dims {
                 return bad(format!("{name} {w} is not a positive even number"));
             }
         }
-        // sizes a model of this engine can have: the point counts as many as
-        // a generation takes, the rest far above any trained model
-        let points_limit = crate::points::MAX_POINTS;
-        for (name, n, limit) in [
-            ("points", self.points, points_limit),
-            ("near_points", self.near_points, points_limit),
-            ("condition_tokens", self.condition_tokens, MAX_DIM),
-            ("condition_width", self.condition_width, MAX_DIM),
-            ("latent", Some(self.latent), MAX_DIM),
-            ("edge_width", Some(self.edge_width), MAX_DIM),
-            ("face_width", Some(self.face_width), MAX_DIM),
-            ("predictor_edge_width", self.predictor_edge_width, MAX_DIM),
-            ("predictor_face_width", self.predictor_face_width, MAX_DIM),
-            (
-                "predictor_neighbours",
-                self.predictor_neighbours,
-                crate::predictor::MAX_NEIGHBOURS,
-            ),
-            (
-                "predictor_surface",
-                self.predictor_surface,
-                crate::predictor::MAX_SURFACE,
-            ),
+        // the limits are COUNT_LIMITS (checked on the JSON as well, first)
+        for (name, n) in [
+            ("points", self.points),
+            ("near_points", self.near_points),
+            ("condition_tokens", self.condition_tokens),
+            ("condition_width", self.condition_width),
+            ("latent", Some(self.latent)),
+            ("edge_width", Some(self.edge_width)),
+            ("face_width", Some(self.face_width)),
+            ("predictor_edge_width", self.predictor_edge_width),
+            ("predictor_face_width", self.predictor_face_width),
+            ("predictor_neighbours", self.predictor_neighbours),
+            ("predictor_surface", self.predictor_surface),
         ] {
+            let limit = count_limit(name);
             match n {
                 Some(0) => return bad(format!("{name} is 0")),
                 Some(n) if n > limit => return bad(format!("{name} {n} is above {limit}")),
@@ -688,6 +726,56 @@ mod tests {
             r#""points": 1024, "near_points": 8192, "condition_tokens": 128, "interval": "spacetime", "shared": false"#,
         );
         assert!(Bundle::from_files(files(&fine, b"model")).is_ok());
+    }
+
+    /// Issue 28, the wasm: `condition_tokens` 10^12 does not fit a 32-bit
+    /// usize, so serde refused it without naming the field. The limits are
+    /// checked on the JSON first, with the message of the typed check, for
+    /// every count (a count too large for any usize included).
+    #[test]
+    fn counts_beyond_a_32_bit_usize_name_their_field() {
+        let with = |name: &str, n: u64| {
+            let mut m: serde_json::Value =
+                serde_json::from_str(&manifest_json(BUNDLE_FORMAT, 9, 6)).unwrap();
+            m["dims"][name] = n.into();
+            m.to_string()
+        };
+        for (name, limit) in COUNT_LIMITS {
+            // above the limit and even (the widths must be)
+            let above = limit as u64 + 2;
+            let expected = format!("invalid bundle dims: {name} {above} is above {limit}");
+            let e = Manifest::parse(with(name, above).as_bytes()).unwrap_err();
+            assert_eq!(e.to_string(), expected);
+            // the typed check, which the JSON's comes before, says the same
+            let typed: Manifest = serde_json::from_str(&with(name, above)).unwrap();
+            assert_eq!(typed.dims.check().unwrap_err().to_string(), expected);
+            assert!(
+                Manifest::parse(with(name, limit as u64).as_bytes()).is_ok(),
+                "{name}"
+            );
+            // what a 32-bit usize cannot hold, and a u64's largest
+            for n in [1_000_000_000_000, u64::MAX] {
+                let e = Manifest::parse(with(name, n).as_bytes()).unwrap_err();
+                assert_eq!(
+                    e.to_string(),
+                    format!("invalid bundle dims: {name} {n} is above {limit}")
+                );
+            }
+        }
+        let dims = serde_json::json!({"condition_tokens": 1_000_000_000_000u64});
+        assert_eq!(
+            check_count_limits(Some(&dims)).unwrap_err().to_string(),
+            "invalid bundle dims: condition_tokens 1000000000000 is above 65536"
+        );
+        // anything else is serde's to refuse
+        for other in [
+            serde_json::json!({"points": -1}),
+            serde_json::json!({"points": "x"}),
+            serde_json::json!(3),
+        ] {
+            assert!(check_count_limits(Some(&other)).is_ok());
+        }
+        assert!(check_count_limits(None).is_ok());
     }
 
     #[test]

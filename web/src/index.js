@@ -171,6 +171,17 @@ function u32(a) {
   return a instanceof Uint32Array ? a : Uint32Array.from(a ?? []);
 }
 
+/**
+ * A whole number the wasm takes as a 32-bit unsigned integer, checked here:
+ * wasm-bindgen would wrap 2^32 + 5 to 5 silently.
+ */
+function whole(name, what, v) {
+  if (!Number.isSafeInteger(v) || v < 0 || v > 0xffffffff) {
+    throw new RangeError(`nexus: ${name}: ${what} must be a whole number from 0 to 4294967295, not ${String(v)}`);
+  }
+  return v;
+}
+
 function bytes(a) {
   if (a instanceof Uint8Array) return a;
   if (a instanceof ArrayBuffer) return new Uint8Array(a);
@@ -210,17 +221,21 @@ export function normalize(positions) {
 
 /** `count` points with face normals, uniform by area; seeded. */
 export function sampleSurface(mesh, count, seed = 0) {
-  return call('sampleSurface', () => raw.sampleSurface(f32(mesh.positions), u32(mesh.indices), count, seed));
+  return call('sampleSurface', () =>
+    raw.sampleSurface(f32(mesh.positions), u32(mesh.indices), whole('sampleSurface', 'count', count), seed),
+  );
 }
 
 /** Indices of `count` farthest points, starting from point `start`. */
 export function farthestPointSampling(positions, count, start = 0) {
-  return call('farthestPointSampling', () => raw.farthestPointSampling(f32(positions), count, start));
+  return call('farthestPointSampling', () =>
+    raw.farthestPointSampling(f32(positions), whole('farthestPointSampling', 'count', count), whole('farthestPointSampling', 'start', start)),
+  );
 }
 
 /** The octree container (NXOT) of normalized positions at `depth`. */
 export function encodeOctree(positions, depth = 9) {
-  return call('encodeOctree', () => raw.encodeOctree(f32(positions), depth));
+  return call('encodeOctree', () => raw.encodeOctree(f32(positions), whole('encodeOctree', 'depth', depth)));
 }
 
 /** Cell centres (Morton order) and occupancy bytes of a container. */
