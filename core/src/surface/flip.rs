@@ -38,8 +38,7 @@ const MIN_GAIN: f64 = 1e-6;
 /// evidence cannot tell its diagonals apart, and artists' are Delaunay: on
 /// 150 train meshes, 87% of the edges between faces within 10 degrees of
 /// coplanar are locally Delaunay, 84% the shorter diagonal
-/// (`tools/flat_edges.py`).
-/// On 48 train meshes given the true vertices, face F1 0.297 ->
+/// (`tools/flat_edges.py`). On 48 train meshes given the true vertices, face F1 0.297 ->
 /// 0.376 at 3, CD and HD unchanged; the pipeline unchanged within its noise
 /// (CD 0.0149 -> 0.0150, HD 0.1226 -> 0.1230). Without the gate F1 was 0.331
 /// at 0.1, 0.372 at 1, 0.386 at 3 and 0.354 at 100, but the pipeline's CD
@@ -104,6 +103,7 @@ pub fn flip_edges(
         return 0;
     }
     let at = |i: u32| positions[i as usize].map(f64::from);
+    let flat = cos64(FLAT_ANGLE);
     let mut flips = 0;
     for _ in 0..MAX_PASSES {
         // each undirected edge's faces
@@ -153,7 +153,6 @@ pub fn flip_edges(
                 continue;
             }
             let (pa, pb, pc, pd) = (at(a), at(b), at(c), at(d));
-            let flat = cos64(FLAT_ANGLE);
             let gate = if dot(n1, n2) >= flat && dot(m1, m2) >= flat {
                 1.0
             } else {
