@@ -136,7 +136,7 @@ function dispose(object) {
   return null;
 }
 
-/** A flat-shaded mesh and its wireframe, for `view`. */
+/** A flat-shaded mesh of `color` and its wireframe. */
 function meshObjects(mesh, color) {
   const geometry = toBufferGeometry(mesh, { flat: true });
   const shaded = new THREE.Mesh(

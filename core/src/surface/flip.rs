@@ -152,24 +152,18 @@ pub fn flip_edges(
             if dot(m1, side) <= 0.0 || dot(m2, side) <= 0.0 {
                 continue;
             }
-            let (pa, pb, pc, pd) = (at(a), at(b), at(c), at(d));
-            let gate = if dot(n1, n2) >= flat && dot(m1, m2) >= flat {
-                1.0
+            // the Delaunay term only where both tilings are flat
+            let (v_old, v_new) = if dot(n1, n2) >= flat && dot(m1, m2) >= flat {
+                let (pa, pb, pc, pd) = (at(a), at(b), at(c), at(d));
+                (
+                    delaunay_violation(pa, pb, pc, pd),
+                    delaunay_violation(pc, pd, pa, pb),
+                )
             } else {
-                0.0
+                (0.0, 0.0)
             };
-            let old = pair_cost(
-                [score(&f1), score(&f2)],
-                [n1, n2],
-                bend,
-                gate * delaunay_violation(pa, pb, pc, pd),
-            );
-            let new = pair_cost(
-                [score(&g1), score(&g2)],
-                [m1, m2],
-                bend,
-                gate * delaunay_violation(pc, pd, pa, pb),
-            );
+            let old = pair_cost([score(&f1), score(&f2)], [n1, n2], bend, v_old);
+            let new = pair_cost([score(&g1), score(&g2)], [m1, m2], bend, v_new);
             if new < old - MIN_GAIN {
                 faces[j1] = g1;
                 faces[j2] = g2;
