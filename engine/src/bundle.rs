@@ -270,6 +270,7 @@ impl Manifest {
             }
         }
         check_count_limits(value.get("dims"))?;
+        check_sampler_steps(value.get("sampler"))?;
         let manifest: Manifest =
             serde_json::from_value(value).map_err(|e| EngineError::InvalidManifest {
                 message: e.to_string(),
@@ -326,6 +327,30 @@ fn check_count_limits(dims: Option<&serde_json::Value>) -> Result<(), EngineErro
                     message: format!("{name} {n} is above {limit}"),
                 });
             }
+        }
+    }
+    Ok(())
+}
+
+/// The bundle's default step counts (`sampler.steps`, `sampler.vertex.steps`)
+/// against [`nexus_core::flow::MAX_STEPS`], on the JSON numbers as in
+/// [`check_count_limits`]: a default that no generation could run is a
+/// broken bundle, refused when it loads, with the same message on a 32-bit
+/// target, where 10^12 fits no `usize`.
+fn check_sampler_steps(sampler: Option<&serde_json::Value>) -> Result<(), EngineError> {
+    let Some(sampler) = sampler else {
+        return Ok(());
+    };
+    let vertex = sampler.get("vertex");
+    for (name, stage) in [("sampler.steps", Some(sampler)), ("sampler.vertex.steps", vertex)] {
+        let steps = stage.and_then(|s| s.get("steps")).and_then(serde_json::Value::as_u64);
+        if let Some(n) = steps.filter(|&n| n > nexus_core::flow::MAX_STEPS as u64) {
+            return Err(EngineError::InvalidManifest {
+                message: format!(
+                    "{name} {n} is above the limit of {}",
+                    nexus_core::flow::MAX_STEPS
+                ),
+            });
         }
     }
     Ok(())
@@ -732,6 +757,31 @@ mod tests {
     /// usize, so serde refused it without naming the field. The limits are
     /// checked on the JSON first, with the message of the typed check, for
     /// every count (a count too large for any usize included).
+    #[test]
+    fn default_steps_above_the_flow_limit_are_refused_on_load() {
+        let with = |vertex: bool, n: u64| {
+            let mut m: serde_json::Value =
+                serde_json::from_str(&manifest_json(BUNDLE_FORMAT, 9, 6)).unwrap();
+            m["sampler"] = serde_json::json!({"steps": 8, "sampler": "euler"});
+            if vertex {
+                m["sampler"]["vertex"] = serde_json::json!({"steps": n, "sampler": "euler"});
+            } else {
+                m["sampler"]["steps"] = n.into();
+            }
+            Manifest::parse(m.to_string().as_bytes())
+        };
+        let max = nexus_core::flow::MAX_STEPS as u64;
+        for (vertex, name) in [(false, "sampler.steps"), (true, "sampler.vertex.steps")] {
+            assert!(with(vertex, max).is_ok(), "{name}");
+            for n in [max + 1, 1_000_000_000_000, u64::MAX] {
+                assert_eq!(
+                    with(vertex, n).unwrap_err().to_string(),
+                    format!("invalid manifest.json: {name} {n} is above the limit of {max}")
+                );
+            }
+        }
+    }
+
     #[test]
     fn counts_beyond_a_32_bit_usize_name_their_field() {
         let with = |name: &str, n: u64| {

@@ -1066,8 +1066,6 @@ async function withBundle(files, use) {
 }
 
 const pipelineOf = (files) => () => withBundle(files, (b) => new nexus.Pipeline(b));
-// `sampler.steps` is the manifest's default for the topology flow.
-const manySteps = editedBundle((m) => (m.sampler.steps = 1e9));
 
 table(
   'loadBundle',
@@ -1153,20 +1151,22 @@ table(
       loads(editedBundle((m) => (m.dims.edge_width = 7))),
       /^invalid bundle dims: edge_width 7 is not a positive even number$/,
     ],
+    // The default step counts are checked on load (the JSON numbers, so
+    // 10^12, which fits no 32-bit usize, gets the native message too).
     [
-      'sampler.steps 10^9, a latent generation',
-      () => withBundle(manySteps, (b) => new nexus.Pipeline(b).generate(input, { ...quick, topology: 'latent' })),
-      /^flow sampling: 1000000000 flow steps are above the limit of 1000$/,
+      'sampler.steps 10^9',
+      loads(editedBundle((m) => (m.sampler.steps = 1e9))),
+      /^invalid manifest\.json: sampler\.steps 1000000000 is above the limit of 1000$/,
     ],
     [
-      'sampler.steps 10^9, the default generation (both flows are checked)',
-      () => withBundle(manySteps, (b) => new nexus.Pipeline(b).generate(input, quick)),
-      /^flow sampling: 1000000000 flow steps are above the limit of 1000$/,
+      'sampler.steps 10^12',
+      loads(editedBundle((m) => (m.sampler.steps = 1e12))),
+      /^invalid manifest\.json: sampler\.steps 1000000000000 is above the limit of 1000$/,
     ],
     [
-      'sampler.steps 10^9, generateLatents',
-      () => withBundle(manySteps, (b) => new nexus.TopologyModels(b).generateLatents(new Float32Array(30))),
-      /^flow sampling: 1000000000 flow steps are above the limit of 1000$/,
+      'sampler.vertex.steps 10^12',
+      loads(editedBundle((m) => (m.sampler.vertex = { ...m.sampler.vertex, steps: 1e12 }))),
+      /^invalid manifest\.json: sampler\.vertex\.steps 1000000000000 is above the limit of 1000$/,
     ],
     [
       'sampler.samples 0',
