@@ -342,8 +342,13 @@ fn check_sampler_steps(sampler: Option<&serde_json::Value>) -> Result<(), Engine
         return Ok(());
     };
     let vertex = sampler.get("vertex");
-    for (name, stage) in [("sampler.steps", Some(sampler)), ("sampler.vertex.steps", vertex)] {
-        let steps = stage.and_then(|s| s.get("steps")).and_then(serde_json::Value::as_u64);
+    for (name, stage) in [
+        ("sampler.steps", Some(sampler)),
+        ("sampler.vertex.steps", vertex),
+    ] {
+        let steps = stage
+            .and_then(|s| s.get("steps"))
+            .and_then(serde_json::Value::as_u64);
         if let Some(n) = steps.filter(|&n| n > nexus_core::flow::MAX_STEPS as u64) {
             return Err(EngineError::InvalidManifest {
                 message: format!(
