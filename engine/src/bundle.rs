@@ -758,10 +758,8 @@ mod tests {
         assert!(Bundle::from_files(files(&fine, b"model")).is_ok());
     }
 
-    /// Issue 28, the wasm: `condition_tokens` 10^12 does not fit a 32-bit
-    /// usize, so serde refused it without naming the field. The limits are
-    /// checked on the JSON first, with the message of the typed check, for
-    /// every count (a count too large for any usize included).
+    /// Issue 28: a default step count above the flow's limit is refused on
+    /// load, with its field named, 10^12 (no 32-bit usize) included.
     #[test]
     fn default_steps_above_the_flow_limit_are_refused_on_load() {
         let with = |vertex: bool, n: u64| {
@@ -787,6 +785,10 @@ mod tests {
         }
     }
 
+    /// Issue 28, the wasm: `condition_tokens` 10^12 does not fit a 32-bit
+    /// usize, so serde refused it without naming the field. The limits are
+    /// checked on the JSON first, with the message of the typed check, for
+    /// every count (a count too large for any usize included).
     #[test]
     fn counts_beyond_a_32_bit_usize_name_their_field() {
         let with = |name: &str, n: u64| {
