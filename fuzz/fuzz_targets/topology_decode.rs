@@ -2,8 +2,8 @@
 //!
 //! Layout: byte 0 = edge half-width - 1 (mod 8; bit 7 set: a face budget of
 //! bits 3-6), byte 1 = face half-width - 1 (mod 8; bit 7 set: at most
-//! bits 3-6 faces per edge), byte 2 = vertex count (mod 32, small enough for
-//! 10M executions in under an hour; bits 6-7: no
+//! bits 3-6 faces per edge), byte 2 = vertex count (mod 32, about 1,400
+//! executions a second on one core, 10M in two hours; bits 6-7: no
 //! minimum face probability, 1/16, 1/2, or 0, which must fail), byte 3 = flags (bit 0: values
 //! are raw little-endian f32, else one signed byte / 16 each; bit 1: pad the
 //! face data by one value to exercise length errors), then the values: edge
